@@ -1,0 +1,46 @@
+# pdmap: two commands do everything.
+#   make reproduce   set up .venv, run every notebook, write results/
+#   make test        set up .venv, run the test suite (notebooks included, small sizes)
+#   make lab         open JupyterLab on notebooks/
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
+TIMEOUT ?= 3600
+
+export MPLBACKEND := Agg
+
+.PHONY: reproduce test lab check-libusb clean-venv
+
+check-libusb:
+	@if ! /sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	  echo "error: the system library libusb-1.0.so.0 is missing (pyrealsense2 and Phidget22 load it)."; \
+	  echo "       install it with:  sudo apt-get install libusb-1.0-0"; \
+	  exit 1; fi
+
+# Re-install only when the pins or the package metadata change.
+$(STAMP): environment.txt pyproject.toml
+	@$(PY) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "error: pdmap needs Python >= 3.11 (set PY=python3.11)")'
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -r environment.txt -e .
+	touch $@
+
+reproduce: check-libusb $(STAMP)
+	@mkdir -p results/notebooks results/figures results/tables
+	@set -e; for nb in $(NOTEBOOKS); do \
+	  echo "== $$nb"; \
+	  $(BIN)/papermill "$$nb" "results/notebooks/$$(basename $$nb)" \
+	    -k python3 --cwd notebooks --execution-timeout $(TIMEOUT) --log-level WARNING; \
+	done
+	@echo "figures in results/figures/, tables in results/tables/, executed notebooks in results/notebooks/"
+
+test: check-libusb $(STAMP)
+	$(BIN)/python -m pytest
+
+lab: check-libusb $(STAMP)
+	$(BIN)/jupyter lab --notebook-dir=notebooks
+
+clean-venv:
+	rm -rf $(VENV)

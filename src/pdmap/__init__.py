@@ -1,0 +1,10 @@
+"""pdmap: pressure-deformation maps of braided continuum robots with self-organizing maps.
+
+Reproduces Navarro-Alarcon et al., *Computing Pressure-Deformation Maps for
+Braided Continuum Robots*, Front. Robot. AI 6:4 (2019).
+"""
+
+from importlib.metadata import version
+
+__version__ = version("pdmap")
+__all__ = ["__version__"]

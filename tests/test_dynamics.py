@@ -1,0 +1,84 @@
+"""Valve lag, hysteresis and creep of the simulated rig."""
+
+import numpy as np
+import pytest
+
+from pdmap.dynamics import Dynamics, PlayOperator, SegmentSimulation, Valve
+from pdmap.robot import SimulatedSegment
+
+
+def triangle(peak_kpa, n_steps):
+    up = np.linspace(0, peak_kpa, n_steps // 2 + 1)
+    return np.concatenate([up, up[-2::-1]])
+
+
+def planar_p1_ramp(sim, peak_kpa=100.0, n_steps=200, dt_s=0.5):
+    p1 = triangle(peak_kpa, n_steps)
+    out = sim.run(np.column_stack([p1, np.zeros_like(p1), np.zeros_like(p1)]), dt_s)
+    return p1, out
+
+
+@pytest.fixture(scope="module")
+def segment():
+    return SimulatedSegment.with_fabrication_errors(seed=2)
+
+
+@pytest.mark.parametrize("half_width", [2.0, 5.0])
+def test_up_and_down_ramps_differ_by_the_set_width(segment, half_width):
+    dyn = Dynamics(valve_lag=False, creep=False, hysteresis_half_width_kpa=half_width)
+    p1, out = planar_p1_ramp(SegmentSimulation(segment, dyn))
+    n = len(p1) // 2
+    up, down = n // 2, n + n // 2  # both at p1 = 50 kPa
+    assert p1[up] == pytest.approx(p1[down])
+    # the pressure that would hold each measured shape, by the exact inverse
+    q_up, q_down = out["q"][up], out["q"][down]
+    p_up = segment.planar_pressures(q_up[0], -q_up[1])[0]
+    p_down = segment.planar_pressures(q_down[0], -q_down[1])[0]
+    assert p_down - p_up == pytest.approx(2 * half_width, abs=1e-6)
+    assert -q_up[1] < -q_down[1]  # less bent on the way up
+
+
+def test_without_hysteresis_the_branches_coincide(segment):
+    dyn = Dynamics(valve_lag=False, creep=False, hysteresis=False)
+    p1, out = planar_p1_ramp(SegmentSimulation(segment, dyn))
+    n = len(p1) // 2
+    np.testing.assert_allclose(out["q"][n // 2], out["q"][n + n // 2], rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(out["p_effective_kpa"][:, 0], p1)
+
+
+def test_play_operator_is_rate_independent():
+    x = np.concatenate([np.linspace(0, 10, 11), np.linspace(10, 0, 11)])
+    fast, slow = PlayOperator(1.0, 1), PlayOperator(1.0, 1)
+    y_fast = [fast.step([v])[0] for v in x]
+    y_slow = [slow.step([v])[0] for v in np.repeat(x, 7)][6::7]
+    np.testing.assert_allclose(y_fast, y_slow)
+    assert y_fast[10] == pytest.approx(9.0)
+    assert y_fast[13] == pytest.approx(9.0)  # x = 8, inside the dead band after reversal: held
+    assert y_fast[15] == pytest.approx(7.0)  # x = 6: dragged down, one half-width above x
+
+
+def test_valve_is_a_first_order_lag_with_a_slew_limit():
+    valve = Valve(time_constant_s=0.1, slew_kpa_per_s=1e9, n_chambers=1)
+    after_tau = [valve.step([10.0], 0.001)[0] for _ in range(100)][-1]
+    assert after_tau == pytest.approx(10 * (1 - np.exp(-1)), rel=1e-9)
+    slow = Valve(time_constant_s=0.1, slew_kpa_per_s=50.0, n_chambers=1)
+    assert slow.step([100.0], 0.1)[0] == pytest.approx(5.0)  # capped at 50 kPa/s
+
+
+def test_creep_settles_a_step_slowly_to_the_steady_state(segment):
+    dyn = Dynamics(valve_lag=False, hysteresis=False, creep_fraction=0.2, creep_time_constant_s=2.0)
+    sim = SegmentSimulation(segment, dyn)
+    q_rest = segment.equilibrium(np.zeros(3))
+    q_final = segment.equilibrium([80.0, 0.0, 0.0])
+    trace = np.array([sim.step([80.0, 0.0, 0.0], 0.1)[2] for _ in range(200)])
+    gap = (trace - q_final) / (q_rest - q_final)
+    t = 0.1 * np.arange(1, 201)
+    for component in range(3):  # each coordinate: 80 % at once, 20 % with τ = 2 s
+        np.testing.assert_allclose(gap[:, component], 0.2 * np.exp(-t / 2.0), atol=1e-7)
+
+
+def test_negative_commands_are_treated_as_vented(segment):
+    sim = SegmentSimulation(segment, Dynamics.off())
+    p_valve, _, q = sim.step([-20.0, 0.0, 0.0], 0.1)
+    np.testing.assert_allclose(p_valve, 0.0)
+    np.testing.assert_allclose(q, segment.equilibrium(np.zeros(3)))
