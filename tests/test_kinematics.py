@@ -44,7 +44,9 @@ def test_planar_form_agrees_with_the_3d_form(kappa_planar):
     l1, l23 = kin.planar_chamber_lengths(lam, kappa_planar, R)
     _, kappa, psi = kin.planar_to_spatial(lam, kappa_planar)
     np.testing.assert_allclose(kin.chamber_lengths(lam, kappa, psi, R), [l1, l23, l23], atol=1e-12)
-    np.testing.assert_allclose(kin.planar_configuration(l1, l23, R), [lam, kappa_planar], atol=1e-12)
+    np.testing.assert_allclose(
+        kin.planar_configuration(l1, l23, R), [lam, kappa_planar], atol=1e-12
+    )
     assert kin.planar_curvature(kappa, psi) == pytest.approx(kappa_planar, abs=1e-15)
 
 

@@ -20,10 +20,7 @@ def test_gradient_matches_finite_differences_of_the_energy(built):
         q = np.array([rng.uniform(110, 170), *rng.uniform(-0.01, 0.01, 2)])
         p = rng.uniform(0, 120, 3)
         h = np.array([1e-4, 1e-8, 1e-8])
-        fd = [
-            (built.energy(q + e, p) - built.energy(q - e, p)) / (2 * e.sum())
-            for e in np.diag(h)
-        ]
+        fd = [(built.energy(q + e, p) - built.energy(q - e, p)) / (2 * e.sum()) for e in np.diag(h)]
         np.testing.assert_allclose(built.gradient(q, p), fd, rtol=1e-5, atol=1e-2)
 
 

@@ -6,5 +6,7 @@ Braided Continuum Robots*, Front. Robot. AI 6:4 (2019).
 
 from importlib.metadata import version
 
+from pdmap.som import SOM
+
 __version__ = version("pdmap")
-__all__ = ["__version__"]
+__all__ = ["SOM", "__version__"]

@@ -108,5 +108,9 @@ class SegmentSimulation:
         """Step through a whole schedule ``(n, 3)``; arrays of p_valve, p_effective and q."""
         rows = [self.step(c, dt_s) for c in np.asarray(commands_kpa, dtype=float)]
         p_valve, p_eff, q = (np.array(col) for col in zip(*rows, strict=True))
-        return {"time_s": dt_s * np.arange(1, len(rows) + 1), "p_valve_kpa": p_valve,
-                "p_effective_kpa": p_eff, "q": q}
+        return {
+            "time_s": dt_s * np.arange(1, len(rows) + 1),
+            "p_valve_kpa": p_valve,
+            "p_effective_kpa": p_eff,
+            "q": q,
+        }

@@ -222,8 +222,10 @@ class SimulatedSegment:
         if not self.in_domain(q):
             return np.inf
         axial = (
-            -0.5 * self._shear_modulus * self._jm * np.log(1 - (s**2 + 2 / s - 3) / self._jm)
-        ) * p.body_area_mm2 * p.rest_length_mm
+            (-0.5 * self._shear_modulus * self._jm * np.log(1 - (s**2 + 2 / s - 3) / self._jm))
+            * p.body_area_mm2
+            * p.rest_length_mm
+        )
         dk = np.array([kx, ky]) - self.fabrication.rest_curvature_per_mm
         bend = 0.5 * self._bending_stiffness * lam * (dk @ dk)
         com, tip = self._arc_points(q)
@@ -369,7 +371,9 @@ class SimulatedSegment:
         q = self.equilibrium([p1_kpa, p23_kpa, p23_kpa])
         return float(q[0]), float(-q[1])
 
-    def planar_pressures(self, length_mm: float, planar_curvature_per_mm: float) -> tuple[float, float]:
+    def planar_pressures(
+        self, length_mm: float, planar_curvature_per_mm: float
+    ) -> tuple[float, float]:
         """Exact planar inverse: (λ, κ_planar) -> (p1, p23) with p2 = p3 = p23.
 
         The out-of-plane curvature κy that fabrication errors induce is the
@@ -412,3 +416,21 @@ def planar_steady_state_map(
             row_start = q if j == 0 else row_start
             length[i, j], kappa[i, j] = q[0], -q[1]
     return length, kappa
+
+
+def planar_inverse_map(
+    segment: SimulatedSegment, lengths_mm: ArrayLike, planar_curvatures_per_mm: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """p1 and p23 that hold each (λ, κ_planar) of a grid, arrays indexed [κ, λ].
+
+    The exact inverse of the hysteresis-free model; entries are physical only
+    where both pressures are non-negative.
+    """
+    lam = np.asarray(lengths_mm, dtype=float)
+    kap = np.asarray(planar_curvatures_per_mm, dtype=float)
+    p1 = np.empty((kap.size, lam.size))
+    p23 = np.empty_like(p1)
+    for i, k in enumerate(kap):
+        for j, length in enumerate(lam):
+            p1[i, j], p23[i, j] = segment.planar_pressures(length, k)
+    return p1, p23

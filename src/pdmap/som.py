@@ -1,0 +1,418 @@
+"""The self-organizing map of section 2.2 of the paper (equations 5-8).
+
+A ``rows x cols`` lattice of nodes; node j sits at lattice position
+r^j = (row, column) and carries a weight vector w^j of the data's dimension.
+Training data are in physical units; the map scales each column to [0, 1]
+with the training data's range (saved with the map) and works in those units.
+
+Online training is the paper's algorithm exactly (see
+:func:`pdmap.som_kernels.online_epoch`); batch training is Kohonen's batch
+map with the same Gaussian and the same schedule for σ. ``complete`` is the
+paper's partial-vector prediction.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm.auto import tqdm
+
+from pdmap import som_kernels
+
+FORMAT_VERSION = 1
+#: Default share of the initial σ - σ̃ (and γ - γ̃) gap left at the last update.
+FINAL_GAP = 0.01
+
+
+def time_constant_for(n_steps: int, final_gap: float = FINAL_GAP) -> float:
+    """η such that equation 8 shrinks the gap to ``final_gap`` over ``n_steps`` steps.
+
+    Equation 8 gives σ_t - σ̃ = (σ_0 - σ̃)(1 - 1/η)^t, so the value used at the
+    last step, t = n_steps - 1, is σ̃ + final_gap (σ_0 - σ̃) when
+    η = 1 / (1 - final_gap^(1/(n_steps - 1))).
+    """
+    if n_steps < 2:
+        return 1.0
+    return 1.0 / (1.0 - final_gap ** (1.0 / (n_steps - 1)))
+
+
+def schedule(start: float, final: float, eta: float, n_steps: int) -> NDArray[np.float64]:
+    """The values of equation 8, v_{t+1} = v_t - (v_t - ṽ)/η, for t = 0 .. n_steps - 1."""
+    return final + (start - final) * (1.0 - 1.0 / eta) ** np.arange(n_steps)
+
+
+class SOM:
+    """A self-organizing map (Kohonen), trained as in Navarro-Alarcon et al. (2019).
+
+    Parameters, named after the paper:
+
+    sigma
+        σ_0, the initial neighbourhood width in lattice units (eq. 6);
+        default half the longer side of the lattice, so that early updates
+        reach the whole map.
+    sigma_final
+        σ̃, the width it approaches (eq. 8); default 1 node.
+    gamma, gamma_final
+        γ_0 and γ̃, the initial and approached learning gains (eq. 7-8);
+        defaults 0.5 and 0.01.
+    eta
+        η, the time constant of eq. 8 **in updates** (online: one update per
+        sample presented; batch: one per epoch). Default ``None``: chosen at
+        each ``fit`` so that σ and γ have covered 99 % of the way from their
+        start to σ̃, γ̃ by the last update (:func:`time_constant_for`).
+    init
+        ``"pca"`` (default): the lattice spans ±2 standard deviations of the
+        data's first two principal components; ``"random"``: weights are
+        training samples drawn with ``seed``.
+    seed
+        Seeds the sample order of every epoch and the random initialisation.
+    """
+
+    def __init__(
+        self,
+        rows: int,
+        cols: int,
+        seed: int = 0,
+        *,
+        sigma: float | None = None,
+        sigma_final: float = 1.0,
+        gamma: float = 0.5,
+        gamma_final: float = 0.01,
+        eta: float | None = None,
+        init: str = "pca",
+    ) -> None:
+        if int(rows) < 1 or int(cols) < 1 or int(rows) * int(cols) < 2:
+            raise ValueError(f"a map needs at least 2 nodes, got {rows} x {cols}")
+        if init not in ("pca", "random"):
+            raise ValueError(f"init must be 'pca' or 'random', got {init!r}")
+        self.rows, self.cols, self.seed = int(rows), int(cols), int(seed)
+        self.sigma = float(sigma) if sigma is not None else max(rows, cols) / 2.0
+        self.sigma_final, self.gamma, self.gamma_final = sigma_final, gamma, gamma_final
+        for name in ("sigma", "sigma_final", "gamma", "gamma_final"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive")
+        if eta is not None and not eta >= 1:
+            raise ValueError("eta must be at least 1 (equation 8 would overshoot)")
+        self.eta, self.init = eta, init
+        self._rng = np.random.default_rng(self.seed)
+        self.weights_: NDArray | None = None  # (rows, cols, d), scaled units
+        self.offset_: NDArray | None = None  # physical = offset + scale * scaled
+        self.scale_: NDArray | None = None
+        self.sigma_, self.gamma_ = self.sigma, self.gamma  # current values of eq. 8
+        self.n_updates_ = 0
+        self.feature_names: list[str] | None = None
+
+    # -- training ---------------------------------------------------------------------
+    def fit(
+        self,
+        X: ArrayLike,
+        mode: str = "online",
+        epochs: int = 100,
+        *,
+        shuffle: bool = True,
+        progress: bool = False,
+        feature_names: list[str] | None = None,
+    ) -> SOM:
+        """Initialise on X (physical units, one sample per row) and train; returns the map.
+
+        ``mode="online"`` is the paper's sequential rule, ``"batch"`` Kohonen's
+        batch map. ``shuffle`` presents each epoch's samples in a seeded random
+        order (online only; ``False`` keeps the data order).
+        """
+        data = self._validate_training(X, first=True)
+        self.feature_names = list(feature_names) if feature_names is not None else None
+        lo, hi = data.min(axis=0), data.max(axis=0)
+        self.offset_ = lo
+        self.scale_ = np.where(hi > lo, hi - lo, 1.0)
+        scaled = self._to_scaled(data)
+        self.weights_ = self._initial_weights(scaled)
+        self.sigma_, self.gamma_, self.n_updates_ = self.sigma, self.gamma, 0
+        return self._train(scaled, mode, epochs, shuffle, progress, self.eta)
+
+    def partial_fit(
+        self,
+        X: ArrayLike,
+        mode: str = "online",
+        epochs: int = 10,
+        *,
+        sigma: float | None = None,
+        gamma: float | None = None,
+        eta: float | None = None,
+        shuffle: bool = True,
+        progress: bool = False,
+    ) -> SOM:
+        """Continue training from the current weights and schedule (recalibration).
+
+        By default σ and γ carry on from where the last training left them;
+        pass ``sigma``/``gamma`` to restart equation 8 from new values (the
+        paper's "reinitializing the parameters in Equation 8"). The column
+        scaling stays that of the first ``fit``.
+        """
+        self._require_fitted()
+        scaled = self._to_scaled(self._validate_training(X, first=False))
+        self.sigma_ = self.sigma_ if sigma is None else float(sigma)
+        self.gamma_ = self.gamma_ if gamma is None else float(gamma)
+        return self._train(scaled, mode, epochs, shuffle, progress, eta)
+
+    def _train(
+        self,
+        scaled: NDArray,
+        mode: str,
+        epochs: int,
+        shuffle: bool,
+        progress: bool,
+        eta: float | None,
+    ) -> SOM:
+        if int(epochs) < 1:
+            raise ValueError(f"epochs must be at least 1, got {epochs}")
+        epochs = int(epochs)
+        bar = tqdm(range(epochs), desc=f"SOM {mode}", disable=not progress, leave=False)
+        if mode == "online":
+            n_steps = epochs * len(scaled)
+            eta = eta if eta is not None else time_constant_for(n_steps)
+            dim = self.weights_.shape[-1]
+            weights_t = np.ascontiguousarray(self.weights_.reshape(-1, dim).T)
+            for _ in bar:
+                order = self._rng.permutation(len(scaled)) if shuffle else np.arange(len(scaled))
+                self.sigma_, self.gamma_ = som_kernels.online_epoch(
+                    weights_t,
+                    self.cols,
+                    scaled,
+                    order,
+                    self.sigma_,
+                    self.gamma_,
+                    self.sigma_final,
+                    self.gamma_final,
+                    eta,
+                )
+            self.weights_ = weights_t.T.reshape(self.rows, self.cols, dim).copy()
+            self.n_updates_ += n_steps
+        elif mode == "batch":
+            eta = eta if eta is not None else time_constant_for(epochs)
+            for _ in bar:
+                self.weights_ = som_kernels.batch_epoch(self.weights_, scaled, self.sigma_)
+                self.sigma_ -= (self.sigma_ - self.sigma_final) / eta
+            self.n_updates_ += epochs
+        else:
+            raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
+        return self
+
+    def _initial_weights(self, scaled: NDArray) -> NDArray:
+        n, dim = scaled.shape
+        if self.init == "random":
+            picks = self._rng.choice(
+                n, size=self.rows * self.cols, replace=n < self.rows * self.cols
+            )
+            return scaled[picks].reshape(self.rows, self.cols, dim).copy()
+        mean = scaled.mean(axis=0)
+        values, vectors = np.linalg.eigh(np.cov(scaled, rowvar=False))
+        order = np.argsort(values)[::-1]
+        values, vectors = np.clip(values[order], 0, None), vectors[:, order]
+        # a sign convention, so that the same data always give the same map
+        vectors *= np.where(vectors[np.abs(vectors).argmax(axis=0), range(dim)] < 0, -1.0, 1.0)
+        long_axis, short_axis = (0, 1) if self.rows >= self.cols else (1, 0)
+        spans = [np.linspace(-2, 2, self.rows), np.linspace(-2, 2, self.cols)]
+        axes = [None, None]
+        axes[long_axis] = np.sqrt(values[0]) * vectors[:, 0]
+        axes[short_axis] = np.sqrt(values[1]) * vectors[:, 1] if dim > 1 else 0 * vectors[:, 0]
+        return (
+            mean
+            + spans[0][:, None, None] * axes[0][None, None, :]
+            + spans[1][None, :, None] * axes[1][None, None, :]
+        )
+
+    # -- using the map --------------------------------------------------------------------
+    @property
+    def codebook(self) -> NDArray[np.float64]:
+        """The weights in physical units, ``(rows, cols, d)``."""
+        self._require_fitted()
+        return self.offset_ + self.scale_ * self.weights_
+
+    def lattice_position(self, node: ArrayLike) -> NDArray[np.int64]:
+        """(row, column) of flat node indices."""
+        return np.stack(np.unravel_index(np.asarray(node), (self.rows, self.cols)), axis=-1)
+
+    def bmu(self, X: ArrayLike) -> NDArray[np.int64]:
+        """Flat index of each row's best-matching unit (equation 5); NaN-free rows only."""
+        data = self._to_scaled(self._validate_rows(X, allow_nan=False))
+        return som_kernels.nearest_nodes(self._flat(), data)[1]
+
+    def complete(self, X: ArrayLike, method: str = "bmu") -> NDArray[np.float64]:
+        """Fill in the NaN entries of each row from the map (partial-vector prediction).
+
+        ``method="bmu"`` is the paper's: the best-matching unit is found on the
+        known columns only, and the unknown columns are read from its weight
+        vector. Presenting [NaN, NaN, λ, κ] predicts the pressures of a target
+        deformation; [p1, p23, NaN, NaN] predicts the deformation of given
+        pressures. Rows without NaN come back unchanged.
+        """
+        if method != "bmu":
+            raise ValueError(f"unknown completion method {method!r}; available: 'bmu'")
+        data = self._validate_rows(X, allow_nan=True)
+        missing = np.isnan(data)
+        if np.any(missing.all(axis=1)):
+            row = int(np.flatnonzero(missing.all(axis=1))[0])
+            raise ValueError(f"row {row} has no known value to match on")
+        out = data.copy()
+        flat = self._flat()
+        physical = self.offset_ + self.scale_ * flat
+        patterns, inverse = np.unique(missing, axis=0, return_inverse=True)
+        for p, pattern in enumerate(patterns):
+            if not pattern.any():
+                continue
+            rows = np.flatnonzero(inverse.ravel() == p)
+            known = ~pattern
+            scaled = (data[np.ix_(rows, known)] - self.offset_[known]) / self.scale_[known]
+            winners = som_kernels.nearest_nodes(flat[:, known], scaled)[1]
+            out[np.ix_(rows, pattern)] = physical[np.ix_(winners, pattern)]
+        return out
+
+    def umatrix(self) -> NDArray[np.float64]:
+        """U-matrix (Ultsch & Siemon 1990): each node's mean weight distance to its
+        edge neighbours (up, down, left, right), in scaled units, ``(rows, cols)``.
+        """
+        w = self._require_fitted()
+        total = np.zeros((self.rows, self.cols))
+        count = np.zeros((self.rows, self.cols))
+        down = np.linalg.norm(w[1:] - w[:-1], axis=-1)
+        right = np.linalg.norm(w[:, 1:] - w[:, :-1], axis=-1)
+        for dist, here, there in (
+            (down, np.s_[:-1, :], np.s_[1:, :]),
+            (right, np.s_[:, :-1], np.s_[:, 1:]),
+        ):
+            total[here] += dist
+            total[there] += dist
+            count[here] += 1
+            count[there] += 1
+        return total / count
+
+    def component_planes(self) -> NDArray[np.float64]:
+        """One lattice image per input column, physical units, ``(d, rows, cols)``."""
+        return np.moveaxis(self.codebook, -1, 0)
+
+    def hits(self, X: ArrayLike) -> NDArray[np.int64]:
+        """How many rows of X each node wins, ``(rows, cols)``."""
+        counts = np.bincount(self.bmu(X), minlength=self.rows * self.cols)
+        return counts.reshape(self.rows, self.cols)
+
+    def quantization_error(self, X: ArrayLike) -> float:
+        """Mean distance from each row to its best-matching unit, in scaled units."""
+        data = self._to_scaled(self._validate_rows(X, allow_nan=False))
+        return float(som_kernels.nearest_nodes(self._flat(), data)[0].mean())
+
+    def topographic_error(self, X: ArrayLike) -> float:
+        """Share of rows whose first and second best-matching units are not
+        lattice neighbours (8-neighbourhood)."""
+        data = self._to_scaled(self._validate_rows(X, allow_nan=False))
+        _, nearest = som_kernels.nearest_nodes(self._flat(), data, k=2)
+        first, second = self.lattice_position(nearest[:, 0]), self.lattice_position(nearest[:, 1])
+        return float(np.mean(np.abs(first - second).max(axis=1) > 1))
+
+    # -- persistence ----------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the map to an ``.npz`` (no pickle) with its metadata as JSON inside."""
+        self._require_fitted()
+        path = Path(path).with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        metadata = {
+            "format_version": FORMAT_VERSION,
+            "rows": self.rows,
+            "cols": self.cols,
+            "dim": int(self.weights_.shape[-1]),
+            "seed": self.seed,
+            "init": self.init,
+            "sigma": self.sigma,
+            "sigma_final": self.sigma_final,
+            "gamma": self.gamma,
+            "gamma_final": self.gamma_final,
+            "eta": self.eta,
+            "sigma_current": self.sigma_,
+            "gamma_current": self.gamma_,
+            "n_updates": self.n_updates_,
+            "feature_names": self.feature_names,
+        }
+        with path.open("wb") as handle:
+            np.savez(
+                handle,
+                weights=self.weights_,
+                offset=self.offset_,
+                scale=self.scale_,
+                metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
+            )
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> SOM:
+        """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly."""
+        path = Path(path)
+        try:
+            with path.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
+                arrays = {key: archive[key] for key in ("weights", "offset", "scale", "metadata")}
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as error:
+            raise ValueError(f"{path}: not a readable pdmap SOM file ({error})") from error
+        try:
+            meta = json.loads(arrays["metadata"].tobytes().decode())
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise ValueError(f"{path}: damaged metadata ({error})") from error
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"{path}: SOM format version {meta.get('format_version')!r} is not supported "
+                f"(this pdmap reads version {FORMAT_VERSION})"
+            )
+        shape = (meta["rows"], meta["cols"], meta["dim"])
+        if arrays["weights"].shape != shape or arrays["offset"].shape != (meta["dim"],):
+            raise ValueError(f"{path}: weights {arrays['weights'].shape} do not match {shape}")
+        som = cls(
+            meta["rows"],
+            meta["cols"],
+            meta["seed"],
+            sigma=meta["sigma"],
+            sigma_final=meta["sigma_final"],
+            gamma=meta["gamma"],
+            gamma_final=meta["gamma_final"],
+            eta=meta["eta"],
+            init=meta["init"],
+        )
+        som.weights_ = arrays["weights"].astype(float)
+        som.offset_, som.scale_ = arrays["offset"].astype(float), arrays["scale"].astype(float)
+        som.sigma_, som.gamma_ = meta["sigma_current"], meta["gamma_current"]
+        som.n_updates_, som.feature_names = meta["n_updates"], meta["feature_names"]
+        return som
+
+    # -- helpers --------------------------------------------------------------------------
+    def _require_fitted(self) -> NDArray:
+        if self.weights_ is None:
+            raise RuntimeError("the map is not trained yet: call fit(X) first")
+        return self.weights_
+
+    def _flat(self) -> NDArray:
+        return self._require_fitted().reshape(-1, self.weights_.shape[-1])
+
+    def _to_scaled(self, data: NDArray) -> NDArray:
+        return np.ascontiguousarray((data - self.offset_) / self.scale_)
+
+    def _validate_training(self, X: ArrayLike, first: bool) -> NDArray:
+        data = self._validate_rows(X, allow_nan=False, check_width=not first)
+        if len(data) < 2:
+            raise ValueError(f"training needs at least 2 samples, got {len(data)}")
+        return data
+
+    def _validate_rows(self, X: ArrayLike, allow_nan: bool, check_width: bool = True) -> NDArray:
+        data = np.asarray(X, dtype=float)
+        if data.ndim != 2:
+            raise ValueError(f"expected a 2-D array (samples x features), got shape {data.shape}")
+        if check_width:
+            width = self._require_fitted().shape[-1]
+            if data.shape[1] != width:
+                raise ValueError(f"expected {width} columns, got {data.shape[1]}")
+        bad = np.isinf(data) if allow_nan else ~np.isfinite(data)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise ValueError(f"row {row}, column {col}: value {data[row, col]} is not finite")
+        return data

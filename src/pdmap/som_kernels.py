@@ -1,0 +1,130 @@
+"""Compiled and vectorised inner loops of :class:`pdmap.som.SOM`.
+
+Weights are ``(rows, cols, d)`` float64 arrays in the map's scaled units.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+#: The Gaussian neighbourhood is evaluated out to this many σ; beyond it
+#: h < exp(-40.5) ≈ 2.6e-18, below float64 rounding of any weight update.
+NEIGHBOURHOOD_CUTOFF_SIGMAS = 9.0
+
+
+@njit(cache=True, fastmath={"contract", "nsz", "reassoc"})
+def online_epoch(
+    weights_t: NDArray,
+    cols: int,
+    data: NDArray,
+    order: NDArray,
+    sigma: float,
+    gamma: float,
+    sigma_final: float,
+    gamma_final: float,
+    eta: float,
+) -> tuple[float, float]:
+    """Present ``data[order]`` one sample at a time (equations 5-8); weights change in place.
+
+    ``weights_t`` is ``(d, rows * cols)``: one contiguous row per feature, so
+    that distances and updates run over nodes in vector registers.
+    For each sample x^k: the winner i = argmin_j ||w^j - x^k|| (eq. 5, the
+    first on ties); the Gaussian h^ij = exp(-||r^i - r^j||² / 2σ_t²) on
+    lattice positions (eq. 6), separable in rows and columns and evaluated
+    out to NEIGHBOURHOOD_CUTOFF_SIGMAS; w^j ← w^j - γ_t h^ij (w^j - x^k)
+    (eq. 7); then σ_{t+1} = σ_t - (σ_t - σ̃)/η and γ_{t+1} = γ_t - (γ_t - γ̃)/η
+    (eq. 8). Returns (σ, γ) after the last update.
+    """
+    dim, n_nodes = weights_t.shape
+    rows = n_nodes // cols
+    dist = np.empty(n_nodes)
+    h_row = np.empty(rows)
+    h_col = np.empty(cols)
+    for k in order:
+        dist[:] = 0.0
+        for f in range(dim - 1):
+            xf, wf = data[k, f], weights_t[f]
+            for n in range(n_nodes):
+                t = wf[n] - xf
+                dist[n] += t * t
+        xf, wf = data[k, dim - 1], weights_t[dim - 1]
+        best = np.inf
+        for n in range(n_nodes):  # last feature, fused with the minimum
+            t = wf[n] - xf
+            d = dist[n] + t * t
+            dist[n] = d
+            best = min(best, d)
+        winner = 0
+        while dist[winner] != best:
+            winner += 1
+        bi, bj = winner // cols, winner % cols
+        two_sigma_sq = 2.0 * sigma * sigma
+        reach = int(NEIGHBOURHOOD_CUTOFF_SIGMAS * sigma) + 1
+        i0, i1 = max(0, bi - reach), min(rows, bi + reach + 1)
+        j0, j1 = max(0, bj - reach), min(cols, bj + reach + 1)
+        for i in range(i0, i1):
+            h_row[i] = math.exp(-((i - bi) ** 2) / two_sigma_sq) * gamma
+        for j in range(j0, j1):
+            h_col[j] = math.exp(-((j - bj) ** 2) / two_sigma_sq)
+        h_span = h_col[j0:j1]
+        for f in range(dim):
+            xf = data[k, f]
+            for i in range(i0, i1):
+                g_row = h_row[i]
+                w_span = weights_t[f, i * cols + j0 : i * cols + j1]
+                for j in range(w_span.size):
+                    w_span[j] -= g_row * h_span[j] * (w_span[j] - xf)
+        sigma = sigma - (sigma - sigma_final) / eta
+        gamma = gamma - (gamma - gamma_final) / eta
+    return sigma, gamma
+
+
+def nearest_nodes(
+    codebook: NDArray, data: NDArray, k: int = 1, chunk: int = 200_000
+) -> tuple[NDArray, NDArray]:
+    """Exact k nearest codebook rows of each data row (KD-tree), in chunks to bound memory.
+
+    Returns distances and indices, ``(n,)`` for k = 1 or ``(n, k)``.
+    """
+    tree = cKDTree(codebook)
+    dists, idx = [], []
+    for start in range(0, len(data), chunk):
+        d, i = tree.query(data[start : start + chunk], k=k)
+        dists.append(d)
+        idx.append(i)
+    return np.concatenate(dists), np.concatenate(idx)
+
+
+def gaussian_matrix(n: int, sigma: float) -> NDArray:
+    """H_ab = exp(-(a - b)² / 2σ²) along one lattice axis."""
+    a = np.arange(n, dtype=float)
+    return np.exp(-((a[:, None] - a[None, :]) ** 2) / (2.0 * sigma * sigma))
+
+
+def batch_epoch(weights: NDArray, data: NDArray, sigma: float) -> NDArray:
+    """One epoch of Kohonen's batch map: w^j = Σ_k h^{i(k) j} x^k / Σ_k h^{i(k) j}.
+
+    Winners by a KD-tree, per-node sums of the samples each node wins (Voronoi
+    sums), then the same separable Gaussian of equation 6 applied to sums and
+    counts. Nodes that no sample reaches keep their weights.
+    """
+    rows, cols, dim = weights.shape
+    _, winners = nearest_nodes(weights.reshape(-1, dim), data)
+    counts = np.bincount(winners, minlength=rows * cols).reshape(rows, cols).astype(float)
+    sums = np.stack(
+        [np.bincount(winners, weights=data[:, f], minlength=rows * cols) for f in range(dim)],
+        axis=-1,
+    ).reshape(rows, cols, dim)
+    h_row, h_col = gaussian_matrix(rows, sigma), gaussian_matrix(cols, sigma)
+    # separable smoothing: rows first, then columns, for every feature at once
+    numerator = np.matmul(h_col, (h_row @ sums.reshape(rows, -1)).reshape(rows, cols, dim))
+    denominator = h_row @ counts @ h_col.T
+    reached = denominator > 1e-300
+    out = weights.copy()
+    out[reached] = numerator[reached] / denominator[reached][:, None]
+    return out

@@ -1,0 +1,86 @@
+"""The repository's own rules: pinned environment, clean notebooks, deterministic figures, lint."""
+
+import hashlib
+import json
+import re
+import subprocess
+import sys
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from pdmap import figures, paths
+
+NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("*.ipynb"))
+
+
+def test_environment_pins_every_requirement_exactly():
+    lines = [
+        line.split(";")[0].strip()
+        for line in (paths.ROOT / "environment.txt").read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    ]
+    assert lines
+    for line in lines:
+        assert re.fullmatch(r"[A-Za-z0-9_.\-\[\]]+==[0-9][A-Za-z0-9.]*", line), line
+    names = {line.split("==")[0].split("[")[0].lower() for line in lines}
+    required = {
+        "numpy",
+        "scipy",
+        "matplotlib",
+        "jupyterlab",
+        "papermill",
+        "pytest",
+        "opencv-python-headless",
+        "pyrealsense2",
+        "phidget22",
+        "rerun-sdk",
+    }
+    assert required <= names
+    assert "rerun-sdk==0.41.0" in lines
+
+
+@pytest.mark.parametrize("notebook", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_is_stored_clean_with_a_tagged_parameters_cell(notebook):
+    nb = json.loads(notebook.read_text())
+    assert nb["metadata"]["kernelspec"]["name"] == "python3"
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert all(not c["outputs"] and c["execution_count"] is None for c in code)
+    assert "parameters" in code[0]["metadata"].get("tags", [])
+    assert nb["cells"][0]["cell_type"] == "markdown", "a notebook opens with its explanation"
+    params = "".join(code[0]["source"])
+    for name in ("results_dir", "seed"):
+        assert re.search(rf"^{name}: \w+ = ", params, re.MULTILINE), (
+            f"{name} is not a typed parameter"
+        )
+    assert not any("def " in "".join(c["source"]) for c in code), "logic belongs in src/pdmap"
+
+
+def test_saved_figures_are_byte_for_byte_reproducible(tmp_path):
+    digests = []
+    for run in range(2):
+        figures.use_style()
+        fig, ax = plt.subplots()
+        ax.plot(np.linspace(0, 1, 50) ** 2)
+        path = figures.save(fig, tmp_path / f"run{run}" / "figure")
+        digests.append(hashlib.sha256(path.read_bytes()).hexdigest())
+    assert digests[0] == digests[1]
+    assert b"Software" not in path.read_bytes()[:200]
+
+
+def test_results_dir_defaults_to_the_repository(tmp_path):
+    assert paths.results_dir(tmp_path / "r") == tmp_path / "r"
+    assert (tmp_path / "r" / "figures").is_dir()
+    assert paths.RESULTS == paths.ROOT / "results"
+    assert (paths.ROOT / "pyproject.toml").is_file()
+
+
+def test_ruff_is_clean():
+    result = subprocess.run(
+        [sys.executable, "-m", "ruff", "check", str(paths.ROOT)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr

@@ -1,0 +1,277 @@
+"""pdmap.SOM: equations 5-8, batch training, masked prediction, persistence, bad input."""
+
+import numpy as np
+import pytest
+
+from pdmap import SOM
+from pdmap.som import FINAL_GAP, schedule, time_constant_for
+from pdmap.som_kernels import batch_epoch, online_epoch
+
+
+def planar_dataset(n=400, seed=0):
+    """A smooth pressure -> deformation relation in physical units (not the simulator)."""
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(0, 100, (n, 2))
+    lam = 120 + 0.15 * p.sum(axis=1) + 0.002 * (p[:, 0] - p[:, 1]) ** 2
+    kappa = 8e-5 * (p[:, 0] - p[:, 1])
+    return np.column_stack([p, lam, kappa])
+
+
+@pytest.fixture(scope="module")
+def trained():
+    X = planar_dataset()
+    return SOM(15, 15, seed=0).fit(X, epochs=30), X
+
+
+# -- equation 8 -------------------------------------------------------------------------
+def test_schedule_starts_at_the_initial_value_and_ends_at_the_documented_residual():
+    eta = time_constant_for(1000)
+    values = schedule(30.0, 1.0, eta, 1000)
+    assert values[0] == 30.0
+    assert values[-1] == pytest.approx(1.0 + FINAL_GAP * 29.0, rel=1e-12)
+    # and it is the recursion of equation 8
+    v = 30.0
+    for _ in range(999):
+        v = v - (v - 1.0) / eta
+    assert v == pytest.approx(values[-1], rel=1e-12)
+
+
+def test_fit_leaves_sigma_and_gamma_where_equation_8_says():
+    X = planar_dataset(50)
+    som = SOM(4, 4, seed=0, sigma=3.0, sigma_final=0.5, gamma=0.4, gamma_final=0.02).fit(
+        X, epochs=4
+    )
+    n = 4 * len(X)
+    eta = time_constant_for(n)
+    assert som.n_updates_ == n
+    assert som.sigma_ == pytest.approx(0.5 + 2.5 * (1 - 1 / eta) ** n, rel=1e-10)
+    assert som.gamma_ == pytest.approx(0.02 + 0.38 * (1 - 1 / eta) ** n, rel=1e-10)
+
+
+def test_one_update_by_hand_on_a_three_node_map():
+    # lattice (0,0), (0,1), (0,2); one feature; weights 0, 0.5, 1; sample 0.9
+    weights_t = np.array([[0.0, 0.5, 1.0]])
+    sigma, gamma = online_epoch(
+        weights_t, 3, np.array([[0.9]]), np.array([0]), 1.0, 0.5, 0.2, 0.1, 4.0
+    )
+    # winner: node 2 (eq. 5); h = exp(-d²/2) for d = 2, 1, 0 (eq. 6); w -= 0.5 h (w - 0.9) (eq. 7)
+    expected = [0.45 * np.exp(-2.0), 0.5 + 0.2 * np.exp(-0.5), 0.95]
+    np.testing.assert_allclose(weights_t[0], expected, rtol=1e-15)
+    assert weights_t[0, 0] == pytest.approx(0.0609008774, abs=1e-10)
+    # eq. 8: σ = 1 - (1 - 0.2)/4 = 0.8, γ = 0.5 - (0.5 - 0.1)/4 = 0.4
+    assert (sigma, gamma) == pytest.approx((0.8, 0.4))
+
+
+def test_online_mode_matches_minisom_update_for_update():
+    minisom = pytest.importorskip("minisom")
+    X = planar_dataset(120, seed=3)
+    som = SOM(7, 5, seed=0)
+    epochs, n = 3, len(X)
+    # the same initial weights and sample order for both
+    start = SOM(7, 5, seed=0).fit(X, epochs=1)
+    scaled = (X - start.offset_) / start.scale_
+    initial = start._initial_weights(scaled)
+    som.fit(X, epochs=epochs, shuffle=False)
+    eta = time_constant_for(epochs * n)
+    sig = schedule(som.sigma, som.sigma_final, eta, epochs * n)
+    gam = schedule(som.gamma, som.gamma_final, eta, epochs * n)
+    ref = minisom.MiniSom(
+        7,
+        5,
+        4,
+        sigma=som.sigma,
+        learning_rate=som.gamma,
+        neighborhood_function="gaussian",
+        decay_function=lambda _, t, __: gam[t],
+    )
+    ref._sigma_decay_function = lambda _, t, __: sig[t]
+    ref._weights = initial.copy()
+    ref.train(scaled, epochs * n, random_order=False)
+    np.testing.assert_allclose(som.weights_, ref._weights, rtol=0, atol=1e-12)
+
+
+def test_training_is_deterministic_bit_for_bit():
+    X = planar_dataset(200)
+    a = SOM(8, 9, seed=4).fit(X, epochs=5).weights_
+    b = SOM(8, 9, seed=4).fit(X, epochs=5).weights_
+    c = SOM(8, 9, seed=5).fit(X, epochs=5).weights_
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+# -- initialisation ------------------------------------------------------------------------
+def test_pca_initialisation_spans_the_two_main_directions():
+    rng = np.random.default_rng(0)
+    t = rng.uniform(-1, 1, (300, 2))
+    X = np.column_stack([t[:, 0], 0.3 * t[:, 1], np.zeros(300) + 1e-3 * rng.standard_normal(300)])
+    som = SOM(10, 5, seed=0)
+    som.offset_, som.scale_ = np.zeros(3), np.ones(3)
+    w = som._initial_weights(X)
+    # the long side of the lattice runs along the first component, ±2 std
+    assert np.ptp(w[:, 0, 0]) == pytest.approx(4 * X[:, 0].std(ddof=1), rel=1e-3)
+    assert np.ptp(w[0, :, 1]) == pytest.approx(4 * X[:, 1].std(ddof=1), rel=0.05)
+    assert np.abs(w[..., 2]).max() < 0.01
+
+
+def test_random_initialisation_uses_seeded_samples():
+    X = planar_dataset(100)
+    a, b = SOM(4, 4, seed=2, init="random"), SOM(4, 4, seed=2, init="random")
+    for s in (a, b):
+        s.offset_, s.scale_ = np.zeros(4), np.ones(4)
+    wa = a._initial_weights(X)
+    assert np.array_equal(wa, b._initial_weights(X))
+    assert all(any(np.array_equal(node, x) for x in X) for node in wa.reshape(-1, 4))
+
+
+# -- batch mode ---------------------------------------------------------------------------
+def test_batch_epoch_is_the_gaussian_weighted_mean_of_the_samples():
+    rng = np.random.default_rng(1)
+    w = rng.uniform(size=(3, 4, 2))
+    data = rng.uniform(size=(30, 2))
+    out = batch_epoch(w, data, sigma=1.2)
+    winners = np.argmin(((data[:, None, :] - w.reshape(-1, 2)[None]) ** 2).sum(-1), axis=1)
+    pos = np.argwhere(np.ones((3, 4)))
+    h = np.exp(-((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1) / (2 * 1.2**2))
+    weights = h[winners]  # (n, nodes)
+    expected = (weights.T @ data) / weights.sum(axis=0)[:, None]
+    np.testing.assert_allclose(out.reshape(-1, 2), expected, rtol=1e-12)
+
+
+def test_batch_training_reaches_online_quality():
+    X = planar_dataset()
+    online = SOM(12, 12, seed=0).fit(X, epochs=40)
+    batch = SOM(12, 12, seed=0).fit(X, mode="batch", epochs=40)
+    assert batch.quantization_error(X) < 1.3 * online.quantization_error(X)
+    assert batch.topographic_error(X) < 0.1
+    # σ follows equation 8 once per epoch: the last epoch used σ̃ + 1 % of the gap
+    eta = time_constant_for(40)
+    assert batch.sigma_ == pytest.approx(1.0 + 5.0 * (1 - 1 / eta) ** 40, rel=1e-12)
+    assert schedule(6.0, 1.0, eta, 40)[-1] == pytest.approx(1.0 + FINAL_GAP * 5.0)
+
+
+# -- using the map -------------------------------------------------------------------------
+def test_complete_predicts_pressures_from_deformation_and_back(trained):
+    som, _X = trained
+    test = planar_dataset(100, seed=9)
+    query = test.copy()
+    query[:, :2] = np.nan
+    pressures = som.complete(query)[:, :2]
+    assert np.abs(pressures - test[:, :2]).mean() < 8.0  # kPa over a 0-100 kPa range
+    query = test.copy()
+    query[:, 2:] = np.nan
+    deformation = som.complete(query)[:, 2:]
+    assert np.abs(deformation[:, 0] - test[:, 2]).mean() < 1.5  # mm
+    assert np.abs(deformation[:, 1] - test[:, 3]).mean() < 8e-4  # 1/mm
+
+
+def test_complete_reads_the_unknowns_from_the_bmu_on_known_columns(trained):
+    som, _ = trained
+    target = np.array(
+        [[np.nan, np.nan, 135.0, 0.002], [30.0, np.nan, np.nan, 0.001], [1, 2, 130, 0]]
+    )
+    out = som.complete(target)
+    flat = som.codebook.reshape(-1, 4)
+    scaled = (flat - som.offset_) / som.scale_
+    for row, known in ((0, [2, 3]), (1, [0, 3])):
+        x = (target[row, known] - som.offset_[known]) / som.scale_[known]
+        winner = np.argmin(((scaled[:, known] - x) ** 2).sum(axis=1))
+        unknown = [c for c in range(4) if c not in known]
+        np.testing.assert_allclose(out[row, unknown], flat[winner, unknown])
+        np.testing.assert_array_equal(out[row, known], target[row, known])
+    np.testing.assert_array_equal(out[2], target[2])
+
+
+def test_umatrix_hits_and_errors_on_a_hand_made_map():
+    som = SOM(2, 2, seed=0)
+    som.offset_, som.scale_ = np.zeros(1), np.ones(1)
+    som.weights_ = np.array([[[0.0], [1.0]], [[3.0], [10.0]]])
+    # node (0,0): neighbours 1.0 (right), 3.0 (down) -> mean 2; (0,1): 1, 9 -> 5
+    np.testing.assert_allclose(som.umatrix(), [[2.0, 5.0], [5.0, 8.0]])
+    X = np.array([[0.1], [0.9], [1.2], [9.0], [9.5]])
+    np.testing.assert_array_equal(som.hits(X), [[1, 2], [0, 2]])
+    assert som.quantization_error(X) == pytest.approx((0.1 + 0.1 + 0.2 + 1.0 + 0.5) / 5)
+    # on a 2x2 lattice every pair of nodes is 8-adjacent
+    assert som.topographic_error(X) == 0.0
+    np.testing.assert_allclose(som.component_planes()[0], [[0, 1], [3, 10]])
+
+
+def test_topographic_error_counts_non_adjacent_second_bmus():
+    som = SOM(1, 3, seed=0)
+    som.offset_, som.scale_ = np.zeros(1), np.ones(1)
+    som.weights_ = np.array([[[0.0], [5.0], [1.0]]])  # a fold: nodes 0 and 2 are close
+    assert som.topographic_error(np.array([[0.4], [0.6], [4.0]])) == pytest.approx(2 / 3)
+
+
+def test_partial_fit_continues_and_adapts_to_a_changed_robot(trained, tmp_path):
+    som, X = trained
+    som = SOM.load(som.save(tmp_path / "copy"))  # leave the shared fixture untouched
+    updates, sigma = som.n_updates_, som.sigma_
+    changed = X.copy()
+    changed[:, 2] += 3.0  # the robot got 3 mm longer
+    before = som.quantization_error(changed)
+    som.partial_fit(changed, epochs=5, sigma=2.0, gamma=0.2)
+    assert som.n_updates_ == updates + 5 * len(X)
+    assert som.sigma_ < 2.0
+    assert sigma < 2.0
+    assert som.quantization_error(changed) < 0.7 * before
+
+
+def test_progress_bar_can_be_shown():
+    SOM(3, 3).fit(planar_dataset(30), epochs=2, progress=True)
+
+
+# -- persistence ---------------------------------------------------------------------------
+def test_save_load_round_trip(trained, tmp_path):
+    som, X = trained
+    path = som.save(tmp_path / "map")
+    back = SOM.load(path)
+    assert np.array_equal(back.weights_, som.weights_)
+    assert np.array_equal(back.scale_, som.scale_)
+    query = X[:20].copy()
+    query[:, :2] = np.nan
+    np.testing.assert_array_equal(back.complete(query), som.complete(query))
+    assert (back.sigma_, back.n_updates_, back.eta) == (som.sigma_, som.n_updates_, som.eta)
+    assert not np.load(path, allow_pickle=False)["weights"].dtype.hasobject
+
+
+def test_loading_an_unknown_version_or_a_damaged_file_fails_clearly(trained, tmp_path):
+    som, _ = trained
+    path = som.save(tmp_path / "map")
+    with np.load(path) as archive:
+        arrays = dict(archive)
+    arrays["metadata"] = np.frombuffer(
+        arrays["metadata"].tobytes().replace(b'"format_version": 1', b'"format_version": 99'),
+        dtype=np.uint8,
+    )
+    np.savez(tmp_path / "future.npz", **arrays)
+    with pytest.raises(ValueError, match="version 99"):
+        SOM.load(tmp_path / "future.npz")
+    (tmp_path / "cut.npz").write_bytes(path.read_bytes()[:500])
+    with pytest.raises(ValueError, match=r"cut\.npz"):
+        SOM.load(tmp_path / "cut.npz")
+
+
+# -- bad input -------------------------------------------------------------------------------
+def test_bad_input_fails_clearly(trained):
+    som, X = trained
+    with pytest.raises(ValueError, match="4 columns"):
+        som.complete(X[:, :3])
+    bad = X.copy()
+    bad[17, 2] = np.nan
+    with pytest.raises(ValueError, match="row 17, column 2"):
+        SOM(4, 4).fit(bad)
+    bad[17, 2] = np.inf
+    with pytest.raises(ValueError, match="row 17"):
+        som.complete(bad)
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        SOM(4, 4).fit(X[:1])
+    with pytest.raises(ValueError, match="at least 2 nodes"):
+        SOM(0, 5)
+    with pytest.raises(ValueError, match="row 0 has no known value"):
+        som.complete(np.full((1, 4), np.nan))
+    with pytest.raises(ValueError, match="mode"):
+        SOM(3, 3).fit(X, mode="stochastic")
+    with pytest.raises(ValueError, match="method"):
+        som.complete(X, method="knn")
+    with pytest.raises(RuntimeError, match="not trained"):
+        SOM(3, 3).bmu(X)
