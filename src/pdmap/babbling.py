@@ -24,3 +24,33 @@ def piecewise_linear(
     t = np.arange(knots_t[0], knots_t[-1] + 0.5 * dt_s, dt_s)
     p = np.column_stack([np.interp(t, knots_t, col) for col in knots_p.T])
     return t, p
+
+
+#: The planar protocol: (p1, p23) knots as fractions of the maximum pressure.
+#: p1 alone, p23 alone, both together, then crossings (one rising as the other falls).
+PLANAR_KNOTS = (
+    (0, 0), (1, 0), (0, 0),  # p1 alone: right bending
+    (0, 1), (0, 0),  # p23 alone: left bending
+    (1, 1), (0, 0),  # both: extension
+    (1, 0), (0, 1), (1, 0), (0, 0),  # crossings through the centre
+    (0.5, 0.5), (1, 0.5), (0.5, 1), (0, 0),  # partial pressures
+)
+
+
+def planar_babbling(
+    n_samples: int = 734, sample_rate_hz: float = 4.0, max_pressure_kpa: float = 100.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The planar babbling schedule of section 3.2: slow ramps with p2 = p3.
+
+    Equal-duration ramps through :data:`PLANAR_KNOTS`, sampled ``n_samples``
+    times at ``sample_rate_hz``. Returns sample times ``(n,)`` [s] and
+    commanded pressures ``(n, 3)`` [kPa] for chambers 1, 2, 3.
+    """
+    if n_samples < 2 or sample_rate_hz <= 0 or max_pressure_kpa <= 0:
+        raise ValueError("need at least 2 samples, a positive rate and a positive pressure")
+    times = np.arange(n_samples) / sample_rate_hz
+    knots = max_pressure_kpa * np.asarray(PLANAR_KNOTS, dtype=float)
+    knot_times = np.linspace(0.0, times[-1], len(knots))
+    p1 = np.interp(times, knot_times, knots[:, 0])
+    p23 = np.interp(times, knot_times, knots[:, 1])
+    return times, np.column_stack([p1, p23, p23])

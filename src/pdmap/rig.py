@@ -1,0 +1,291 @@
+"""The rig: applies pressures and returns camera framesets. Two of them, one interface.
+
+A rig is a context manager that vents every chamber on every exit path
+(normal end, exception, KeyboardInterrupt)::
+
+    with SimulatedRig(record_to=folder / "camera.db3") as rig:
+        rig.command([60, 20, 20]); rig.advance(0.25); capture = rig.capture()
+
+* :class:`SimulatedRig`: the simulated segment behind the valve model,
+  seen by a virtual RealSense (a pyrealsense2 software device).
+* :class:`LabRig`: Festo VPPE valves on Phidget22 outputs and a live RealSense.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap import kinematics, render
+from pdmap.camera import Frameset, LiveCamera, VirtualCamera
+from pdmap.dynamics import Dynamics, SegmentSimulation
+from pdmap.robot import SimulatedSegment
+from pdmap.valves import Channel, ValveBank, clamp_pressure, full_scale_kpa
+from pdmap.vision import Calibration
+
+
+@dataclass
+class Capture:
+    """What one sample of a rig gives: frames, and pressures measured at the valves."""
+
+    frames: Frameset
+    actual_kpa: NDArray[np.float64] | None
+    truth: dict[str, float] | None = None  # simulator only: the true λ, κ
+
+
+class Rig:
+    """Common behaviour: clamped commands and venting on every exit path."""
+
+    max_pressure_kpa: float
+    calibration: Calibration
+
+    def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+    def advance(self, dt_s: float) -> None:
+        raise NotImplementedError
+
+    def capture(self) -> Capture:
+        raise NotImplementedError
+
+    def vent(self) -> None:
+        raise NotImplementedError
+
+    def describe(self) -> dict[str, Any]:
+        """Provenance of the rig for recording.json."""
+        raise NotImplementedError
+
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.vent()
+
+
+class SimulatedRig(Rig):
+    """The simulated segment, driven through the valve model and filmed by a virtual D435."""
+
+    def __init__(
+        self,
+        segment: SimulatedSegment | None = None,
+        dynamics: Dynamics | None = None,
+        scene: render.Scene | None = None,
+        record_to: str | Path | None = None,
+        substep_s: float = 0.05,
+    ) -> None:
+        self.segment = segment or SimulatedSegment()
+        self.dynamics = dynamics or Dynamics()
+        self.scene = scene or render.Scene()
+        self.max_pressure_kpa = self.segment.params.max_pressure_kpa
+        self.calibration = Calibration(base_px=self.scene.base_pixel)
+        self.substep_s = substep_s
+        self._sim = SegmentSimulation(self.segment, self.dynamics)
+        self._command = np.zeros(3)
+        self._p_valve, _, self._q = self._sim.step(self._command, substep_s)
+        self._time_s = 0.0
+        self._camera = VirtualCamera(self.scene.intrinsics, record_to=record_to)
+        self._vented = False
+
+    def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        self._command = clamp_pressure(pressures_kpa, self.max_pressure_kpa)
+        return self._command.copy()
+
+    def advance(self, dt_s: float) -> None:
+        steps = max(1, round(dt_s / self.substep_s))
+        for _ in range(steps):
+            self._p_valve, _, self._q = self._sim.step(self._command, dt_s / steps)
+        self._time_s += dt_s
+
+    def capture(self) -> Capture:
+        lam, kx, ky = self._q
+        backbone = kinematics.backbone(lam, np.hypot(kx, ky), np.arctan2(ky, kx), n_points=80)
+        color, depth = render.render(self.scene, backbone)
+        frames = self._camera.push(color, depth, timestamp_ms=1e3 * self._time_s)
+        truth = {"lambda_mm": float(lam), "kappa_per_mm": float(-kx)}
+        return Capture(frames, self._p_valve.copy(), truth)
+
+    def vent(self) -> None:
+        if self._vented:
+            return
+        self._vented = True
+        self._command = np.zeros(3)
+        self._camera.close()
+
+    def describe(self) -> dict[str, Any]:
+        f = self.segment.fabrication
+        return {
+            "kind": "simulated",
+            "segment": asdict(self.segment.params),
+            "fabrication": {k: np.asarray(v).tolist() for k, v in asdict(f).items()},
+            "dynamics": asdict(self.dynamics),
+            "scene": {**asdict(self.scene), "intrinsics": asdict(self.scene.intrinsics)},
+            "substep_s": self.substep_s,
+            "valve_full_scale_kpa": 200.0,  # the simulated valves are the 2-bar VPPE
+            "calibration": asdict(self.calibration),
+        }
+
+
+# -- the lab ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class LabConfig:
+    """What the lab rig needs to know, read from a JSON file by :func:`load_lab_config`."""
+
+    valve_part_number: str
+    outputs: tuple[Channel, ...]
+    max_pressure_kpa: float
+    calibration: Calibration
+    inputs: tuple[Channel, ...] = ()
+    camera_serial: str | None = None
+    failsafe_ms: int = 1000
+    full_scale_kpa: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "full_scale_kpa", full_scale_kpa(self.valve_part_number))
+
+
+def load_lab_config(path: str | Path) -> LabConfig:
+    """Read and validate a lab configuration; errors name the file and the key.
+
+    Example::
+
+        {"valves": {"part_number": "VPPE-3-1-1/8-2-010-E1",
+                    "outputs": [{"serial": 527000, "channel": 0}, ... three ...],
+                    "inputs":  [{"serial": 527100, "channel": 0}, ...]},
+         "robot": {"max_pressure_kpa": 120},
+         "camera": {"serial": "843112070000"},
+         "calibration": {"base_px": [320, 60], "tangent": [0, 1], "normal": [-1, 0]},
+         "failsafe_ms": 1000}
+    """
+    path = Path(path)
+
+    def fail(key: str, problem: str) -> ValueError:
+        return ValueError(f"{path}: {key}: {problem}")
+
+    try:
+        raw = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: lab configuration not found") from None
+    except json.JSONDecodeError as error:
+        raise fail("(file)", f"not valid JSON ({error})") from error
+
+    def get(mapping: dict, key: str, where: str) -> Any:
+        if not isinstance(mapping, dict) or key not in mapping:
+            raise fail(f"{where}{key}", "missing")
+        return mapping[key]
+
+    def channels(items: Any, where: str) -> tuple[Channel, ...]:
+        if not isinstance(items, list):
+            raise fail(where, "must be a list of channels")
+        out = []
+        for i, item in enumerate(items):
+            try:
+                out.append(Channel(int(get(item, "serial", f"{where}[{i}].")),
+                                   int(get(item, "channel", f"{where}[{i}].")),
+                                   int(item.get("hub_port", -1))))
+            except (TypeError, ValueError) as error:
+                if str(error).startswith(str(path)):
+                    raise
+                raise fail(f"{where}[{i}]", f"serial and channel must be integers ({error})") from None
+        return tuple(out)
+
+    valves = get(raw, "valves", "")
+    outputs = channels(get(valves, "outputs", "valves."), "valves.outputs")
+    if len(outputs) != 3:
+        raise fail("valves.outputs", f"need 3 channels (one per chamber), got {len(outputs)}")
+    inputs = channels(valves.get("inputs", []), "valves.inputs")
+    if inputs and len(inputs) != 3:
+        raise fail("valves.inputs", f"need 3 channels or none, got {len(inputs)}")
+    max_p = get(get(raw, "robot", ""), "max_pressure_kpa", "robot.")
+    if not isinstance(max_p, (int, float)) or not max_p > 0:
+        raise fail("robot.max_pressure_kpa", f"must be a positive number of kPa, got {max_p!r}")
+    cal = get(raw, "calibration", "")
+    try:
+        calibration = Calibration(
+            base_px=tuple(float(v) for v in get(cal, "base_px", "calibration.")),
+            tangent=tuple(float(v) for v in cal.get("tangent", (0.0, 1.0))),
+            normal=tuple(float(v) for v in cal.get("normal", (-1.0, 0.0))),
+            mm_per_px=cal.get("mm_per_px"),
+        )
+    except (TypeError, ValueError) as error:
+        raise fail("calibration", str(error)) from None
+    try:
+        config = LabConfig(
+            valve_part_number=str(get(valves, "part_number", "valves.")),
+            outputs=outputs, inputs=inputs, max_pressure_kpa=float(max_p),
+            calibration=calibration,
+            camera_serial=(raw.get("camera") or {}).get("serial"),
+            failsafe_ms=int(raw.get("failsafe_ms", 1000)),
+        )
+    except ValueError as error:
+        raise fail("valves.part_number", str(error)) from None
+    if config.max_pressure_kpa > config.full_scale_kpa:
+        raise fail("robot.max_pressure_kpa",
+                   f"{config.max_pressure_kpa} kPa exceeds the valve's {config.full_scale_kpa} kPa")
+    return config
+
+
+class LabRig(Rig):
+    """Festo VPPE valves on Phidget22 outputs and a live RealSense camera.
+
+    ``valve_api`` and ``camera`` let tests substitute fakes of the real APIs.
+    """
+
+    def __init__(self, config: LabConfig, record_to: str | Path | None = None,
+                 valve_api: tuple | None = None, camera: Any = None) -> None:
+        self.config = config
+        self.max_pressure_kpa = config.max_pressure_kpa
+        self.calibration = config.calibration
+        self._valves = ValveBank(list(config.outputs), config.full_scale_kpa, config.max_pressure_kpa,
+                                 inputs=list(config.inputs) or None, failsafe_ms=config.failsafe_ms,
+                                 api=valve_api)
+        try:
+            self._camera = camera or LiveCamera(config.camera_serial, record_to=record_to)
+        except BaseException:
+            self._valves.vent()
+            raise
+        self._vented = False
+
+    def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        clamped = clamp_pressure(pressures_kpa, self.max_pressure_kpa)
+        self._valves.set_pressures(clamped)
+        return clamped
+
+    def advance(self, dt_s: float) -> None:
+        """Wait dt_s in real time, refreshing the failsafe well within its period."""
+        end = time.monotonic() + dt_s
+        while (left := end - time.monotonic()) > 0:
+            self._valves.refresh()
+            time.sleep(min(left, self.config.failsafe_ms / 4000.0))
+
+    def capture(self) -> Capture:
+        frames = self._camera.grab()
+        return Capture(frames, self._valves.actual_pressures())
+
+    def vent(self) -> None:
+        if self._vented:
+            return
+        self._vented = True
+        try:
+            self._valves.vent()
+        finally:
+            self._camera.close()
+
+    def describe(self) -> dict[str, Any]:
+        c = self.config
+        return {
+            "kind": "lab",
+            "valve_part_number": c.valve_part_number,
+            "valve_full_scale_kpa": c.full_scale_kpa,
+            "max_pressure_kpa": c.max_pressure_kpa,
+            "outputs": [asdict(ch) for ch in c.outputs],
+            "inputs": [asdict(ch) for ch in c.inputs],
+            "camera_serial": c.camera_serial,
+            "calibration": asdict(c.calibration),
+            "hardware_failsafe": self._valves.hardware_failsafe,
+        }

@@ -1,0 +1,331 @@
+"""Session recordings and the datasets derived from them.
+
+A recording is a folder ``data/raw/<name>/``:
+
+* ``camera.db3``: the RealSense recording (colour + depth);
+* ``pressures.csv``: one row per sample, written and flushed as it is taken:
+  sample, time, frame number, commanded and (where measured) actual
+  pressures, and for simulated rigs the true λ, κ;
+* ``recording.json``: provenance (rig, protocol, seed, package version, git
+  commit), ``complete`` (false until the recording ended normally) and the
+  sha256 of each file.
+
+An interrupted recording keeps every sample already taken and stays marked
+incomplete; :func:`load_recording` reads it as it is. A dataset is a CSV
+with the header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm`` (DESIGN.md) and a
+sidecar ``<name>.frames.csv`` giving the frame each row came from.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import subprocess
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm.auto import tqdm
+
+import pdmap
+from pdmap import paths
+from pdmap.camera import Frameset, play_recording, recorded_frame_counts
+from pdmap.rig import Capture, Rig
+from pdmap.vision import Calibration, Measurement
+
+FORMAT_VERSION = 1
+CAMERA_FILE, LOG_FILE, META_FILE = "camera.db3", "pressures.csv", "recording.json"
+LOG_COLUMNS = ("sample", "time_s", "frame_number",
+               "p1_cmd_kpa", "p2_cmd_kpa", "p3_cmd_kpa",
+               "p1_actual_kpa", "p2_actual_kpa", "p3_actual_kpa",
+               "true_lambda_mm", "true_kappa_per_mm")
+DATASET_COLUMNS = ("p1_kpa", "p23_kpa", "lambda_mm", "kappa_per_mm")
+
+
+class RecordingError(ValueError):
+    """A recording or dataset file is missing, malformed or inconsistent."""
+
+
+def sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=paths.ROOT, capture_output=True,
+                             text=True, check=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
+def _write_json_atomically(path: Path, content: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(content, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+# -- recording ----------------------------------------------------------------------------
+def record(
+    rig_factory: Callable[[Path], Rig],
+    folder: str | Path,
+    times_s: ArrayLike,
+    commands_kpa: ArrayLike,
+    protocol: dict[str, Any],
+    seed: int | None = None,
+    progress: bool = False,
+    on_sample: Callable[[int, Capture], None] | None = None,
+) -> Path:
+    """Run a pressure schedule on a rig and record it into ``folder`` (which must not exist).
+
+    ``rig_factory(camera_path)`` builds the rig, recording its camera to
+    ``camera_path``. For each sample k: command p_k, let the rig advance to
+    t_{k+1}, capture, append and flush the log row. The rig vents on every
+    exit path; on an exception or Ctrl-C the folder keeps what was taken and
+    ``recording.json`` says ``complete: false``.
+    """
+    folder = Path(folder)
+    times = np.asarray(times_s, dtype=float)
+    commands = np.asarray(commands_kpa, dtype=float)
+    if commands.shape != (len(times), 3):
+        raise ValueError(f"commands must be (n, 3) for n = {len(times)} times, got {commands.shape}")
+    folder.mkdir(parents=True, exist_ok=False)
+    meta: dict[str, Any] = {
+        "format_version": FORMAT_VERSION, "name": folder.name, "complete": False,
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "pdmap_version": pdmap.__version__, "git_commit": git_commit(),
+        "seed": seed, "protocol": protocol, "n_samples_planned": len(times),
+    }
+    _write_json_atomically(folder / META_FILE, meta)
+    taken = 0
+    with (folder / LOG_FILE).open("w", newline="") as log, rig_factory(folder / CAMERA_FILE) as rig:
+        meta["rig"] = rig.describe()
+        _write_json_atomically(folder / META_FILE, meta)
+        writer = csv.writer(log)
+        writer.writerow(LOG_COLUMNS)
+        log.flush()
+        steps = np.diff(times, append=times[-1] + (times[-1] - times[0]) / max(1, len(times) - 1))
+        for k in tqdm(range(len(times)), desc="recording", disable=not progress):
+            sent = rig.command(commands[k])
+            rig.advance(float(steps[k]))
+            capture = rig.capture()
+            actual = capture.actual_kpa if capture.actual_kpa is not None else [math.nan] * 3
+            truth = capture.truth or {}
+            writer.writerow([k, f"{times[k] + steps[k]:.6f}", capture.frames.frame_number,
+                             *(f"{v:.6f}" for v in sent), *(f"{v:.6f}" for v in actual),
+                             f"{truth.get('lambda_mm', math.nan):.9g}",
+                             f"{truth.get('kappa_per_mm', math.nan):.9g}"])
+            log.flush()
+            taken = k + 1
+            if on_sample is not None:
+                on_sample(k, capture)
+    meta.update(complete=True, n_samples=taken,
+                finished=datetime.now(UTC).isoformat(timespec="seconds"),
+                files={name: sha256(folder / name) for name in (CAMERA_FILE, LOG_FILE)})
+    _write_json_atomically(folder / META_FILE, meta)
+    return folder
+
+
+# -- loading and validation -----------------------------------------------------------------
+@dataclass
+class Recording:
+    folder: Path
+    meta: dict[str, Any]
+    log: dict[str, NDArray[np.float64]]
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.meta.get("complete"))
+
+    @property
+    def calibration(self) -> Calibration:
+        cal = self.meta["rig"]["calibration"]
+        return Calibration(tuple(cal["base_px"]), tuple(cal["tangent"]), tuple(cal["normal"]),
+                           cal.get("mm_per_px"))
+
+    def __len__(self) -> int:
+        return len(self.log["sample"])
+
+    @property
+    def pressures_kpa(self) -> NDArray[np.float64]:
+        """Actual pressures where the rig measured them, else the commanded ones, ``(n, 3)``."""
+        actual = np.column_stack([self.log[f"p{i}_actual_kpa"] for i in (1, 2, 3)])
+        commanded = np.column_stack([self.log[f"p{i}_cmd_kpa"] for i in (1, 2, 3)])
+        return np.where(np.isnan(actual), commanded, actual)
+
+    def framesets(self) -> Iterator[Frameset]:
+        """The recorded frames, loss-free, in order."""
+        return play_recording(self.folder / CAMERA_FILE)
+
+
+def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recording:
+    """Read and validate a recording folder; errors name the file, the row and the problem."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RecordingError(f"{folder}: recording folder not found")
+    for name in (META_FILE, LOG_FILE, CAMERA_FILE):
+        if not (folder / name).is_file():
+            raise RecordingError(f"{folder / name}: missing")
+    meta_path = folder / META_FILE
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as error:
+        raise RecordingError(f"{meta_path}: not valid JSON ({error})") from error
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise RecordingError(f"{meta_path}: unknown format version {meta.get('format_version')!r} "
+                             f"(this pdmap reads version {FORMAT_VERSION})")
+    if "rig" not in meta:
+        raise RecordingError(f"{meta_path}: no rig description (the recording never started)")
+    full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
+    log = _read_log(folder / LOG_FILE, full_scale)
+    frames = recorded_frame_counts(folder / CAMERA_FILE)
+    n = len(log["sample"])
+    if meta.get("complete"):
+        if meta.get("n_samples") != n:
+            raise RecordingError(f"{folder / LOG_FILE}: {n} rows, but {meta_path} records "
+                                 f"{meta.get('n_samples')} samples")
+        for stream, count in frames.items():
+            if count != n:
+                raise RecordingError(f"{folder / CAMERA_FILE}: {count} {stream} frames, but "
+                                     f"{folder / LOG_FILE} has {n} rows")
+        if verify_checksums:
+            for name, expected in meta.get("files", {}).items():
+                if sha256(folder / name) != expected:
+                    raise RecordingError(f"{folder / name}: sha256 differs from {meta_path}")
+    return Recording(folder, meta, log)
+
+
+def _read_log(path: Path, full_scale_kpa: float) -> dict[str, NDArray[np.float64]]:
+    with path.open(newline="") as handle:
+        reader = csv.reader(handle)
+        header = next(reader, None)
+        if header is None or tuple(header) != LOG_COLUMNS:
+            raise RecordingError(f"{path}, row 1: header {header} is not {list(LOG_COLUMNS)}")
+        rows = []
+        for line, row in enumerate(reader, start=2):
+            if len(row) != len(LOG_COLUMNS):
+                raise RecordingError(f"{path}, row {line}: {len(row)} fields, expected "
+                                     f"{len(LOG_COLUMNS)} (truncated or malformed)")
+            try:
+                values = [float(v) for v in row]
+            except ValueError as error:
+                raise RecordingError(f"{path}, row {line}: {error}") from None
+            for name, value in zip(LOG_COLUMNS, values, strict=True):
+                if math.isnan(value) and not name.startswith(("p1_actual", "p2_actual",
+                                                              "p3_actual", "true_")):
+                    raise RecordingError(f"{path}, row {line}: {name} is NaN")
+                if "kpa" in name and not math.isnan(value) and not 0 <= value <= full_scale_kpa:
+                    raise RecordingError(f"{path}, row {line}: {name} = {value} kPa is outside "
+                                         f"the valve's range 0-{full_scale_kpa:g} kPa")
+            if rows and values[1] <= rows[-1][1]:
+                raise RecordingError(f"{path}, row {line}: time {values[1]} s does not increase")
+            if rows and values[2] <= rows[-1][2]:
+                raise RecordingError(f"{path}, row {line}: frame number {values[2]:.0f} "
+                                     "does not increase")
+            rows.append(values)
+    if not rows:
+        raise RecordingError(f"{path}: no samples")
+    table = np.array(rows)
+    return {name: table[:, i] for i, name in enumerate(LOG_COLUMNS)}
+
+
+# -- datasets --------------------------------------------------------------------------------
+@dataclass
+class Dataset:
+    """Training vectors x^k = [p1, p23, λ, κ] (eq. 4) and the frame each came from."""
+
+    X: NDArray[np.float64]
+    frame_numbers: NDArray[np.int64]
+
+
+def extract_dataset(
+    recording: Recording,
+    measure: Callable[[Frameset], Measurement],
+    progress: bool = False,
+    on_frame: Callable[[int, Frameset, Measurement], None] | None = None,
+) -> tuple[Dataset, list[tuple[int, str]]]:
+    """Measure every recorded frame and pair it with its pressures (p23 = mean of p2, p3).
+
+    Returns the dataset and the frames that were flagged (frame number, reason),
+    which are left out, never silently measured.
+    """
+    pressures = recording.pressures_kpa
+    row_of_frame = {int(f): i for i, f in enumerate(recording.log["frame_number"])}
+    rows, frames, flagged = [], [], []
+    bar = tqdm(recording.framesets(), total=len(recording), desc="replay", disable=not progress)
+    for frameset in bar:
+        i = row_of_frame.get(frameset.frame_number)
+        if i is None:
+            continue
+        m = measure(frameset)
+        if on_frame is not None:
+            on_frame(i, frameset, m)
+        if not m.found:
+            flagged.append((frameset.frame_number, m.reason))
+            continue
+        p = pressures[i]
+        rows.append([p[0], 0.5 * (p[1] + p[2]), m.lambda_mm, m.kappa_per_mm])
+        frames.append(frameset.frame_number)
+    return Dataset(np.array(rows).reshape(-1, 4), np.array(frames, dtype=np.int64)), flagged
+
+
+def frames_sidecar(path: Path) -> Path:
+    return path.with_name(path.stem + ".frames.csv")
+
+
+def write_dataset(path: str | Path, dataset: Dataset) -> Path:
+    """Write the dataset CSV (DESIGN.md header) and its frames sidecar."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(DATASET_COLUMNS)
+        for row in dataset.X:
+            writer.writerow([f"{row[0]:.4f}", f"{row[1]:.4f}", f"{row[2]:.4f}", f"{row[3]:.8f}"])
+    with frames_sidecar(path).open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(("row", "frame_number"))
+        writer.writerows(enumerate(dataset.frame_numbers.tolist()))
+    return path
+
+
+def load_dataset(path: str | Path) -> Dataset:
+    """Read a dataset CSV; errors name the file, the row and the problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"{path}: dataset not found")
+    with path.open(newline="") as handle:
+        reader = csv.reader(handle)
+        header = next(reader, None)
+        if header is None or tuple(header) != DATASET_COLUMNS:
+            raise RecordingError(f"{path}, row 1: header {header} is not {list(DATASET_COLUMNS)}")
+        rows = []
+        for line, row in enumerate(reader, start=2):
+            if len(row) != 4:
+                raise RecordingError(f"{path}, row {line}: {len(row)} fields, expected 4")
+            try:
+                values = [float(v) for v in row]
+            except ValueError as error:
+                raise RecordingError(f"{path}, row {line}: {error}") from None
+            if not all(map(math.isfinite, values)):
+                raise RecordingError(f"{path}, row {line}: values must be finite, got {row}")
+            rows.append(values)
+    if not rows:
+        raise RecordingError(f"{path}: no samples")
+    sidecar = frames_sidecar(path)
+    frames = (np.loadtxt(sidecar, delimiter=",", skiprows=1, dtype=np.int64, ndmin=2)[:, 1]
+              if sidecar.is_file() else np.full(len(rows), -1, dtype=np.int64))
+    if len(frames) != len(rows):
+        raise RecordingError(f"{sidecar}: {len(frames)} rows, but {path} has {len(rows)}")
+    return Dataset(np.array(rows), frames)

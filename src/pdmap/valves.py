@@ -1,0 +1,220 @@
+"""Festo VPPE proportional pressure regulators driven by Phidget22 analog outputs.
+
+Pressure to setpoint voltage (voltage variants, 0-10 V ↔ 0 to full scale):
+V = 10 V · p / p_FS, with p first clamped to [0, min(p_robot_max, p_FS)] so
+that no pressure above the robot's limit and no negative voltage is ever
+sent (Phidget outputs can go to -10 V). Below 0.1 V the VPPE exhausts.
+
+Safety (research note §4-5): the Phidget failsafe timer is enabled on every
+output and refreshed by every setpoint, so the outputs drop to 0 V if the
+process dies; where a board lacks failsafe (EPHIDGET_UNSUPPORTED), a
+software watchdog thread vents when the control loop stops refreshing.
+:meth:`ValveBank.vent` follows the manual's switch-off order: setpoints to
+0 V, wait for the chambers to exhaust, disable, close; then supply air and
+24 V may be switched off by hand.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+log = logging.getLogger(__name__)
+
+SETPOINT_FULL_SCALE_V = 10.0
+#: Festo part-number pattern of the VPPE voltage variants: VPPE-3-1-1/8-<bar>-010-E1
+_VPPE = re.compile(r"^VPPE-3-1-1/8-(?P<bar>2|6|10)-(?P<signal>010|420|005)-(?P<rest>[A-Z0-9]+)$")
+
+
+def full_scale_kpa(part_number: str) -> float:
+    """The regulation full scale of a Festo VPPE from its part number [kPa]."""
+    match = _VPPE.match(part_number.strip())
+    if not match:
+        raise ValueError(f"unknown Festo VPPE part number {part_number!r}; expected e.g. "
+                         "'VPPE-3-1-1/8-2-010-E1'")
+    if match["signal"] != "010":
+        raise ValueError(f"{part_number}: only the 0-10 V variants (-010-) are supported")
+    return 100.0 * float(match["bar"])
+
+
+def clamp_pressure(pressures_kpa: ArrayLike, max_pressure_kpa: float) -> NDArray[np.float64]:
+    """Clamp to [0, max]; NaN becomes 0 (vent), never a setpoint."""
+    p = np.nan_to_num(np.asarray(pressures_kpa, dtype=float), nan=0.0, posinf=max_pressure_kpa)
+    return np.clip(p, 0.0, max_pressure_kpa)
+
+
+def pressure_to_voltage(pressures_kpa: ArrayLike, full_scale: float, max_pressure_kpa: float) -> NDArray:
+    """Setpoint voltage for each pressure, after clamping to the robot's and the valve's limit."""
+    limit = min(max_pressure_kpa, full_scale)
+    volts = SETPOINT_FULL_SCALE_V * clamp_pressure(pressures_kpa, limit) / full_scale
+    return np.clip(volts, 0.0, SETPOINT_FULL_SCALE_V)
+
+
+def voltage_to_pressure(volts: ArrayLike, full_scale: float) -> NDArray[np.float64]:
+    """Pressure read from a VPPE actual-value output (same slope as the setpoint)."""
+    return full_scale * np.asarray(volts, dtype=float) / SETPOINT_FULL_SCALE_V
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A Phidget channel: device serial number, channel index, and hub port (-1: none)."""
+
+    serial: int
+    channel: int
+    hub_port: int = -1
+
+
+class ValveError(RuntimeError):
+    """The valves cannot be driven safely (detached, failsafe tripped, not open)."""
+
+
+def _phidget_classes():
+    from Phidget22.Devices.VoltageInput import VoltageInput
+    from Phidget22.Devices.VoltageOutput import VoltageOutput
+    from Phidget22.ErrorCode import ErrorCode
+    from Phidget22.PhidgetException import PhidgetException
+
+    return VoltageOutput, VoltageInput, PhidgetException, ErrorCode
+
+
+class ValveBank:
+    """One VPPE per chamber on Phidget VoltageOutput channels, optional actual-value inputs.
+
+    ``api`` replaces the Phidget22 classes (tests pass fakes with the same
+    method names and error codes).
+    """
+
+    def __init__(
+        self,
+        outputs: list[Channel],
+        full_scale: float,
+        max_pressure_kpa: float,
+        inputs: list[Channel] | None = None,
+        failsafe_ms: int = 1000,
+        attach_timeout_ms: int = 5000,
+        vent_settle_s: float = 0.5,
+        api: tuple | None = None,
+    ) -> None:
+        if inputs and len(inputs) != len(outputs):
+            raise ValueError("give one actual-value input per output, or none")
+        self.full_scale, self.max_pressure_kpa = full_scale, max_pressure_kpa
+        self.failsafe_ms, self.vent_settle_s = failsafe_ms, vent_settle_s
+        self._api = api or _phidget_classes()
+        output_cls, input_cls, self._exception, self._codes = self._api
+        self._outputs, self._inputs = [], []
+        self._detached: list[str] = []
+        self._software_watchdog: threading.Thread | None = None
+        self._last_refresh = time.monotonic()
+        self._lock = threading.Lock()
+        self._closed = False
+        try:
+            for spec in outputs:
+                self._outputs.append(self._open(output_cls(), spec, attach_timeout_ms))
+            for spec in inputs or []:
+                self._inputs.append(self._open(input_cls(), spec, attach_timeout_ms))
+            for ch in self._outputs:
+                ch.setVoltage(0.0)
+                ch.setEnabled(True)
+            self._enable_failsafe()
+        except BaseException:
+            self.vent()
+            raise
+
+    def _open(self, ch, spec: Channel, timeout_ms: int):
+        ch.setDeviceSerialNumber(spec.serial)
+        if spec.hub_port >= 0:
+            ch.setHubPort(spec.hub_port)
+        ch.setChannel(spec.channel)
+        ch.setOnDetachHandler(self._on_detach)
+        ch.openWaitForAttachment(timeout_ms)
+        return ch
+
+    def _on_detach(self, ch) -> None:
+        self._detached.append(f"serial {ch.getDeviceSerialNumber()} channel {ch.getChannel()}")
+
+    def _enable_failsafe(self) -> None:
+        unsupported = False
+        for ch in self._outputs:
+            try:
+                ch.enableFailsafe(self.failsafe_ms)
+            except self._exception as error:
+                if error.code != self._codes.EPHIDGET_UNSUPPORTED:
+                    raise
+                unsupported = True
+        if unsupported:
+            log.warning("failsafe unsupported on this board: using a software watchdog")
+            self._software_watchdog = threading.Thread(target=self._watch, daemon=True)
+            self._software_watchdog.start()
+
+    def _watch(self) -> None:
+        while not self._closed:
+            time.sleep(self.failsafe_ms / 3000.0)
+            if time.monotonic() - self._last_refresh > self.failsafe_ms / 1000.0 and not self._closed:
+                log.error("control loop silent for %d ms: venting", self.failsafe_ms)
+                self.vent()
+
+    @property
+    def hardware_failsafe(self) -> bool:
+        return self._software_watchdog is None
+
+    def set_pressures(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
+        if self._closed:
+            raise ValveError("the valves are vented and closed")
+        if self._detached:
+            raise ValveError(f"valve channel detached: {', '.join(self._detached)}")
+        volts = pressure_to_voltage(pressures_kpa, self.full_scale, self.max_pressure_kpa)
+        if volts.shape != (len(self._outputs),):
+            raise ValueError(f"expected {len(self._outputs)} pressures, got {volts.shape}")
+        with self._lock:
+            for ch, v in zip(self._outputs, volts, strict=True):
+                ch.setVoltage(float(v))  # also resets the failsafe timer
+            self._last_refresh = time.monotonic()
+        return volts
+
+    def refresh(self) -> None:
+        """Keep the failsafe from tripping while holding the current setpoints."""
+        if self._detached:
+            raise ValveError(f"valve channel detached: {', '.join(self._detached)}")
+        with self._lock:
+            if self.hardware_failsafe:
+                for ch in self._outputs:
+                    ch.resetFailsafe()
+            self._last_refresh = time.monotonic()
+
+    def actual_pressures(self) -> NDArray[np.float64] | None:
+        """Pressures from the valves' actual-value outputs, or None without inputs."""
+        if not self._inputs:
+            return None
+        return voltage_to_pressure([ch.getVoltage() for ch in self._inputs], self.full_scale)
+
+    def vent(self) -> None:
+        """Setpoints to 0 V, wait for the exhaust, disable and close every channel. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            for ch in self._outputs:
+                try:
+                    ch.setVoltage(0.0)
+                except Exception as error:  # noqa: BLE001 (keep venting the others)
+                    log.error("could not set 0 V on a valve: %s", error)
+            time.sleep(self.vent_settle_s)
+            for ch in self._outputs:
+                for step in (lambda c: c.setEnabled(False), lambda c: c.close()):
+                    try:
+                        step(ch)
+                    except Exception as error:  # noqa: BLE001
+                        log.warning("while closing a valve channel: %s", error)
+            for ch in self._inputs:
+                try:
+                    ch.close()
+                except Exception as error:  # noqa: BLE001
+                    log.warning("while closing an input channel: %s", error)
+        log.info("valves vented; now switch off supply air, then 24 V (Festo manual §8)")
