@@ -3,3 +3,42 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np
+import pytest
+
+from pdmap import babbling, session
+from pdmap.rig import SimulatedRig
+from pdmap.robot import SimulatedSegment
+
+
+@pytest.fixture(scope="session")
+def small_recording(tmp_path_factory):
+    """A 12-sample planar session recorded from the simulated rig (folder path)."""
+    folder = tmp_path_factory.mktemp("raw") / "small"
+    times, commands = babbling.planar_babbling(12, 2.0, 100.0)
+    segment = SimulatedSegment.with_fabrication_errors(1)
+    session.record(
+        lambda camera: SimulatedRig(segment, record_to=camera),
+        folder,
+        times,
+        commands,
+        {"name": "planar_babbling", "n_samples": 12},
+        seed=1,
+    )
+    return folder
+
+
+@pytest.fixture
+def recording_copy(small_recording, tmp_path):
+    """A fresh copy of the small recording that a test may damage."""
+    import shutil
+
+    target = tmp_path / "copy"
+    shutil.copytree(small_recording, target)
+    return target
+
+
+@pytest.fixture(scope="session")
+def rng_factory():
+    return np.random.default_rng

@@ -29,11 +29,21 @@ def piecewise_linear(
 #: The planar protocol: (p1, p23) knots as fractions of the maximum pressure.
 #: p1 alone, p23 alone, both together, then crossings (one rising as the other falls).
 PLANAR_KNOTS = (
-    (0, 0), (1, 0), (0, 0),  # p1 alone: right bending
-    (0, 1), (0, 0),  # p23 alone: left bending
-    (1, 1), (0, 0),  # both: extension
-    (1, 0), (0, 1), (1, 0), (0, 0),  # crossings through the centre
-    (0.5, 0.5), (1, 0.5), (0.5, 1), (0, 0),  # partial pressures
+    (0, 0),
+    (1, 0),
+    (0, 0),  # p1 alone: right bending
+    (0, 1),
+    (0, 0),  # p23 alone: left bending
+    (1, 1),
+    (0, 0),  # both: extension
+    (1, 0),
+    (0, 1),
+    (1, 0),
+    (0, 0),  # crossings through the centre
+    (0.5, 0.5),
+    (1, 0.5),
+    (0.5, 1),
+    (0, 0),  # partial pressures
 )
 
 

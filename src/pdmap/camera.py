@@ -20,6 +20,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -104,11 +105,25 @@ class VirtualCamera:
         self._device.register_info(rs.camera_info.serial_number, serial)
         self._depth = self._device.add_sensor("Depth")
         self._color = self._device.add_sensor("Color")
-        self._depth_profile = self._depth.add_video_stream(self._stream(rs.stream.depth, 0, 2, rs.format.z16))
-        self._color_profile = self._color.add_video_stream(self._stream(rs.stream.color, 1, 3, rs.format.bgr8))
+        self._depth_profile = self._depth.add_video_stream(
+            self._stream(rs.stream.depth, 0, 2, rs.format.z16)
+        )
+        self._color_profile = self._color.add_video_stream(
+            self._stream(rs.stream.color, 1, 3, rs.format.bgr8)
+        )
         self._depth.add_read_only_option(rs.option.depth_units, DEPTH_UNITS_M)
         identity = rs.extrinsics()
-        identity.rotation = [1, 0, 0, 0, 1, 0, 0, 0, 1]  # the default is all zeros (research note §6.3)
+        identity.rotation = [
+            1,
+            0,
+            0,
+            0,
+            1,
+            0,
+            0,
+            0,
+            1,
+        ]  # the default is all zeros (research note §6.3)
         identity.translation = [0, 0, 0]
         self._depth_profile.register_extrinsics_to(self._color_profile, identity)
         if record_to is not None:
@@ -119,8 +134,10 @@ class VirtualCamera:
         else:
             self._recorder = None
         # one queue per sensor: each pushed frame is read back by its frame number
-        self._queues = {"depth": rs.frame_queue(8, keep_frames=True),
-                        "color": rs.frame_queue(8, keep_frames=True)}
+        self._queues = {
+            "depth": rs.frame_queue(8, keep_frames=True),
+            "color": rs.frame_queue(8, keep_frames=True),
+        }
         self._depth.open(self._depth_profile)
         self._color.open(self._color_profile)
         self._depth.start(self._queues["depth"])
@@ -132,11 +149,18 @@ class VirtualCamera:
         vs = self._rs.video_stream()
         vs.type, vs.index, vs.uid = kind, 0, uid
         vs.width, vs.height, vs.fps, vs.bpp, vs.fmt = (
-            self.intrinsics.width, self.intrinsics.height, 30, bpp, fmt)
+            self.intrinsics.width,
+            self.intrinsics.height,
+            30,
+            bpp,
+            fmt,
+        )
         vs.intrinsics = self.intrinsics.to_rs()
         return vs
 
-    def push(self, color_bgr: NDArray[np.uint8], depth_mm: NDArray[np.uint16], timestamp_ms: float) -> Frameset:
+    def push(
+        self, color_bgr: NDArray[np.uint8], depth_mm: NDArray[np.uint16], timestamp_ms: float
+    ) -> Frameset:
         """Send one colour + depth pair through the device; returns what the syncer delivers."""
         rs = self._rs
         self._frame_number += 1
@@ -171,7 +195,7 @@ class VirtualCamera:
             sensor.close()
         self._recorder = None  # the recorder writes its index when released
 
-    def __enter__(self) -> VirtualCamera:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *_exc: object) -> None:
@@ -181,8 +205,14 @@ class VirtualCamera:
 class LiveCamera:
     """A RealSense camera: colour bgr8 + depth z16, depth aligned to colour (untested without hardware)."""
 
-    def __init__(self, serial: str | None = None, width: int = 640, height: int = 480,
-                 fps: int = 30, record_to: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        serial: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        fps: int = 30,
+        record_to: str | Path | None = None,
+    ) -> None:
         import pyrealsense2 as rs
 
         config = rs.config()
@@ -202,8 +232,9 @@ class LiveCamera:
 
     def grab(self, timeout_ms: int = 5000) -> Frameset:
         frames = self._align.process(self._pipeline.wait_for_frames(timeout_ms))
-        return _frameset(frames.get_color_frame(), frames.get_depth_frame(), self.intrinsics,
-                         self.depth_scale_m)
+        return _frameset(
+            frames.get_color_frame(), frames.get_depth_frame(), self.intrinsics, self.depth_scale_m
+        )
 
     def close(self) -> None:
         if self._open:
@@ -253,9 +284,12 @@ def play_recording(path: str | Path, timeout_s: float = 20.0) -> Iterator[Frames
             playback.pause()
     playback.resume()
     color_profile = next(
-        p for s in sensors for p in s.get_stream_profiles() if p.stream_type() == rs.stream.color)
+        p for s in sensors for p in s.get_stream_profiles() if p.stream_type() == rs.stream.color
+    )
     intrinsics = CameraIntrinsics.from_rs(color_profile.as_video_stream_profile().get_intrinsics())
-    depth_scale = next(s for s in sensors if s.is_depth_sensor()).as_depth_sensor().get_depth_scale()
+    depth_scale = (
+        next(s for s in sensors if s.is_depth_sensor()).as_depth_sensor().get_depth_scale()
+    )
     pending: dict[str, dict[int, object]] = {"color": {}, "depth": {}}
     deadline = time.monotonic() + timeout_s
     try:

@@ -64,7 +64,9 @@ def body_outline(centreline_px: NDArray, radius_px: float) -> NDArray:
     tangent = np.gradient(centreline_px, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
     normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-    return np.vstack([centreline_px + radius_px * normal, (centreline_px - radius_px * normal)[::-1]])
+    return np.vstack(
+        [centreline_px + radius_px * normal, (centreline_px - radius_px * normal)[::-1]]
+    )
 
 
 def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
@@ -78,13 +80,26 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
     outline = body_outline(centre_px, radius_px)
     _fill(color, outline, BODY_BGR, antialias=ANTIALIAS)
     bu, bv = scene.base_pixel
-    mount = np.array([[bu - 1.4 * radius_px, 0], [bu + 1.4 * radius_px, 0],
-                      [bu + 1.4 * radius_px, bv], [bu - 1.4 * radius_px, bv]])
+    mount = np.array(
+        [
+            [bu - 1.4 * radius_px, 0],
+            [bu + 1.4 * radius_px, 0],
+            [bu + 1.4 * radius_px, bv],
+            [bu - 1.4 * radius_px, bv],
+        ]
+    )
     _fill(color, mount, MOUNT_BGR, antialias=ANTIALIAS)
     tip = centre_px[-1]
     marker_px = scene.marker_radius_mm * px_per_mm
-    cv2.circle(color, tuple(np.round(tip * (1 << _SUBPIXEL_BITS)).astype(int)),
-               round(marker_px * (1 << _SUBPIXEL_BITS)), MARKER_BGR, -1, cv2.LINE_AA if ANTIALIAS else cv2.LINE_8, _SUBPIXEL_BITS)
+    cv2.circle(
+        color,
+        tuple(np.round(tip * (1 << _SUBPIXEL_BITS)).astype(int)),
+        round(marker_px * (1 << _SUBPIXEL_BITS)),
+        MARKER_BGR,
+        -1,
+        cv2.LINE_AA if ANTIALIAS else cv2.LINE_8,
+        _SUBPIXEL_BITS,
+    )
     depth_mm = np.full((k.height, k.width), round(scene.background_mm), np.uint16)
     robot = np.zeros((k.height, k.width), np.uint8)
     _fill(robot, outline, (1,), antialias=False)
@@ -94,11 +109,16 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
 
 
 def add_camera_noise(
-    color: NDArray[np.uint8], depth_mm: NDArray[np.uint16], rng: np.random.Generator,
-    grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0,
+    color: NDArray[np.uint8],
+    depth_mm: NDArray[np.uint16],
+    rng: np.random.Generator,
+    grey_sigma: float = 4.0,
+    depth_sigma_mm: float = 1.0,
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
     """Seeded sensor noise: Gaussian grey-level noise on colour, Gaussian noise on depth."""
     noisy = color.astype(np.float32) + rng.normal(0.0, grey_sigma, color.shape).astype(np.float32)
     noisy_depth = depth_mm.astype(np.float32) + rng.normal(0.0, depth_sigma_mm, depth_mm.shape)
-    return (np.clip(np.round(noisy), 0, 255).astype(np.uint8),
-            np.clip(np.round(noisy_depth), 0, 65535).astype(np.uint16))
+    return (
+        np.clip(np.round(noisy), 0, 255).astype(np.uint8),
+        np.clip(np.round(noisy_depth), 0, 65535).astype(np.uint16),
+    )

@@ -17,7 +17,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -61,7 +61,7 @@ class Rig:
         """Provenance of the rig for recording.json."""
         raise NotImplementedError
 
-    def __enter__(self) -> Rig:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *_exc: object) -> None:
@@ -185,13 +185,19 @@ def load_lab_config(path: str | Path) -> LabConfig:
         out = []
         for i, item in enumerate(items):
             try:
-                out.append(Channel(int(get(item, "serial", f"{where}[{i}].")),
-                                   int(get(item, "channel", f"{where}[{i}].")),
-                                   int(item.get("hub_port", -1))))
+                out.append(
+                    Channel(
+                        int(get(item, "serial", f"{where}[{i}].")),
+                        int(get(item, "channel", f"{where}[{i}].")),
+                        int(item.get("hub_port", -1)),
+                    )
+                )
             except (TypeError, ValueError) as error:
                 if str(error).startswith(str(path)):
                     raise
-                raise fail(f"{where}[{i}]", f"serial and channel must be integers ({error})") from None
+                raise fail(
+                    f"{where}[{i}]", f"serial and channel must be integers ({error})"
+                ) from None
         return tuple(out)
 
     valves = get(raw, "valves", "")
@@ -217,7 +223,9 @@ def load_lab_config(path: str | Path) -> LabConfig:
     try:
         config = LabConfig(
             valve_part_number=str(get(valves, "part_number", "valves.")),
-            outputs=outputs, inputs=inputs, max_pressure_kpa=float(max_p),
+            outputs=outputs,
+            inputs=inputs,
+            max_pressure_kpa=float(max_p),
             calibration=calibration,
             camera_serial=(raw.get("camera") or {}).get("serial"),
             failsafe_ms=int(raw.get("failsafe_ms", 1000)),
@@ -225,8 +233,10 @@ def load_lab_config(path: str | Path) -> LabConfig:
     except ValueError as error:
         raise fail("valves.part_number", str(error)) from None
     if config.max_pressure_kpa > config.full_scale_kpa:
-        raise fail("robot.max_pressure_kpa",
-                   f"{config.max_pressure_kpa} kPa exceeds the valve's {config.full_scale_kpa} kPa")
+        raise fail(
+            "robot.max_pressure_kpa",
+            f"{config.max_pressure_kpa} kPa exceeds the valve's {config.full_scale_kpa} kPa",
+        )
     return config
 
 
@@ -236,14 +246,24 @@ class LabRig(Rig):
     ``valve_api`` and ``camera`` let tests substitute fakes of the real APIs.
     """
 
-    def __init__(self, config: LabConfig, record_to: str | Path | None = None,
-                 valve_api: tuple | None = None, camera: Any = None) -> None:
+    def __init__(
+        self,
+        config: LabConfig,
+        record_to: str | Path | None = None,
+        valve_api: tuple | None = None,
+        camera: Any = None,
+    ) -> None:
         self.config = config
         self.max_pressure_kpa = config.max_pressure_kpa
         self.calibration = config.calibration
-        self._valves = ValveBank(list(config.outputs), config.full_scale_kpa, config.max_pressure_kpa,
-                                 inputs=list(config.inputs) or None, failsafe_ms=config.failsafe_ms,
-                                 api=valve_api)
+        self._valves = ValveBank(
+            list(config.outputs),
+            config.full_scale_kpa,
+            config.max_pressure_kpa,
+            inputs=list(config.inputs) or None,
+            failsafe_ms=config.failsafe_ms,
+            api=valve_api,
+        )
         try:
             self._camera = camera or LiveCamera(config.camera_serial, record_to=record_to)
         except BaseException:

@@ -42,10 +42,19 @@ from pdmap.vision import Calibration, Measurement
 
 FORMAT_VERSION = 1
 CAMERA_FILE, LOG_FILE, META_FILE = "camera.db3", "pressures.csv", "recording.json"
-LOG_COLUMNS = ("sample", "time_s", "frame_number",
-               "p1_cmd_kpa", "p2_cmd_kpa", "p3_cmd_kpa",
-               "p1_actual_kpa", "p2_actual_kpa", "p3_actual_kpa",
-               "true_lambda_mm", "true_kappa_per_mm")
+LOG_COLUMNS = (
+    "sample",
+    "time_s",
+    "frame_number",
+    "p1_cmd_kpa",
+    "p2_cmd_kpa",
+    "p3_cmd_kpa",
+    "p1_actual_kpa",
+    "p2_actual_kpa",
+    "p3_actual_kpa",
+    "true_lambda_mm",
+    "true_kappa_per_mm",
+)
 DATASET_COLUMNS = ("p1_kpa", "p23_kpa", "lambda_mm", "kappa_per_mm")
 
 
@@ -63,8 +72,14 @@ def sha256(path: Path) -> str:
 
 def git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=paths.ROOT, capture_output=True,
-                             text=True, check=True, timeout=10)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=paths.ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return out.stdout.strip()
@@ -99,13 +114,20 @@ def record(
     times = np.asarray(times_s, dtype=float)
     commands = np.asarray(commands_kpa, dtype=float)
     if commands.shape != (len(times), 3):
-        raise ValueError(f"commands must be (n, 3) for n = {len(times)} times, got {commands.shape}")
+        raise ValueError(
+            f"commands must be (n, 3) for n = {len(times)} times, got {commands.shape}"
+        )
     folder.mkdir(parents=True, exist_ok=False)
     meta: dict[str, Any] = {
-        "format_version": FORMAT_VERSION, "name": folder.name, "complete": False,
+        "format_version": FORMAT_VERSION,
+        "name": folder.name,
+        "complete": False,
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
-        "pdmap_version": pdmap.__version__, "git_commit": git_commit(),
-        "seed": seed, "protocol": protocol, "n_samples_planned": len(times),
+        "pdmap_version": pdmap.__version__,
+        "git_commit": git_commit(),
+        "seed": seed,
+        "protocol": protocol,
+        "n_samples_planned": len(times),
     }
     _write_json_atomically(folder / META_FILE, meta)
     taken = 0
@@ -122,17 +144,27 @@ def record(
             capture = rig.capture()
             actual = capture.actual_kpa if capture.actual_kpa is not None else [math.nan] * 3
             truth = capture.truth or {}
-            writer.writerow([k, f"{times[k] + steps[k]:.6f}", capture.frames.frame_number,
-                             *(f"{v:.6f}" for v in sent), *(f"{v:.6f}" for v in actual),
-                             f"{truth.get('lambda_mm', math.nan):.9g}",
-                             f"{truth.get('kappa_per_mm', math.nan):.9g}"])
+            writer.writerow(
+                [
+                    k,
+                    f"{times[k] + steps[k]:.6f}",
+                    capture.frames.frame_number,
+                    *(f"{v:.6f}" for v in sent),
+                    *(f"{v:.6f}" for v in actual),
+                    f"{truth.get('lambda_mm', math.nan):.9g}",
+                    f"{truth.get('kappa_per_mm', math.nan):.9g}",
+                ]
+            )
             log.flush()
             taken = k + 1
             if on_sample is not None:
                 on_sample(k, capture)
-    meta.update(complete=True, n_samples=taken,
-                finished=datetime.now(UTC).isoformat(timespec="seconds"),
-                files={name: sha256(folder / name) for name in (CAMERA_FILE, LOG_FILE)})
+    meta.update(
+        complete=True,
+        n_samples=taken,
+        finished=datetime.now(UTC).isoformat(timespec="seconds"),
+        files={name: sha256(folder / name) for name in (CAMERA_FILE, LOG_FILE)},
+    )
     _write_json_atomically(folder / META_FILE, meta)
     return folder
 
@@ -151,8 +183,9 @@ class Recording:
     @property
     def calibration(self) -> Calibration:
         cal = self.meta["rig"]["calibration"]
-        return Calibration(tuple(cal["base_px"]), tuple(cal["tangent"]), tuple(cal["normal"]),
-                           cal.get("mm_per_px"))
+        return Calibration(
+            tuple(cal["base_px"]), tuple(cal["tangent"]), tuple(cal["normal"]), cal.get("mm_per_px")
+        )
 
     def __len__(self) -> int:
         return len(self.log["sample"])
@@ -183,8 +216,10 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
     except json.JSONDecodeError as error:
         raise RecordingError(f"{meta_path}: not valid JSON ({error})") from error
     if meta.get("format_version") != FORMAT_VERSION:
-        raise RecordingError(f"{meta_path}: unknown format version {meta.get('format_version')!r} "
-                             f"(this pdmap reads version {FORMAT_VERSION})")
+        raise RecordingError(
+            f"{meta_path}: unknown format version {meta.get('format_version')!r} "
+            f"(this pdmap reads version {FORMAT_VERSION})"
+        )
     if "rig" not in meta:
         raise RecordingError(f"{meta_path}: no rig description (the recording never started)")
     full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
@@ -193,12 +228,16 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
     n = len(log["sample"])
     if meta.get("complete"):
         if meta.get("n_samples") != n:
-            raise RecordingError(f"{folder / LOG_FILE}: {n} rows, but {meta_path} records "
-                                 f"{meta.get('n_samples')} samples")
+            raise RecordingError(
+                f"{folder / LOG_FILE}: {n} rows, but {meta_path} records "
+                f"{meta.get('n_samples')} samples"
+            )
         for stream, count in frames.items():
             if count != n:
-                raise RecordingError(f"{folder / CAMERA_FILE}: {count} {stream} frames, but "
-                                     f"{folder / LOG_FILE} has {n} rows")
+                raise RecordingError(
+                    f"{folder / CAMERA_FILE}: {count} {stream} frames, but "
+                    f"{folder / LOG_FILE} has {n} rows"
+                )
         if verify_checksums:
             for name, expected in meta.get("files", {}).items():
                 if sha256(folder / name) != expected:
@@ -215,24 +254,30 @@ def _read_log(path: Path, full_scale_kpa: float) -> dict[str, NDArray[np.float64
         rows = []
         for line, row in enumerate(reader, start=2):
             if len(row) != len(LOG_COLUMNS):
-                raise RecordingError(f"{path}, row {line}: {len(row)} fields, expected "
-                                     f"{len(LOG_COLUMNS)} (truncated or malformed)")
+                raise RecordingError(
+                    f"{path}, row {line}: {len(row)} fields, expected "
+                    f"{len(LOG_COLUMNS)} (truncated or malformed)"
+                )
             try:
                 values = [float(v) for v in row]
             except ValueError as error:
                 raise RecordingError(f"{path}, row {line}: {error}") from None
             for name, value in zip(LOG_COLUMNS, values, strict=True):
-                if math.isnan(value) and not name.startswith(("p1_actual", "p2_actual",
-                                                              "p3_actual", "true_")):
+                if math.isnan(value) and not name.startswith(
+                    ("p1_actual", "p2_actual", "p3_actual", "true_")
+                ):
                     raise RecordingError(f"{path}, row {line}: {name} is NaN")
                 if "kpa" in name and not math.isnan(value) and not 0 <= value <= full_scale_kpa:
-                    raise RecordingError(f"{path}, row {line}: {name} = {value} kPa is outside "
-                                         f"the valve's range 0-{full_scale_kpa:g} kPa")
+                    raise RecordingError(
+                        f"{path}, row {line}: {name} = {value} kPa is outside "
+                        f"the valve's range 0-{full_scale_kpa:g} kPa"
+                    )
             if rows and values[1] <= rows[-1][1]:
                 raise RecordingError(f"{path}, row {line}: time {values[1]} s does not increase")
             if rows and values[2] <= rows[-1][2]:
-                raise RecordingError(f"{path}, row {line}: frame number {values[2]:.0f} "
-                                     "does not increase")
+                raise RecordingError(
+                    f"{path}, row {line}: frame number {values[2]:.0f} does not increase"
+                )
             rows.append(values)
     if not rows:
         raise RecordingError(f"{path}: no samples")
@@ -324,8 +369,43 @@ def load_dataset(path: str | Path) -> Dataset:
     if not rows:
         raise RecordingError(f"{path}: no samples")
     sidecar = frames_sidecar(path)
-    frames = (np.loadtxt(sidecar, delimiter=",", skiprows=1, dtype=np.int64, ndmin=2)[:, 1]
-              if sidecar.is_file() else np.full(len(rows), -1, dtype=np.int64))
+    frames = (
+        np.loadtxt(sidecar, delimiter=",", skiprows=1, dtype=np.int64, ndmin=2)[:, 1]
+        if sidecar.is_file()
+        else np.full(len(rows), -1, dtype=np.int64)
+    )
     if len(frames) != len(rows):
         raise RecordingError(f"{sidecar}: {len(frames)} rows, but {path} has {len(rows)}")
     return Dataset(np.array(rows), frames)
+
+
+def noisy_measure(
+    calibration: Calibration, seed: int, grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0
+) -> Callable[[Frameset], Measurement]:
+    """A frame measurer that first adds seeded camera noise (for noise-free recordings).
+
+    The noise of each frame is drawn from (seed, frame number), so a replay
+    gives the same dataset whatever order or subset of frames it sees.
+    """
+    from pdmap import render, vision
+
+    def measure(frames: Frameset) -> Measurement:
+        rng = np.random.default_rng([seed, frames.frame_number])
+        frames.color_bgr, frames.depth_raw = render.add_camera_noise(
+            frames.color_bgr, frames.depth_raw, rng, grey_sigma, depth_sigma_mm
+        )
+        return vision.measure(frames, calibration)
+
+    return measure
+
+
+class ExampleFrames:
+    """Keeps copies of a few chosen frames (and their measurements) during a replay."""
+
+    def __init__(self, rows: ArrayLike) -> None:
+        self.rows = {int(r) for r in np.asarray(rows).ravel()}
+        self.frames: dict[int, tuple[Frameset, Measurement]] = {}
+
+    def __call__(self, row: int, frames: Frameset, measurement: Measurement) -> None:
+        if row in self.rows:
+            self.frames[row] = (frames, measurement)

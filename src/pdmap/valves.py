@@ -36,8 +36,9 @@ def full_scale_kpa(part_number: str) -> float:
     """The regulation full scale of a Festo VPPE from its part number [kPa]."""
     match = _VPPE.match(part_number.strip())
     if not match:
-        raise ValueError(f"unknown Festo VPPE part number {part_number!r}; expected e.g. "
-                         "'VPPE-3-1-1/8-2-010-E1'")
+        raise ValueError(
+            f"unknown Festo VPPE part number {part_number!r}; expected e.g. 'VPPE-3-1-1/8-2-010-E1'"
+        )
     if match["signal"] != "010":
         raise ValueError(f"{part_number}: only the 0-10 V variants (-010-) are supported")
     return 100.0 * float(match["bar"])
@@ -49,7 +50,9 @@ def clamp_pressure(pressures_kpa: ArrayLike, max_pressure_kpa: float) -> NDArray
     return np.clip(p, 0.0, max_pressure_kpa)
 
 
-def pressure_to_voltage(pressures_kpa: ArrayLike, full_scale: float, max_pressure_kpa: float) -> NDArray:
+def pressure_to_voltage(
+    pressures_kpa: ArrayLike, full_scale: float, max_pressure_kpa: float
+) -> NDArray:
     """Setpoint voltage for each pressure, after clamping to the robot's and the valve's limit."""
     limit = min(max_pressure_kpa, full_scale)
     volts = SETPOINT_FULL_SCALE_V * clamp_pressure(pressures_kpa, limit) / full_scale
@@ -155,7 +158,10 @@ class ValveBank:
     def _watch(self) -> None:
         while not self._closed:
             time.sleep(self.failsafe_ms / 3000.0)
-            if time.monotonic() - self._last_refresh > self.failsafe_ms / 1000.0 and not self._closed:
+            if (
+                time.monotonic() - self._last_refresh > self.failsafe_ms / 1000.0
+                and not self._closed
+            ):
                 log.error("control loop silent for %d ms: venting", self.failsafe_ms)
                 self.vent()
 

@@ -62,7 +62,7 @@ def marker_mask(color_bgr: NDArray[np.uint8]) -> NDArray[np.bool_]:
 
 
 def _largest_blob_centroid(mask: NDArray[np.bool_], min_pixels: int) -> tuple[float, float] | None:
-    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    n, _labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     if n < 2:
         return None
     best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
@@ -81,8 +81,13 @@ def arc_from_tip(displacement_mm: NDArray, calibration: Calibration) -> tuple[fl
     return float(np.arctan2(kappa * a, 1.0 - kappa * c) / kappa), kappa
 
 
-def arc_pixels(length_mm: float, kappa_per_mm: float, calibration: Calibration,
-               mm_per_px: float, n_points: int = 40) -> NDArray[np.float64]:
+def arc_pixels(
+    length_mm: float,
+    kappa_per_mm: float,
+    calibration: Calibration,
+    mm_per_px: float,
+    n_points: int = 40,
+) -> NDArray[np.float64]:
     """Image points ``(n, 2)`` of the arc (λ, κ) drawn from the calibrated base."""
     u, v = arc_offsets(np.linspace(0.0, length_mm, n_points), kappa_per_mm)
     t, n = np.asarray(calibration.tangent), np.asarray(calibration.normal)

@@ -1,0 +1,106 @@
+"""Rerun (.rrd) logs of a session: camera frames, the detected arc, the 3D backbone, p(t), q(t).
+
+Uses an explicit ``rr.RecordingStream`` (never the global one) writing to a
+file, with a default blueprint: camera view, 3D view, and time series of
+pressures and configuration on one ``frame`` timeline (plus ``time``).
+Open the file with the pinned viewer: ``.venv/bin/rerun results/rerun/x.rrd``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from numpy.typing import NDArray
+
+from pdmap import kinematics
+from pdmap.camera import Frameset
+from pdmap.session import Recording
+from pdmap.vision import Measurement, arc_pixels, body_mask, scale_mm_per_px
+
+PRESSURE_NAMES = ["p1 [kPa]", "p2 [kPa]", "p3 [kPa]"]
+
+
+def blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/camera", name="camera"),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="/robot", name="backbone"),
+                rrb.TimeSeriesView(origin="/pressure", name="pressures"),
+                rrb.TimeSeriesView(origin="/q", name="λ, κ"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+class SessionLog:
+    """One .rrd file per session; call :meth:`log_sample` per frame, then :meth:`close`."""
+
+    def __init__(
+        self, path: str | Path, recording_id: str, provenance: dict[str, Any] | None = None
+    ):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
+        self.stream.save(self.path, default_blueprint=blueprint())
+        if provenance:
+            self.stream.send_property(
+                "provenance", rr.AnyValues(**{k: str(v) for k, v in provenance.items()})
+            )
+        self.stream.log("/pressure", rr.SeriesLines(names=PRESSURE_NAMES), static=True)
+        self.stream.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
+        self.stream.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
+
+    def log_sample(
+        self,
+        frame_number: int,
+        time_s: float,
+        color_bgr: NDArray[np.uint8],
+        pressures_kpa: NDArray,
+        lambda_mm: float,
+        kappa_per_mm: float,
+        arc_px: NDArray | None = None,
+    ) -> None:
+        """Log one sample: the JPEG frame, the measured arc over it, the backbone, p and q."""
+        s = self.stream
+        s.set_time("frame", sequence=int(frame_number))
+        s.set_time("time", duration=float(time_s))
+        s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
+        if arc_px is not None:
+            s.log("/camera/arc", rr.LineStrips2D([arc_px], colors=[[0, 120, 255]], radii=1.5))
+        s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
+        if np.isfinite(lambda_mm):
+            s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
+            s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
+            backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
+            xyz = np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
+            s.log("/robot/backbone", rr.LineStrips3D([xyz], radii=2.0, colors=[[240, 120, 40]]))
+
+    def log_measurement(
+        self, row: int, frames: Frameset, measurement: Measurement, recording: Recording
+    ) -> None:
+        """Log one replayed frame with its measurement (an ``on_frame`` callback of a replay)."""
+        arc = None
+        if measurement.found:
+            scale = scale_mm_per_px(frames, body_mask(frames.color_bgr), recording.calibration)
+            arc = arc_pixels(
+                measurement.lambda_mm, measurement.kappa_per_mm, recording.calibration, scale
+            )
+        self.log_sample(
+            frames.frame_number,
+            float(recording.log["time_s"][row]),
+            frames.color_bgr,
+            recording.pressures_kpa[row],
+            measurement.lambda_mm,
+            measurement.kappa_per_mm,
+            arc,
+        )
+
+    def close(self) -> None:
+        self.stream.flush()
+        self.stream.disconnect()

@@ -1,0 +1,144 @@
+"""Fakes of the Phidget22 and RealSense APIs, for testing the lab rig without hardware.
+
+They keep the real method names and raise the real ``PhidgetException`` with
+the real error codes, and record every call so tests can check the order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from Phidget22.ErrorCode import ErrorCode
+from Phidget22.PhidgetException import PhidgetException
+
+from pdmap.camera import CameraIntrinsics, Frameset
+
+
+class Board:
+    """What is plugged in: which serial numbers exist and whether they support failsafe."""
+
+    def __init__(self, serials=(527000,), failsafe=True, actual_volts=2.5):
+        self.serials, self.failsafe, self.actual_volts = set(serials), failsafe, actual_volts
+        self.calls: list[tuple] = []  # (serial, channel, method, args)
+        self.channels: list[FakeChannel] = []
+
+
+class FakeChannel:
+    """Common Phidget channel behaviour (Phidget22.Phidget.Phidget)."""
+
+    board: Board
+
+    def __init__(self):
+        self.serial, self.channel, self.hub_port = -1, -1, -1
+        self.attached = self.is_open = False
+        self.detach_handler = None
+        self.board.channels.append(self)
+
+    def _log(self, method, *args):
+        self.board.calls.append((self.serial, self.channel, method, args))
+
+    def _require_attached(self):
+        if not self.attached:
+            raise PhidgetException(ErrorCode.EPHIDGET_NOTATTACHED)
+
+    def setDeviceSerialNumber(self, serial):
+        self.serial = serial
+
+    def setHubPort(self, port):
+        self.hub_port = port
+
+    def setChannel(self, channel):
+        self.channel = channel
+
+    def getDeviceSerialNumber(self):
+        return self.serial
+
+    def getChannel(self):
+        return self.channel
+
+    def setOnDetachHandler(self, handler):
+        self.detach_handler = handler
+
+    def openWaitForAttachment(self, timeout_ms):
+        self._log("openWaitForAttachment", timeout_ms)
+        if self.serial not in self.board.serials:
+            raise PhidgetException(ErrorCode.EPHIDGET_TIMEOUT)
+        self.attached = self.is_open = True
+
+    def close(self):
+        self._log("close")
+        self.attached = self.is_open = False
+
+    def unplug(self):
+        """Simulate a USB detach: the library calls the detach handler."""
+        self.attached = False
+        if self.detach_handler:
+            self.detach_handler(self)
+
+
+class FakeVoltageOutput(FakeChannel):
+    def __init__(self):
+        super().__init__()
+        self.voltage, self.enabled, self.failsafe_ms = 0.0, False, None
+
+    def setVoltage(self, volts):
+        self._require_attached()
+        if not -10.0 <= volts <= 10.0:
+            raise PhidgetException(ErrorCode.EPHIDGET_INVALIDARG)
+        self._log("setVoltage", volts)
+        self.voltage = volts
+
+    def getVoltage(self):
+        self._require_attached()
+        return self.voltage
+
+    def setEnabled(self, enabled):
+        self._require_attached()
+        self._log("setEnabled", enabled)
+        self.enabled = enabled
+
+    def enableFailsafe(self, ms):
+        self._require_attached()
+        if not self.board.failsafe:
+            raise PhidgetException(ErrorCode.EPHIDGET_UNSUPPORTED)
+        self._log("enableFailsafe", ms)
+        self.failsafe_ms = ms
+
+    def resetFailsafe(self):
+        self._require_attached()
+        self._log("resetFailsafe")
+
+
+class FakeVoltageInput(FakeChannel):
+    def getVoltage(self):
+        self._require_attached()
+        return self.board.actual_volts
+
+
+def phidget_api(board: Board) -> tuple:
+    """The (VoltageOutput, VoltageInput, PhidgetException, ErrorCode) tuple ValveBank takes."""
+    out = type("VoltageOutput", (FakeVoltageOutput,), {"board": board})
+    inp = type("VoltageInput", (FakeVoltageInput,), {"board": board})
+    return out, inp, PhidgetException, ErrorCode
+
+
+class FakeCamera:
+    """Stands in for LiveCamera: grab() returns framesets with the real attributes."""
+
+    def __init__(self):
+        self.intrinsics = CameraIntrinsics.d435_color()
+        self.frame_number = 0
+        self.closed = False
+
+    def grab(self, timeout_ms=5000):  # noqa: ARG002 (the real signature)
+        self.frame_number += 1
+        k = self.intrinsics
+        return Frameset(
+            self.frame_number,
+            33.3 * self.frame_number,
+            np.zeros((k.height, k.width, 3), np.uint8),
+            np.zeros((k.height, k.width), np.uint16),
+            k,
+        )
+
+    def close(self):
+        self.closed = True

@@ -1,0 +1,53 @@
+"""RealSense recordings: a virtual camera records a real .db3 that plays back loss-free."""
+
+import numpy as np
+import pytest
+
+from pdmap.camera import CameraIntrinsics, VirtualCamera, play_recording, recorded_frame_counts
+
+INTRINSICS = CameraIntrinsics(320, 240, 300.0, 301.0, 161.0, 119.0)
+
+
+def images(k):
+    color = np.zeros((240, 320, 3), np.uint8)
+    color[20 + k : 60 + k, 30:90] = (10 * k % 256, 200, 30)
+    depth = np.full((240, 320), 900, np.uint16)
+    depth[20 + k : 60 + k, 30:90] = 500 + k
+    return color, depth
+
+
+def test_record_then_play_back_every_frame_exactly_once(tmp_path):
+    path = tmp_path / "camera.db3"
+    with VirtualCamera(INTRINSICS, record_to=path) as camera:
+        live = [camera.push(*images(k), timestamp_ms=100.0 * k) for k in range(25)]
+    assert [f.frame_number for f in live] == list(range(1, 26))
+    assert recorded_frame_counts(path) == {"color": 25, "depth": 25}
+    played = list(play_recording(path))  # the iterator ends at the end of the file
+    assert [f.frame_number for f in played] == list(range(1, 26))
+    for k, frames in enumerate(played):
+        color, depth = images(k)
+        np.testing.assert_array_equal(frames.color_bgr, color)  # lossless
+        np.testing.assert_array_equal(frames.depth_raw, depth)
+        assert frames.timestamp_ms == pytest.approx(100.0 * k)
+    assert played[0].intrinsics == INTRINSICS
+    assert played[0].depth_scale_m == pytest.approx(0.001)
+    assert played[3].depth_mm[30, 40] == pytest.approx(503.0)
+
+
+def test_playback_is_the_same_every_time(tmp_path):
+    path = tmp_path / "camera.db3"
+    with VirtualCamera(INTRINSICS, record_to=path) as camera:
+        for k in range(10):
+            camera.push(*images(k), timestamp_ms=10.0 * k)
+    runs = [[int(f.color_bgr.sum()) for f in play_recording(path)] for _ in range(3)]
+    assert runs[0] == runs[1] == runs[2]
+    assert len(runs[0]) == 10
+
+
+def test_recordings_must_be_db3_and_missing_files_are_named(tmp_path):
+    with pytest.raises(ValueError, match=r"\.db3"):
+        VirtualCamera(INTRINSICS, record_to=tmp_path / "camera.bag")
+    with pytest.raises(FileNotFoundError, match=r"missing\.db3"):
+        list(play_recording(tmp_path / "missing.db3"))
+    with pytest.raises(FileNotFoundError, match=r"missing\.db3"):
+        recorded_frame_counts(tmp_path / "missing.db3")

@@ -1,0 +1,55 @@
+"""The Rerun log is read back with rerun.chunk.RrdReader: counts and values, not hashes."""
+
+import numpy as np
+import pyarrow as pa
+from rerun.chunk import RrdReader
+
+from pdmap.rerun_log import SessionLog
+
+
+def read(path):
+    rows, tables = {}, {}
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+        table = pa.Table.from_batches([chunk.to_record_batch()])
+        if "frame" in table.column_names:
+            tables.setdefault(chunk.entity_path, []).append(table)
+    return rows, {k: pa.concat_tables(v) for k, v in tables.items()}
+
+
+def test_logged_samples_read_back(tmp_path):
+    path = tmp_path / "s.rrd"
+    log = SessionLog(path, recording_id="test-run", provenance={"rig": "simulated"})
+    for k in range(6):
+        image = np.full((48, 64, 3), 10 * k, np.uint8)
+        log.log_sample(
+            k + 1,
+            0.25 * k,
+            image,
+            [k, 2.0 * k, 2.0 * k],
+            120.0 + k,
+            1e-3 * k,
+            arc_px=np.array([[32.0, 5.0], [30.0, 40.0]]),
+        )
+    log.close()
+    reader = RrdReader(str(path))
+    assert reader.recordings()[0].recording_id == "test-run"
+    assert len(reader.blueprints()) == 1
+    rows, tables = read(path)
+    assert rows["/camera/image"] == 6
+    assert rows["/camera/arc"] == 6
+    assert rows["/robot/backbone"] == 6
+    lam = tables["/q/lambda_mm"].sort_by("frame")
+    assert lam.column("frame").to_pylist() == [1, 2, 3, 4, 5, 6]
+    assert [v[0] for v in lam.column("Scalars:scalars").to_pylist()] == [
+        120,
+        121,
+        122,
+        123,
+        124,
+        125,
+    ]
+    kappa = tables["/q/kappa_per_m"].sort_by("frame").column("Scalars:scalars").to_pylist()
+    np.testing.assert_allclose([v[0] for v in kappa], np.arange(6))  # logged in 1/m
+    pressure = tables["/pressure"].sort_by("frame").column("Scalars:scalars").to_pylist()
+    assert pressure[3] == [3.0, 6.0, 6.0]

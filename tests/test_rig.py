@@ -1,0 +1,99 @@
+"""The simulated rig and the lab configuration."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pdmap.dynamics import Dynamics
+from pdmap.rig import SimulatedRig, load_lab_config
+from pdmap.robot import SimulatedSegment
+
+GOOD = {
+    "valves": {
+        "part_number": "VPPE-3-1-1/8-2-010-E1",
+        "outputs": [{"serial": 527000, "channel": c} for c in range(3)],
+        "inputs": [{"serial": 527100, "channel": c, "hub_port": 2} for c in range(3)],
+    },
+    "robot": {"max_pressure_kpa": 120},
+    "camera": {"serial": "843112070000"},
+    "calibration": {"base_px": [320, 60], "tangent": [0, 1], "normal": [-1, 0]},
+    "failsafe_ms": 800,
+}
+
+
+def test_simulated_rig_settles_at_the_steady_state_and_reports_valve_pressures():
+    segment = SimulatedSegment.with_fabrication_errors(4)
+    with SimulatedRig(segment) as rig:
+        sent = rig.command([150.0, -5.0, 40.0])  # clamped to [0, 120]
+        np.testing.assert_allclose(sent, [120.0, 0.0, 40.0])
+        rig.advance(30.0)  # ≫ valve and creep time constants
+        capture = rig.capture()
+    np.testing.assert_allclose(capture.actual_kpa, sent, atol=1e-6)
+    # hysteresis leaves the effective pressure one half-width behind on the way up
+    h = Dynamics().hysteresis_half_width_kpa
+    q = segment.equilibrium(np.clip(sent - h, 0, None))
+    assert capture.truth["lambda_mm"] == pytest.approx(q[0], rel=1e-6)
+    assert capture.truth["kappa_per_mm"] == pytest.approx(-q[1], rel=1e-5)
+    assert capture.frames.color_bgr.shape == (480, 640, 3)
+
+
+@pytest.mark.parametrize("exit_by", [None, RuntimeError, KeyboardInterrupt])
+def test_simulated_rig_vents_on_every_exit_path(exit_by):
+    rig = SimulatedRig()
+    try:
+        with rig:
+            rig.command([80.0, 80.0, 80.0])
+            if exit_by:
+                raise exit_by("stop")
+    except (RuntimeError, KeyboardInterrupt):
+        pass
+    np.testing.assert_array_equal(rig._command, 0.0)
+    rig.advance(20.0)
+    assert rig._p_valve.max() < 1e-6  # chambers exhausted
+
+
+def write(tmp_path, content):
+    path = tmp_path / "lab.json"
+    path.write_text(json.dumps(content) if isinstance(content, dict) else content)
+    return path
+
+
+def test_a_good_lab_configuration_loads(tmp_path):
+    config = load_lab_config(write(tmp_path, GOOD))
+    assert config.full_scale_kpa == 200.0
+    assert config.max_pressure_kpa == 120.0
+    assert [c.channel for c in config.outputs] == [0, 1, 2]
+    assert config.inputs[0].hub_port == 2
+    assert config.calibration.base_px == (320.0, 60.0)
+    assert config.failsafe_ms == 800
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda c: c.pop("robot"), "robot: missing"),
+        (lambda c: c["valves"]["outputs"].pop(), "valves.outputs: need 3 channels"),
+        (lambda c: c["valves"]["outputs"][1].pop("serial"), r"valves.outputs\[1\].serial: missing"),
+        (
+            lambda c: c["robot"].update(max_pressure_kpa=-1),
+            "robot.max_pressure_kpa: must be a positive number",
+        ),
+        (lambda c: c["robot"].update(max_pressure_kpa=300), "exceeds the valve's 200.0 kPa"),
+        (lambda c: c["valves"].update(part_number="VPPE-9"), "valves.part_number: unknown Festo"),
+        (lambda c: c["calibration"].update(normal=[1, 1]), "calibration: .*orthogonal"),
+    ],
+)
+def test_a_bad_lab_configuration_names_the_file_and_the_key(tmp_path, edit, message):
+    config = json.loads(json.dumps(GOOD))
+    edit(config)
+    with pytest.raises(ValueError, match=message) as error:
+        load_lab_config(write(tmp_path, config))
+    assert "lab.json" in str(error.value)
+
+
+def test_unreadable_lab_configurations(tmp_path):
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_lab_config(write(tmp_path, "{valves: "))
+    with pytest.raises(FileNotFoundError, match=r"nowhere\.json"):
+        load_lab_config(tmp_path / "nowhere.json")

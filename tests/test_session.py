@@ -1,0 +1,175 @@
+"""Recordings are written as they are taken, validated when read, and give datasets."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from pdmap import babbling, paths, session
+from pdmap.rig import SimulatedRig
+from pdmap.robot import SimulatedSegment
+from pdmap.session import RecordingError
+
+
+def test_a_recording_reads_back_complete_with_its_provenance(small_recording):
+    rec = session.load_recording(small_recording)
+    assert rec.complete
+    assert len(rec) == 12
+    assert rec.meta["rig"]["kind"] == "simulated"
+    assert rec.meta["seed"] == 1
+    assert rec.meta["protocol"]["name"] == "planar_babbling"
+    assert set(rec.meta["files"]) == {"camera.db3", "pressures.csv"}
+    assert rec.meta["pdmap_version"]
+    np.testing.assert_array_equal(rec.log["frame_number"], np.arange(1, 13))
+    np.testing.assert_allclose(rec.log["p2_cmd_kpa"], rec.log["p3_cmd_kpa"])
+    _times, commands = babbling.planar_babbling(12, 2.0, 100.0)
+    np.testing.assert_allclose(rec.log["p1_cmd_kpa"], commands[:, 0], atol=1e-6)
+    assert len(list(rec.framesets())) == 12
+
+
+def test_an_interrupted_recording_keeps_every_sample_taken(tmp_path):
+    times, commands = babbling.planar_babbling(20, 4.0, 100.0)
+
+    def interrupt(k, _capture):
+        if k == 6:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        session.record(
+            lambda cam: SimulatedRig(SimulatedSegment(), record_to=cam),
+            tmp_path / "cut",
+            times,
+            commands,
+            {"name": "t"},
+            on_sample=interrupt,
+        )
+    rec = session.load_recording(tmp_path / "cut")
+    assert not rec.complete
+    assert len(rec) == 7  # samples 0..6 were taken and flushed
+    assert len(list(rec.framesets())) == 7
+    dataset, flagged = session.extract_dataset(rec, session.noisy_measure(rec.calibration, 0))
+    assert len(dataset.X) == 7
+    assert not flagged
+
+
+def test_recording_into_an_existing_folder_is_refused(small_recording):
+    with pytest.raises(FileExistsError):
+        session.record(
+            lambda cam: SimulatedRig(record_to=cam),
+            small_recording,
+            [0.0, 1.0],
+            np.zeros((2, 3)),
+            {"name": "t"},
+        )
+
+
+def test_dataset_extraction_measures_every_frame_close_to_the_truth(small_recording):
+    rec = session.load_recording(small_recording)
+    dataset, flagged = session.extract_dataset(rec, session.noisy_measure(rec.calibration, 0))
+    assert flagged == []
+    assert dataset.X.shape == (12, 4)
+    np.testing.assert_array_equal(dataset.frame_numbers, np.arange(1, 13))
+    np.testing.assert_allclose(dataset.X[:, 2], rec.log["true_lambda_mm"], atol=1.0)
+    np.testing.assert_allclose(dataset.X[:, 3], rec.log["true_kappa_per_mm"], atol=3e-4)
+    p = rec.pressures_kpa
+    np.testing.assert_allclose(dataset.X[:, 1], 0.5 * (p[:, 1] + p[:, 2]))
+
+
+def test_dataset_round_trip_and_its_errors(tmp_path):
+    X = np.array([[10.0, 20.0, 125.5, 0.00123], [0.0, 99.5, 134.25, -0.0071]])
+    path = session.write_dataset(tmp_path / "d.csv", session.Dataset(X, np.array([3, 7])))
+    assert path.read_text().splitlines()[0] == "p1_kpa,p23_kpa,lambda_mm,kappa_per_mm"
+    back = session.load_dataset(path)
+    np.testing.assert_allclose(back.X, X)
+    np.testing.assert_array_equal(back.frame_numbers, [3, 7])
+    path.write_text("p1_kpa,p23_kpa,lambda_mm,kappa_per_mm\n1,2,3,4\n1,2,nan,4\n")
+    with pytest.raises(RecordingError, match=r"d\.csv, row 3: values must be finite"):
+        session.load_dataset(path)
+    path.write_text("p1,p23,lambda,kappa\n1,2,3,4\n")
+    with pytest.raises(RecordingError, match="row 1: header"):
+        session.load_dataset(path)
+
+
+def test_replaying_the_shipped_recording_gives_the_committed_dataset(tmp_path):
+    rec = session.load_recording(paths.RAW / "babbling_planar")
+    assert rec.complete
+    assert len(rec) == 734
+    dataset, _ = session.extract_dataset(rec, session.noisy_measure(rec.calibration, seed=0))
+    written = session.write_dataset(tmp_path / "babbling_planar.csv", dataset)
+    committed = paths.PROCESSED / "babbling_planar.csv"
+    assert written.read_text() == committed.read_text()
+    assert (
+        session.frames_sidecar(written).read_text() == session.frames_sidecar(committed).read_text()
+    )
+
+
+# -- validation: each problem named with its file and row ------------------------------------
+def rewrite_log(folder, edit):
+    path = folder / session.LOG_FILE
+    with path.open(newline="") as handle:
+        rows = list(csv.reader(handle))
+    edit(rows)
+    with path.open("w", newline="") as handle:
+        csv.writer(handle).writerows(rows)
+
+
+def test_missing_files_are_named(recording_copy):
+    (recording_copy / "camera.db3").unlink()
+    with pytest.raises(RecordingError, match=r"camera\.db3: missing"):
+        session.load_recording(recording_copy)
+
+
+def test_a_truncated_row_is_named(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows[5].__delitem__(slice(4, None)))
+    with pytest.raises(RecordingError, match=r"pressures\.csv, row 6: 4 fields, expected 11"):
+        session.load_recording(recording_copy, verify_checksums=False)
+
+
+def test_a_malformed_value_is_named(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows[3].__setitem__(3, "12,5kPa"))
+    with pytest.raises(RecordingError, match=r"row 4:"):
+        session.load_recording(recording_copy, verify_checksums=False)
+
+
+def test_nan_is_named(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows[2].__setitem__(4, "nan"))
+    with pytest.raises(RecordingError, match=r"row 3: p2_cmd_kpa is NaN"):
+        session.load_recording(recording_copy, verify_checksums=False)
+
+
+def test_time_going_backwards_is_named(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows[8].__setitem__(1, "0.1"))
+    with pytest.raises(RecordingError, match=r"row 9: time 0\.1 s does not increase"):
+        session.load_recording(recording_copy, verify_checksums=False)
+
+
+def test_pressure_outside_the_valve_range_is_named(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows[4].__setitem__(3, "250.0"))
+    with pytest.raises(RecordingError, match=r"row 5: p1_cmd_kpa = 250\.0 kPa is outside"):
+        session.load_recording(recording_copy, verify_checksums=False)
+
+
+def test_frame_counts_that_disagree_with_the_log_are_named(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows.pop())
+    meta = json.loads((recording_copy / session.META_FILE).read_text())
+    meta["n_samples"] = 11
+    (recording_copy / session.META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(
+        RecordingError, match=r"camera\.db3: 12 \w+ frames, but .*pressures\.csv has 11 rows"
+    ):
+        session.load_recording(recording_copy, verify_checksums=False)
+
+
+def test_an_unknown_format_version_is_named(recording_copy):
+    meta = json.loads((recording_copy / session.META_FILE).read_text())
+    meta["format_version"] = 7
+    (recording_copy / session.META_FILE).write_text(json.dumps(meta))
+    with pytest.raises(RecordingError, match=r"recording\.json: unknown format version 7"):
+        session.load_recording(recording_copy)
+
+
+def test_a_changed_file_fails_its_checksum(recording_copy):
+    rewrite_log(recording_copy, lambda rows: rows[2].__setitem__(3, "1.000001"))
+    with pytest.raises(RecordingError, match=r"pressures\.csv: sha256 differs"):
+        session.load_recording(recording_copy)

@@ -1,0 +1,188 @@
+"""Festo VPPE mapping and the Phidget22 valve bank, tested through fakes of the real API."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+from fake_devices import Board, FakeCamera, phidget_api
+from Phidget22.PhidgetException import PhidgetException
+
+from pdmap import session
+from pdmap.rig import LabConfig, LabRig
+from pdmap.valves import (
+    Channel,
+    ValveBank,
+    ValveError,
+    full_scale_kpa,
+    pressure_to_voltage,
+    voltage_to_pressure,
+)
+from pdmap.vision import Calibration
+
+OUTPUTS = [Channel(527000, c) for c in range(3)]
+
+
+def bank(board, **kwargs):
+    kwargs.setdefault("vent_settle_s", 0.0)
+    return ValveBank(OUTPUTS, 200.0, 120.0, api=phidget_api(board), **kwargs)
+
+
+def volts_sent(board):
+    return [args[0] for _, _, method, args in board.calls if method == "setVoltage"]
+
+
+def test_full_scale_from_the_part_number():
+    assert full_scale_kpa("VPPE-3-1-1/8-2-010-E1") == 200.0
+    assert full_scale_kpa("VPPE-3-1-1/8-6-010-E1") == 600.0
+    assert full_scale_kpa("VPPE-3-1-1/8-10-010-E1") == 1000.0
+    with pytest.raises(ValueError, match="0-10 V"):
+        full_scale_kpa("VPPE-3-1-1/8-2-420-E1")
+    with pytest.raises(ValueError, match="unknown Festo"):
+        full_scale_kpa("VPPE-3-1-1")
+
+
+def test_pressure_is_clamped_before_it_becomes_a_voltage():
+    # 2-bar valve (200 kPa = 10 V), robot limited to 120 kPa: V_safe = 6.0 V
+    v = pressure_to_voltage([100.0, 150.0, -30.0], full_scale=200.0, max_pressure_kpa=120.0)
+    np.testing.assert_allclose(v, [5.0, 6.0, 0.0])
+    np.testing.assert_allclose(pressure_to_voltage([np.nan, np.inf, 50], 200.0, 120.0), [0, 6, 2.5])
+    np.testing.assert_allclose(voltage_to_pressure([0.0, 5.0, 10.0], 200.0), [0.0, 100.0, 200.0])
+
+
+def test_no_command_ever_sends_a_negative_or_unsafe_voltage():
+    board = Board()
+    valves = bank(board)
+    rng = np.random.default_rng(0)
+    for p in rng.uniform(-500, 500, (200, 3)):
+        valves.set_pressures(p)
+    valves.vent()
+    sent = volts_sent(board)
+    assert len(sent) > 600
+    assert min(sent) >= 0.0
+    assert max(sent) == pytest.approx(6.0)
+
+
+def test_failsafe_is_enabled_on_every_output_and_refreshed():
+    board = Board()
+    valves = bank(board, failsafe_ms=500)
+    enabled = [(s, c) for s, c, m, a in board.calls if m == "enableFailsafe" and a == (500,)]
+    assert sorted(enabled) == [(527000, 0), (527000, 1), (527000, 2)]
+    assert valves.hardware_failsafe
+    valves.refresh()
+    assert sum(m == "resetFailsafe" for _, _, m, _ in board.calls) == 3
+    valves.vent()
+
+
+def test_a_board_without_failsafe_gets_a_software_watchdog_that_vents():
+    board = Board(failsafe=False)
+    valves = bank(board, failsafe_ms=60)
+    assert not valves.hardware_failsafe
+    valves.set_pressures([80.0, 80.0, 80.0])
+    time.sleep(0.3)  # the control loop goes silent
+    assert all(not ch.is_open for ch in board.channels)
+    assert volts_sent(board)[-3:] == [0.0, 0.0, 0.0]
+    with pytest.raises(ValveError, match="vented"):
+        valves.set_pressures([10.0, 10.0, 10.0])
+
+
+def test_vent_sets_zero_then_disables_then_closes():
+    board = Board()
+    valves = bank(board)
+    valves.set_pressures([50.0, 60.0, 70.0])
+    valves.vent()
+    valves.vent()  # idempotent
+    for ch in board.channels:
+        calls = [m for s, c, m, _ in board.calls if (s, c) == (ch.serial, ch.channel)]
+        last_zero = max(i for i, m in enumerate(calls) if m == "setVoltage")
+        assert calls[last_zero + 1 :] == ["setEnabled", "close"]
+        assert ch.voltage == 0.0
+        assert not ch.enabled
+
+
+def test_a_missing_board_fails_on_open_and_vents_what_was_opened():
+    board = Board(serials=(527000,))
+    outputs = [Channel(527000, 0), Channel(527000, 1), Channel(999999, 2)]
+    with pytest.raises(PhidgetException) as error:
+        ValveBank(outputs, 200.0, 120.0, api=phidget_api(board), vent_settle_s=0.0)
+    assert error.value.code == 3  # EPHIDGET_TIMEOUT
+    assert all(not ch.is_open for ch in board.channels)
+
+
+def test_actual_value_inputs_are_read_as_pressures():
+    board = Board(actual_volts=2.5)
+    valves = bank(board, inputs=[Channel(527000, c) for c in range(3)])
+    np.testing.assert_allclose(valves.actual_pressures(), [50.0, 50.0, 50.0])
+    valves.vent()
+
+
+# -- the lab rig on fakes ---------------------------------------------------------------
+def lab_config(failsafe_ms=1000):
+    return LabConfig(
+        "VPPE-3-1-1/8-2-010-E1",
+        tuple(OUTPUTS),
+        120.0,
+        Calibration(base_px=(320.0, 60.0)),
+        failsafe_ms=failsafe_ms,
+    )
+
+
+def lab_rig(board, camera=None, **kwargs):
+    rig = LabRig(lab_config(**kwargs), valve_api=phidget_api(board), camera=camera or FakeCamera())
+    rig._valves.vent_settle_s = 0.0
+    return rig
+
+
+@pytest.mark.parametrize("exit_by", ["normal", "exception", "keyboard"])
+def test_lab_rig_vents_on_every_exit_path(exit_by):
+    board, camera = Board(), FakeCamera()
+    raised = {"normal": None, "exception": RuntimeError, "keyboard": KeyboardInterrupt}[exit_by]
+    try:
+        with lab_rig(board, camera) as rig:
+            rig.command([90.0, 40.0, 40.0])
+            if raised:
+                raise raised("stop")
+    except (RuntimeError, KeyboardInterrupt):
+        pass
+    assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)
+    assert camera.closed
+
+
+def test_lab_rig_refreshes_the_failsafe_while_waiting():
+    board = Board()
+    with lab_rig(board, failsafe_ms=120) as rig:
+        rig.command([10.0, 10.0, 10.0])
+        start = len(board.calls)
+        rig.advance(0.3)
+        resets = sum(m == "resetFailsafe" for _, _, m, _ in board.calls[start:])
+    assert resets >= 3 * 6  # every failsafe/4 on each of three channels
+
+
+def test_a_detach_mid_recording_stops_safely_and_keeps_the_samples(tmp_path):
+    board = Board()
+    rig = lab_rig(board)
+    times = np.arange(10) * 0.01
+    commands = np.full((10, 3), 30.0)
+
+    def unplug_after_four(k, _capture):
+        if k == 3:
+            board.channels[1].unplug()
+
+    with pytest.raises(ValveError, match="detached"):
+        session.record(
+            lambda _camera_file: rig,
+            tmp_path / "s",
+            times,
+            commands,
+            {"name": "test"},
+            on_sample=unplug_after_four,
+        )
+    rows = (tmp_path / "s" / session.LOG_FILE).read_text().splitlines()
+    assert len(rows) == 1 + 4  # header + the four samples taken
+    meta = json.loads((tmp_path / "s" / session.META_FILE).read_text())
+    assert meta["complete"] is False
+    assert meta["rig"]["kind"] == "lab"
+    # the channels still attached are vented and closed; the unplugged one cannot be
+    # reached (a VPPE whose setpoint cable is cut exhausts by itself, Festo manual)
+    still_attached = [ch for i, ch in enumerate(board.channels) if i != 1]
+    assert all(ch.voltage == 0.0 and not ch.is_open for ch in still_attached)

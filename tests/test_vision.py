@@ -1,0 +1,94 @@
+"""Vision: λ and signed κ measured back from rendered frames, and frames it must refuse."""
+
+import cv2
+import numpy as np
+import pytest
+
+from pdmap import kinematics, render, vision
+from pdmap.camera import Frameset
+from pdmap.robot import SimulatedSegment
+
+SCENE = render.Scene()
+CALIBRATION = vision.Calibration(base_px=SCENE.base_pixel)
+
+
+def frame_of(length_mm, kappa_planar, noise_seed=None, out_of_plane=0.0):
+    _, kappa, psi = kinematics.planar_to_spatial(length_mm, kappa_planar)
+    kx, ky = kappa * np.cos(psi), kappa * np.sin(psi) + out_of_plane
+    backbone = kinematics.backbone(length_mm, np.hypot(kx, ky), np.arctan2(ky, kx), 80)
+    color, depth = render.render(SCENE, backbone)
+    if noise_seed is not None:
+        color, depth = render.add_camera_noise(color, depth, np.random.default_rng(noise_seed))
+    return Frameset(1, 0.0, color, depth, SCENE.intrinsics)
+
+
+def workspace():
+    """λ from rest to full extension and κ from -κmax to +κmax of the simulated segment."""
+    seg = SimulatedSegment()
+    lam_rest, _ = seg.planar_equilibrium(0, 0)
+    lam_max, _ = seg.planar_equilibrium(120, 120)
+    kappa_max = abs(seg.planar_equilibrium(120, 0)[1])
+    return np.linspace(lam_rest, lam_max, 5), np.linspace(-kappa_max, kappa_max, 9)
+
+
+def test_accuracy_over_the_whole_workspace_with_camera_noise():
+    lengths, kappas = workspace()
+    errors = []
+    for i, length in enumerate(lengths):
+        for j, kappa in enumerate(kappas):
+            m = vision.measure(frame_of(length, kappa, noise_seed=100 * i + j), CALIBRATION)
+            assert m.found, (length, kappa, m.reason)
+            errors.append((m.lambda_mm - length, 1e3 * (m.kappa_per_mm - kappa)))
+    errors = np.abs(errors)
+    assert errors[:, 0].max() <= 1.0  # mm
+    assert errors[:, 1].max() <= 0.3  # 1/m
+
+
+def test_sign_convention_p1_bends_to_positive_curvature():
+    seg = SimulatedSegment()
+    q = seg.equilibrium([100.0, 0.0, 0.0])
+    backbone = kinematics.backbone(q[0], np.hypot(q[1], q[2]), np.arctan2(q[2], q[1]))
+    color, depth = render.render(SCENE, backbone)
+    m = vision.measure(Frameset(1, 0.0, color, depth, SCENE.intrinsics), CALIBRATION)
+    assert m.kappa_per_mm > 0.005
+    assert m.kappa_per_mm == pytest.approx(-q[1], abs=3e-4)
+
+
+def test_straight_robot_measures_zero_curvature_and_its_length():
+    m = vision.measure(frame_of(131.0, 0.0), CALIBRATION)
+    assert m.kappa_per_mm == pytest.approx(0.0, abs=5e-5)
+    assert m.lambda_mm == pytest.approx(131.0, abs=0.5)
+
+
+def test_a_frame_without_the_robot_is_flagged():
+    empty = np.full((480, 640, 3), render.BACKGROUND_BGR, np.uint8)
+    m = vision.measure(
+        Frameset(1, 0.0, empty, np.zeros((480, 640), np.uint16), SCENE.intrinsics), CALIBRATION
+    )
+    assert not m.found
+    assert "not found" in m.reason
+    assert np.isnan(m.lambda_mm)
+
+
+def test_a_hidden_marker_is_flagged():
+    frames = frame_of(130.0, 0.004)
+    frames.color_bgr[vision.marker_mask(frames.color_bgr)] = render.BODY_BGR
+    m = vision.measure(frames, CALIBRATION)
+    assert not m.found
+    assert m.reason == "tip marker not found"
+
+
+def test_a_stray_green_object_is_not_taken_for_the_tip():
+    frames = frame_of(130.0, 0.004)
+    frames.color_bgr[vision.marker_mask(frames.color_bgr)] = render.BODY_BGR
+    cv2.circle(frames.color_bgr, (600, 420), 25, render.MARKER_BGR, -1)
+    m = vision.measure(frames, CALIBRATION)
+    assert not m.found
+    assert m.reason == "fitted arc leaves the body"
+
+
+def test_arc_from_tip_is_regular_at_zero_curvature():
+    length, kappa = vision.arc_from_tip(np.array([0.0, 125.0]), CALIBRATION)
+    assert (length, kappa) == (125.0, 0.0)
+    with pytest.raises(ValueError, match="orthogonal"):
+        vision.Calibration(base_px=(0, 0), tangent=(0, 1), normal=(0.5, 0.5))
