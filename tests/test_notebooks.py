@@ -76,6 +76,7 @@ def test_notebook_02_simulate_mode_records_a_session_that_replays_to_every_sampl
         sample_rate_hz=2.0,
     )
     rec = session.load_recording(tmp_path / "raw" / "ci_session")
-    assert rec.complete and len(rec) == 16
+    assert rec.complete
+    assert len(rec) == 16
     dataset = session.load_dataset(tmp_path / "processed" / "ci_session.csv")
     assert len(dataset.X) == 16
