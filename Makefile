@@ -2,6 +2,7 @@
 #   make reproduce   set up .venv, run every notebook, write results/
 #   make test        set up .venv, run the test suite (notebooks included, small sizes)
 #   make lab         open JupyterLab on notebooks/
+#   make bench       speed of pdmap.SOM against MiniSom and xpysom (benchmarks/README.md)
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
@@ -11,7 +12,7 @@ TIMEOUT ?= 3600
 
 export MPLBACKEND := Agg
 
-.PHONY: reproduce test lab check-libusb clean-venv
+.PHONY: reproduce test lab bench check-libusb clean-venv
 
 check-libusb:
 	@if ! /sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
@@ -38,6 +39,10 @@ reproduce: check-libusb $(STAMP)
 
 test: check-libusb $(STAMP)
 	$(BIN)/python -m pytest
+
+bench: check-libusb $(STAMP)
+	$(BIN)/python -m pip install -q -r benchmarks/requirements.txt
+	$(BIN)/python benchmarks/bench_som.py
 
 lab: check-libusb $(STAMP)
 	$(BIN)/jupyter lab --notebook-dir=notebooks

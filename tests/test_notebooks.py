@@ -15,6 +15,7 @@ NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 SMALL = {
     "01_kinematics": {"grid_points": 7, "ramp_time_s": 4.0, "hold_time_s": 2.0, "dt_s": 0.1},
     "02_data_collection": {},  # replays the whole shipped recording (734 frames)
+    "03_som_training": {"map_sizes": [4, 8], "epochs": 4, "trace_every": 2},
 }
 
 

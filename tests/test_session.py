@@ -91,17 +91,14 @@ def test_dataset_round_trip_and_its_errors(tmp_path):
         session.load_dataset(path)
 
 
-def test_replaying_the_shipped_recording_gives_the_committed_dataset(tmp_path):
-    rec = session.load_recording(paths.RAW / "babbling_planar")
+def test_the_shipped_recording_is_complete_and_intact():
+    # replaying it into the committed dataset is checked by the notebook 02 test
+    rec = session.load_recording(paths.RAW / "babbling_planar")  # verifies the checksums
     assert rec.complete
     assert len(rec) == 734
-    dataset, _ = session.extract_dataset(rec, session.noisy_measure(rec.calibration, seed=0))
-    written = session.write_dataset(tmp_path / "babbling_planar.csv", dataset)
-    committed = paths.PROCESSED / "babbling_planar.csv"
-    assert written.read_text() == committed.read_text()
-    assert (
-        session.frames_sidecar(written).read_text() == session.frames_sidecar(committed).read_text()
-    )
+    assert rec.meta["rig"]["kind"] == "simulated"
+    assert (paths.RAW / "babbling_planar" / "camera.db3").stat().st_size < 8e6
+    assert len(session.load_dataset(paths.PROCESSED / "babbling_planar.csv").X) == 734
 
 
 # -- validation: each problem named with its file and row ------------------------------------

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pdmap import SOM
-from pdmap.som import FINAL_GAP, schedule, time_constant_for
+from pdmap.som import FINAL_GAP, schedule, time_constant_for, training_curve
 from pdmap.som_kernels import batch_epoch, online_epoch
 
 
@@ -111,6 +111,17 @@ def test_pca_initialisation_spans_the_two_main_directions():
     assert np.ptp(w[:, 0, 0]) == pytest.approx(4 * X[:, 0].std(ddof=1), rel=1e-3)
     assert np.ptp(w[0, :, 1]) == pytest.approx(4 * X[:, 1].std(ddof=1), rel=0.05)
     assert np.abs(w[..., 2]).max() < 0.01
+
+
+def test_initial_weights_can_be_given_in_physical_units():
+    X = planar_dataset(100)
+    rng = np.random.default_rng(0)
+    start = rng.uniform(0, 1, (3, 4, 4)) * [100, 100, 30, 0.02] + [0, 0, 120, -0.01]
+    # with a vanishing gain, training leaves the given weights where they were
+    som = SOM(3, 4, init=start, gamma=1e-12, gamma_final=1e-12).fit(X, epochs=1)
+    np.testing.assert_allclose(som.codebook, start, rtol=1e-6)
+    with pytest.raises(ValueError, match=r"\(3, 4, d\)"):
+        SOM(3, 4, init=np.zeros((4, 3, 4)))
 
 
 def test_random_initialisation_uses_seeded_samples():
@@ -275,3 +286,16 @@ def test_bad_input_fails_clearly(trained):
         som.complete(X, method="knn")
     with pytest.raises(RuntimeError, match="not trained"):
         SOM(3, 3).bmu(X)
+
+
+def test_on_epoch_sees_every_epoch_and_the_curve_traces_falling_errors():
+    X = planar_dataset(150)
+    seen = []
+    SOM(6, 6).fit(X, epochs=5, on_epoch=lambda e, som: seen.append((e, som.n_updates_)))
+    assert seen == [(e, 150 * e) for e in range(1, 6)]
+    curve = training_curve(SOM(6, 6, seed=1), X, epochs=9, every=4)
+    np.testing.assert_array_equal(curve["epoch"], [4, 8, 9])
+    assert np.all(np.diff(curve["seconds"]) > 0)
+    assert curve["qe"][-1] < curve["qe"][0]
+    batch = training_curve(SOM(6, 6), X, epochs=3, mode="batch")
+    np.testing.assert_array_equal(batch["epoch"], [1, 2, 3])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,8 @@ class SOM:
     init
         ``"pca"`` (default): the lattice spans ±2 standard deviations of the
         data's first two principal components; ``"random"``: weights are
-        training samples drawn with ``seed``.
+        training samples drawn with ``seed``; or an array ``(rows, cols, d)``
+        of initial weights in physical units (e.g. a map of a similar robot).
     seed
         Seeds the sample order of every epoch and the random initialisation.
     """
@@ -83,12 +85,16 @@ class SOM:
         gamma: float = 0.5,
         gamma_final: float = 0.01,
         eta: float | None = None,
-        init: str = "pca",
+        init: str | ArrayLike = "pca",
     ) -> None:
         if int(rows) < 1 or int(cols) < 1 or int(rows) * int(cols) < 2:
             raise ValueError(f"a map needs at least 2 nodes, got {rows} x {cols}")
-        if init not in ("pca", "random"):
-            raise ValueError(f"init must be 'pca' or 'random', got {init!r}")
+        if isinstance(init, str) and init not in ("pca", "random"):
+            raise ValueError(f"init must be 'pca', 'random' or an array, got {init!r}")
+        if not isinstance(init, str):
+            init = np.array(init, dtype=float)
+            if init.ndim != 3 or init.shape[:2] != (int(rows), int(cols)):
+                raise ValueError(f"initial weights must be ({rows}, {cols}, d), got {init.shape}")
         self.rows, self.cols, self.seed = int(rows), int(cols), int(seed)
         self.sigma = float(sigma) if sigma is not None else max(rows, cols) / 2.0
         self.sigma_final, self.gamma, self.gamma_final = sigma_final, gamma, gamma_final
@@ -116,12 +122,14 @@ class SOM:
         shuffle: bool = True,
         progress: bool = False,
         feature_names: list[str] | None = None,
+        on_epoch: Callable[[int, SOM], None] | None = None,
     ) -> SOM:
         """Initialise on X (physical units, one sample per row) and train; returns the map.
 
         ``mode="online"`` is the paper's sequential rule, ``"batch"`` Kohonen's
         batch map. ``shuffle`` presents each epoch's samples in a seeded random
-        order (online only; ``False`` keeps the data order).
+        order (online only; ``False`` keeps the data order). ``on_epoch(e, som)``
+        is called after each epoch (e = 1, 2, ...), e.g. to trace errors.
         """
         data = self._validate_training(X, first=True)
         self.feature_names = list(feature_names) if feature_names is not None else None
@@ -131,7 +139,7 @@ class SOM:
         scaled = self._to_scaled(data)
         self.weights_ = self._initial_weights(scaled)
         self.sigma_, self.gamma_, self.n_updates_ = self.sigma, self.gamma, 0
-        return self._train(scaled, mode, epochs, shuffle, progress, self.eta)
+        return self._train(scaled, mode, epochs, shuffle, progress, self.eta, on_epoch)
 
     def partial_fit(
         self,
@@ -144,6 +152,7 @@ class SOM:
         eta: float | None = None,
         shuffle: bool = True,
         progress: bool = False,
+        on_epoch: Callable[[int, SOM], None] | None = None,
     ) -> SOM:
         """Continue training from the current weights and schedule (recalibration).
 
@@ -156,7 +165,7 @@ class SOM:
         scaled = self._to_scaled(self._validate_training(X, first=False))
         self.sigma_ = self.sigma_ if sigma is None else float(sigma)
         self.gamma_ = self.gamma_ if gamma is None else float(gamma)
-        return self._train(scaled, mode, epochs, shuffle, progress, eta)
+        return self._train(scaled, mode, epochs, shuffle, progress, eta, on_epoch)
 
     def _train(
         self,
@@ -166,6 +175,7 @@ class SOM:
         shuffle: bool,
         progress: bool,
         eta: float | None,
+        on_epoch: Callable[[int, SOM], None] | None = None,
     ) -> SOM:
         if int(epochs) < 1:
             raise ValueError(f"epochs must be at least 1, got {epochs}")
@@ -176,7 +186,7 @@ class SOM:
             eta = eta if eta is not None else time_constant_for(n_steps)
             dim = self.weights_.shape[-1]
             weights_t = np.ascontiguousarray(self.weights_.reshape(-1, dim).T)
-            for _ in bar:
+            for epoch in bar:
                 order = self._rng.permutation(len(scaled)) if shuffle else np.arange(len(scaled))
                 self.sigma_, self.gamma_ = som_kernels.online_epoch(
                     weights_t,
@@ -189,20 +199,29 @@ class SOM:
                     self.gamma_final,
                     eta,
                 )
+                self.n_updates_ += len(scaled)
+                if on_epoch is not None:
+                    self.weights_ = weights_t.T.reshape(self.rows, self.cols, dim).copy()
+                    on_epoch(epoch + 1, self)
             self.weights_ = weights_t.T.reshape(self.rows, self.cols, dim).copy()
-            self.n_updates_ += n_steps
         elif mode == "batch":
             eta = eta if eta is not None else time_constant_for(epochs)
-            for _ in bar:
+            for epoch in bar:
                 self.weights_ = som_kernels.batch_epoch(self.weights_, scaled, self.sigma_)
                 self.sigma_ -= (self.sigma_ - self.sigma_final) / eta
-            self.n_updates_ += epochs
+                self.n_updates_ += 1
+                if on_epoch is not None:
+                    on_epoch(epoch + 1, self)
         else:
             raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
         return self
 
     def _initial_weights(self, scaled: NDArray) -> NDArray:
         n, dim = scaled.shape
+        if not isinstance(self.init, str):
+            if self.init.shape[-1] != dim:
+                raise ValueError(f"initial weights have {self.init.shape[-1]} columns, data {dim}")
+            return (self.init - self.offset_) / self.scale_
         if self.init == "random":
             picks = self._rng.choice(
                 n, size=self.rows * self.cols, replace=n < self.rows * self.cols
@@ -324,7 +343,7 @@ class SOM:
             "cols": self.cols,
             "dim": int(self.weights_.shape[-1]),
             "seed": self.seed,
-            "init": self.init,
+            "init": self.init if isinstance(self.init, str) else "array",
             "sigma": self.sigma,
             "sigma_final": self.sigma_final,
             "gamma": self.gamma,
@@ -377,7 +396,7 @@ class SOM:
             gamma=meta["gamma"],
             gamma_final=meta["gamma_final"],
             eta=meta["eta"],
-            init=meta["init"],
+            init=meta["init"] if meta["init"] != "array" else "pca",
         )
         som.weights_ = arrays["weights"].astype(float)
         som.offset_, som.scale_ = arrays["offset"].astype(float), arrays["scale"].astype(float)
@@ -416,3 +435,30 @@ class SOM:
             row, col = np.argwhere(bad)[0]
             raise ValueError(f"row {row}, column {col}: value {data[row, col]} is not finite")
         return data
+
+
+def training_curve(
+    som: SOM, X: ArrayLike, epochs: int, mode: str = "online", every: int = 1, **fit_options
+) -> dict[str, NDArray[np.float64]]:
+    """Train ``som`` on X and trace its errors: epoch, training seconds, QE and TE.
+
+    Errors are evaluated on X after every ``every`` epochs and the last one;
+    the time spent evaluating them is not counted as training time.
+    """
+    import time
+
+    rows: list[tuple[float, float, float, float]] = []
+    clock = {"eval": 0.0}
+    start = time.perf_counter()
+
+    def trace(epoch: int, trained: SOM) -> None:
+        if epoch % every and epoch != epochs:
+            return
+        t0 = time.perf_counter()
+        elapsed = t0 - start - clock["eval"]
+        rows.append((epoch, elapsed, trained.quantization_error(X), trained.topographic_error(X)))
+        clock["eval"] += time.perf_counter() - t0
+
+    som.fit(X, mode=mode, epochs=epochs, on_epoch=trace, **fit_options)
+    table = np.array(rows)
+    return {"epoch": table[:, 0], "seconds": table[:, 1], "qe": table[:, 2], "te": table[:, 3]}
