@@ -105,8 +105,13 @@ def bench_batch(x, epochs, repeats, peer_repeats):
 
     w0 = initial_codebook(x, 60, 60)
 
+    # the same last σ as xpysom's exponential schedule, 30 (1/30)^((T-1)/T), for equal errors
+    last_sigma = 30.0 * (1.0 / 30.0) ** ((epochs - 1) / epochs)
+    eta = time_constant_for(epochs, final_gap=(last_sigma - 1.0) / 29.0)
+
     def run_pdmap():
-        return SOM(60, 60, seed=0, sigma=30.0, init=w0).fit(x, "batch", epochs).weights_
+        som = SOM(60, 60, seed=0, sigma=30.0, eta=eta, init=w0)
+        return som.fit(x, "batch", epochs).weights_
 
     def run_xpysom():
         peer = XPySom(
