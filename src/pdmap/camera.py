@@ -262,8 +262,8 @@ def play_recording(path: str | Path, timeout_s: float = 20.0) -> Iterator[Frames
     """Every colour + depth pair of a ``.db3`` recording, in order, once; then stops.
 
     Loss-free: sensors are opened on the playback device directly, into large
-    frame queues, with playback paused until all of them have started and
-    ``real_time`` off; pairs are matched by frame number.
+    frame queues, with playback paused before the first starts and resumed
+    after all have, and ``real_time`` off; pairs are matched by frame number.
     """
     import pyrealsense2 as rs
 
@@ -275,13 +275,14 @@ def play_recording(path: str | Path, timeout_s: float = 20.0) -> Iterator[Frames
     playback.set_real_time(False)
     sensors = list(device.query_sensors())
     queues = {}
-    for i, sensor in enumerate(sensors):
+    # paused before the first sensor starts: pausing only after it (the research note's
+    # recipe) lost the first frame of the other stream in 4 of 32 playbacks under load
+    playback.pause()
+    for sensor in sensors:
         kind = "depth" if sensor.is_depth_sensor() else "color"
         queues[kind] = rs.frame_queue(4096, keep_frames=True)
         sensor.open(sensor.get_stream_profiles())
         sensor.start(queues[kind])
-        if i == 0:
-            playback.pause()
     playback.resume()
     color_profile = next(
         p for s in sensors for p in s.get_stream_profiles() if p.stream_type() == rs.stream.color

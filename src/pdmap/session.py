@@ -245,40 +245,45 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
     return Recording(folder, meta, log)
 
 
-def _read_log(path: Path, full_scale_kpa: float) -> dict[str, NDArray[np.float64]]:
+def _numeric_rows(path: Path, columns: tuple[str, ...]) -> Iterator[tuple[int, list[float]]]:
+    """(line number, values) of a CSV with exactly this header and only numbers."""
     with path.open(newline="") as handle:
         reader = csv.reader(handle)
         header = next(reader, None)
-        if header is None or tuple(header) != LOG_COLUMNS:
-            raise RecordingError(f"{path}, row 1: header {header} is not {list(LOG_COLUMNS)}")
-        rows = []
+        if header is None or tuple(header) != columns:
+            raise RecordingError(f"{path}, row 1: header {header} is not {list(columns)}")
         for line, row in enumerate(reader, start=2):
-            if len(row) != len(LOG_COLUMNS):
+            if len(row) != len(columns):
                 raise RecordingError(
                     f"{path}, row {line}: {len(row)} fields, expected "
-                    f"{len(LOG_COLUMNS)} (truncated or malformed)"
+                    f"{len(columns)} (truncated or malformed)"
                 )
             try:
-                values = [float(v) for v in row]
+                yield line, [float(v) for v in row]
             except ValueError as error:
                 raise RecordingError(f"{path}, row {line}: {error}") from None
-            for name, value in zip(LOG_COLUMNS, values, strict=True):
-                if math.isnan(value) and not name.startswith(
-                    ("p1_actual", "p2_actual", "p3_actual", "true_")
-                ):
-                    raise RecordingError(f"{path}, row {line}: {name} is NaN")
-                if "kpa" in name and not math.isnan(value) and not 0 <= value <= full_scale_kpa:
-                    raise RecordingError(
-                        f"{path}, row {line}: {name} = {value} kPa is outside "
-                        f"the valve's range 0-{full_scale_kpa:g} kPa"
-                    )
-            if rows and values[1] <= rows[-1][1]:
-                raise RecordingError(f"{path}, row {line}: time {values[1]} s does not increase")
-            if rows and values[2] <= rows[-1][2]:
+
+
+def _read_log(path: Path, full_scale_kpa: float) -> dict[str, NDArray[np.float64]]:
+    rows: list[list[float]] = []
+    for line, values in _numeric_rows(path, LOG_COLUMNS):
+        for name, value in zip(LOG_COLUMNS, values, strict=True):
+            if math.isnan(value) and not name.startswith(
+                ("p1_actual", "p2_actual", "p3_actual", "true_")
+            ):
+                raise RecordingError(f"{path}, row {line}: {name} is NaN")
+            if "kpa" in name and not math.isnan(value) and not 0 <= value <= full_scale_kpa:
                 raise RecordingError(
-                    f"{path}, row {line}: frame number {values[2]:.0f} does not increase"
+                    f"{path}, row {line}: {name} = {value} kPa is outside "
+                    f"the valve's range 0-{full_scale_kpa:g} kPa"
                 )
-            rows.append(values)
+        if rows and values[1] <= rows[-1][1]:
+            raise RecordingError(f"{path}, row {line}: time {values[1]} s does not increase")
+        if rows and values[2] <= rows[-1][2]:
+            raise RecordingError(
+                f"{path}, row {line}: frame number {values[2]:.0f} does not increase"
+            )
+        rows.append(values)
     if not rows:
         raise RecordingError(f"{path}: no samples")
     table = np.array(rows)
@@ -308,11 +313,13 @@ def extract_dataset(
     pressures = recording.pressures_kpa
     row_of_frame = {int(f): i for i, f in enumerate(recording.log["frame_number"])}
     rows, frames, flagged = [], [], []
+    seen = 0
     bar = tqdm(recording.framesets(), total=len(recording), desc="replay", disable=not progress)
     for frameset in bar:
         i = row_of_frame.get(frameset.frame_number)
         if i is None:
             continue
+        seen += 1
         m = measure(frameset)
         if on_frame is not None:
             on_frame(i, frameset, m)
@@ -322,6 +329,11 @@ def extract_dataset(
         p = pressures[i]
         rows.append([p[0], 0.5 * (p[1] + p[2]), m.lambda_mm, m.kappa_per_mm])
         frames.append(frameset.frame_number)
+    if recording.complete and seen != len(recording):
+        raise RecordingError(
+            f"{recording.folder / CAMERA_FILE}: playback delivered {seen} of the "
+            f"{len(recording)} logged frames"
+        )
     return Dataset(np.array(rows).reshape(-1, 4), np.array(frames, dtype=np.int64)), flagged
 
 
@@ -350,22 +362,11 @@ def load_dataset(path: str | Path) -> Dataset:
     path = Path(path)
     if not path.is_file():
         raise RecordingError(f"{path}: dataset not found")
-    with path.open(newline="") as handle:
-        reader = csv.reader(handle)
-        header = next(reader, None)
-        if header is None or tuple(header) != DATASET_COLUMNS:
-            raise RecordingError(f"{path}, row 1: header {header} is not {list(DATASET_COLUMNS)}")
-        rows = []
-        for line, row in enumerate(reader, start=2):
-            if len(row) != 4:
-                raise RecordingError(f"{path}, row {line}: {len(row)} fields, expected 4")
-            try:
-                values = [float(v) for v in row]
-            except ValueError as error:
-                raise RecordingError(f"{path}, row {line}: {error}") from None
-            if not all(map(math.isfinite, values)):
-                raise RecordingError(f"{path}, row {line}: values must be finite, got {row}")
-            rows.append(values)
+    rows = []
+    for line, values in _numeric_rows(path, DATASET_COLUMNS):
+        if not all(map(math.isfinite, values)):
+            raise RecordingError(f"{path}, row {line}: values must be finite, got {values}")
+        rows.append(values)
     if not rows:
         raise RecordingError(f"{path}: no samples")
     sidecar = frames_sidecar(path)
