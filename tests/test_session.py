@@ -170,3 +170,11 @@ def test_a_changed_file_fails_its_checksum(recording_copy):
     rewrite_log(recording_copy, lambda rows: rows[2].__setitem__(3, "1.000001"))
     with pytest.raises(RecordingError, match=r"pressures\.csv: sha256 differs"):
         session.load_recording(recording_copy)
+
+
+def test_a_replay_that_misses_logged_frames_fails(small_recording):
+    rec = session.load_recording(small_recording)
+    rec.log["frame_number"] = rec.log["frame_number"].copy()
+    rec.log["frame_number"][4] = 99  # a logged frame that the camera file does not hold
+    with pytest.raises(RecordingError, match=r"camera\.db3: playback delivered 11 of the 12"):
+        session.extract_dataset(rec, session.noisy_measure(rec.calibration, 0))
