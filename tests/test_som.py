@@ -299,3 +299,16 @@ def test_on_epoch_sees_every_epoch_and_the_curve_traces_falling_errors():
     assert curve["qe"][-1] < curve["qe"][0]
     batch = training_curve(SOM(6, 6), X, epochs=3, mode="batch")
     np.testing.assert_array_equal(batch["epoch"], [1, 2, 3])
+
+
+def test_the_fused_four_feature_path_equals_the_general_one():
+    # a constant fifth column scales to 0 and stays 0: same winners, same updates
+    # (to rounding: the compiler fuses multiply-adds differently in the two loops)
+    X = planar_dataset(150, seed=5)
+    start = SOM(6, 7, seed=0).fit(X, epochs=1).codebook
+    X5 = np.column_stack([X, np.full(len(X), 7.0)])
+    start5 = np.concatenate([start, np.full((6, 7, 1), 7.0)], axis=-1)
+    four = SOM(6, 7, seed=3, init=start).fit(X, epochs=3)
+    five = SOM(6, 7, seed=3, init=start5).fit(X5, epochs=3)
+    np.testing.assert_allclose(four.weights_, five.weights_[..., :4], rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(four.bmu(X), five.bmu(X5))

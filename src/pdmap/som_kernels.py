@@ -17,7 +17,82 @@ from scipy.spatial import cKDTree
 NEIGHBOURHOOD_CUTOFF_SIGMAS = 9.0
 
 
-@njit(cache=True, fastmath={"contract", "nsz", "reassoc"})
+_FAST = {"contract", "nsz", "reassoc"}
+#: Distances are searched for their minimum block by block (vectorised), then within one block.
+_BLOCK = 64
+
+
+@njit(cache=True, fastmath=_FAST)
+def _squared_distances(weights_t: NDArray, x: NDArray, dist: NDArray) -> None:
+    """dist[n] = Σ_f (w_f[n] - x_f)², summed in feature order (one fused pass when d = 4)."""
+    dim, n_nodes = weights_t.shape
+    if dim == 4:  # the paper's x^k = [p1, p23, λ, κ]
+        a0, a1, a2, a3 = x[0], x[1], x[2], x[3]
+        w0, w1, w2, w3 = weights_t[0], weights_t[1], weights_t[2], weights_t[3]
+        for n in range(n_nodes):
+            t0, t1, t2, t3 = w0[n] - a0, w1[n] - a1, w2[n] - a2, w3[n] - a3
+            dist[n] = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3
+        return
+    w0 = weights_t[0]
+    for n in range(n_nodes):
+        t = w0[n] - x[0]
+        dist[n] = t * t
+    for f in range(1, dim):
+        wf, xf = weights_t[f], x[f]
+        for n in range(n_nodes):
+            t = wf[n] - xf
+            dist[n] += t * t
+
+
+@njit(cache=True, fastmath=_FAST)
+def _first_minimum(dist: NDArray, block_min: NDArray) -> int:
+    """Index of the first smallest entry (equation 5's argmin, ties to the lowest index)."""
+    n_nodes = dist.size
+    for b in range(block_min.size):
+        block = dist[b * _BLOCK : min(n_nodes, (b + 1) * _BLOCK)]
+        m = np.inf
+        for v in range(block.size):
+            m = min(m, block[v])
+        block_min[b] = m
+    best, first = np.inf, 0
+    for b in range(block_min.size):
+        if block_min[b] < best:
+            best, first = block_min[b], b
+    winner = first * _BLOCK
+    while dist[winner] != best:
+        winner += 1
+    return winner
+
+
+@njit(cache=True, fastmath=_FAST)
+def _pull(weights_t, cols, x, h_row, h_span, i0, i1, j0, j1) -> None:
+    """w^j ← w^j - γ h^ij (w^j - x) over the lattice rectangle [i0, i1) x [j0, j1).
+
+    ``h_row`` already carries γ; ``h_span`` is the column factor over [j0, j1).
+    """
+    dim = weights_t.shape[0]
+    if dim == 4:
+        a0, a1, a2, a3 = x[0], x[1], x[2], x[3]
+        for i in range(i0, i1):
+            lo, hi = i * cols + j0, i * cols + j1
+            s0, s1 = weights_t[0, lo:hi], weights_t[1, lo:hi]
+            s2, s3 = weights_t[2, lo:hi], weights_t[3, lo:hi]
+            for j in range(s0.size):
+                g = h_row[i] * h_span[j]
+                s0[j] -= g * (s0[j] - a0)
+                s1[j] -= g * (s1[j] - a1)
+                s2[j] -= g * (s2[j] - a2)
+                s3[j] -= g * (s3[j] - a3)
+        return
+    for f in range(dim):
+        xf = x[f]
+        for i in range(i0, i1):
+            span = weights_t[f, i * cols + j0 : i * cols + j1]
+            for j in range(span.size):
+                span[j] -= h_row[i] * h_span[j] * (span[j] - xf)
+
+
+@njit(cache=True, fastmath=_FAST)
 def online_epoch(
     weights_t: NDArray,
     cols: int,
@@ -40,28 +115,16 @@ def online_epoch(
     (eq. 7); then σ_{t+1} = σ_t - (σ_t - σ̃)/η and γ_{t+1} = γ_t - (γ_t - γ̃)/η
     (eq. 8). Returns (σ, γ) after the last update.
     """
-    dim, n_nodes = weights_t.shape
+    n_nodes = weights_t.shape[1]
     rows = n_nodes // cols
     dist = np.empty(n_nodes)
+    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK)
     h_row = np.empty(rows)
     h_col = np.empty(cols)
     for k in order:
-        dist[:] = 0.0
-        for f in range(dim - 1):
-            xf, wf = data[k, f], weights_t[f]
-            for n in range(n_nodes):
-                t = wf[n] - xf
-                dist[n] += t * t
-        xf, wf = data[k, dim - 1], weights_t[dim - 1]
-        best = np.inf
-        for n in range(n_nodes):  # last feature, fused with the minimum
-            t = wf[n] - xf
-            d = dist[n] + t * t
-            dist[n] = d
-            best = min(best, d)
-        winner = 0
-        while dist[winner] != best:
-            winner += 1
+        x = data[k]
+        _squared_distances(weights_t, x, dist)
+        winner = _first_minimum(dist, block_min)
         bi, bj = winner // cols, winner % cols
         two_sigma_sq = 2.0 * sigma * sigma
         reach = int(NEIGHBOURHOOD_CUTOFF_SIGMAS * sigma) + 1
@@ -71,14 +134,7 @@ def online_epoch(
             h_row[i] = math.exp(-((i - bi) ** 2) / two_sigma_sq) * gamma
         for j in range(j0, j1):
             h_col[j] = math.exp(-((j - bj) ** 2) / two_sigma_sq)
-        h_span = h_col[j0:j1]
-        for f in range(dim):
-            xf = data[k, f]
-            for i in range(i0, i1):
-                g_row = h_row[i]
-                w_span = weights_t[f, i * cols + j0 : i * cols + j1]
-                for j in range(w_span.size):
-                    w_span[j] -= g_row * h_span[j] * (w_span[j] - xf)
+        _pull(weights_t, cols, x, h_row, h_col[j0:j1], i0, i1, j0, j1)
         sigma = sigma - (sigma - sigma_final) / eta
         gamma = gamma - (gamma - gamma_final) / eta
     return sigma, gamma
