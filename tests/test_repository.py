@@ -84,3 +84,15 @@ def test_ruff_is_clean():
         check=False,
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_repo_review_reports_no_failures():
+    result = subprocess.run(
+        [sys.executable, "-m", "repo_review", str(paths.ROOT), "--format", "json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    checks = json.loads(result.stdout)["checks"]
+    failed = {name: c["description"] for name, c in checks.items() if c["result"] is False}
+    assert not failed
