@@ -1,10 +1,10 @@
-"""Shared test settings: a headless matplotlib backend."""
+"""Shared test settings (a headless matplotlib backend) and fixtures."""
 
 import os
+import shutil
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import numpy as np
 import pytest
 
 from pdmap import babbling, session
@@ -32,13 +32,6 @@ def small_recording(tmp_path_factory):
 @pytest.fixture
 def recording_copy(small_recording, tmp_path):
     """A fresh copy of the small recording that a test may damage."""
-    import shutil
-
     target = tmp_path / "copy"
     shutil.copytree(small_recording, target)
     return target
-
-
-@pytest.fixture(scope="session")
-def rng_factory():
-    return np.random.default_rng

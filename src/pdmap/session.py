@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
 import pdmap
-from pdmap import paths
+from pdmap import paths, render, vision
 from pdmap.camera import Frameset, play_recording, recorded_frame_counts
 from pdmap.rig import Capture, Rig
 from pdmap.vision import Calibration, Measurement
@@ -388,7 +388,6 @@ def noisy_measure(
     The noise of each frame is drawn from (seed, frame number), so a replay
     gives the same dataset whatever order or subset of frames it sees.
     """
-    from pdmap import render, vision
 
     def measure(frames: Frameset) -> Measurement:
         rng = np.random.default_rng([seed, frames.frame_number])

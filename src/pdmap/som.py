@@ -14,6 +14,7 @@ paper's partial-vector prediction.
 from __future__ import annotations
 
 import json
+import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -445,8 +446,6 @@ def training_curve(
     Errors are evaluated on X after every ``every`` epochs and the last one;
     the time spent evaluating them is not counted as training time.
     """
-    import time
-
     rows: list[tuple[float, float, float, float]] = []
     clock = {"eval": 0.0}
     start = time.perf_counter()
