@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from Phidget22.ErrorCode import ErrorCode
+from Phidget22.ErrorEventCode import ErrorEventCode
 from Phidget22.PhidgetException import PhidgetException
 
 from pdmap.camera import CameraIntrinsics, Frameset
@@ -30,7 +31,7 @@ class FakeChannel:
     def __init__(self):
         self.serial, self.channel, self.hub_port = -1, -1, -1
         self.attached = self.is_open = False
-        self.detach_handler = None
+        self.detach_handler = self.error_handler = None
         self.board.channels.append(self)
 
     def _log(self, method, *args):
@@ -58,6 +59,9 @@ class FakeChannel:
     def setOnDetachHandler(self, handler):
         self.detach_handler = handler
 
+    def setOnErrorHandler(self, handler):
+        self.error_handler = handler
+
     def openWaitForAttachment(self, timeout_ms):
         self._log("openWaitForAttachment", timeout_ms)
         if self.serial not in self.board.serials:
@@ -67,6 +71,12 @@ class FakeChannel:
     def close(self):
         self._log("close")
         self.attached = self.is_open = False
+
+    def trip_failsafe(self):
+        """What the library does when the failsafe timer expires: 0 V and an error event."""
+        self.voltage = 0.0
+        if self.error_handler:
+            self.error_handler(self, ErrorEventCode.EEPHIDGET_FAILSAFE, "Failsafe Triggered")
 
     def unplug(self):
         """Simulate a USB detach: the library calls the detach handler."""

@@ -76,6 +76,18 @@ def test_dataset_extraction_measures_every_frame_close_to_the_truth(small_record
     np.testing.assert_allclose(dataset.X[:, 1], 0.5 * (p[:, 1] + p[:, 2]))
 
 
+def test_only_simulated_frames_get_camera_noise(small_recording):
+    rec = session.load_recording(small_recording)
+    frames = next(iter(rec.framesets()))
+    clean = frames.color_bgr.copy()
+    rec.frame_measurer(0)(frames)
+    assert (frames.color_bgr.astype(int) - clean).std() == pytest.approx(4.0, rel=0.05)
+    rec.meta["rig"]["kind"] = "lab"
+    frames = next(iter(rec.framesets()))
+    assert rec.frame_measurer(0)(frames).found
+    np.testing.assert_array_equal(frames.color_bgr, clean)
+
+
 def test_dataset_round_trip_and_its_errors(tmp_path):
     X = np.array([[10.0, 20.0, 125.5, 0.00123], [0.0, 99.5, 134.25, -0.0071]])
     path = session.write_dataset(tmp_path / "d.csv", session.Dataset(X, np.array([3, 7])))

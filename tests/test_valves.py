@@ -1,6 +1,8 @@
 """Festo VPPE mapping and the Phidget22 valve bank, tested through fakes of the real API."""
 
 import json
+import os
+import signal
 import time
 
 import numpy as np
@@ -114,6 +116,23 @@ def test_actual_value_inputs_are_read_as_pressures():
     valves = bank(board, inputs=[Channel(527000, c) for c in range(3)])
     np.testing.assert_allclose(valves.actual_pressures(), [50.0, 50.0, 50.0])
     valves.vent()
+    # a 0-5 V input behind a 2:1 divider reads half the valve's voltage
+    halved = bank(
+        Board(actual_volts=2.5), inputs=[Channel(527000, c) for c in range(3)], input_gain=2.0
+    )
+    np.testing.assert_allclose(halved.actual_pressures(), [100.0, 100.0, 100.0])
+    halved.vent()
+
+
+def test_a_tripped_failsafe_stops_the_control_loop():
+    board = Board()
+    valves = bank(board)
+    valves.set_pressures([40.0, 40.0, 40.0])
+    board.channels[2].trip_failsafe()
+    with pytest.raises(ValveError, match="failsafe tripped on serial 527000 channel 2"):
+        valves.set_pressures([40.0, 40.0, 40.0])
+    valves.vent()
+    assert all(not ch.is_open for ch in board.channels)
 
 
 # -- the lab rig on fakes ---------------------------------------------------------------
@@ -146,6 +165,16 @@ def test_lab_rig_vents_on_every_exit_path(exit_by):
         pass
     assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)
     assert camera.closed
+
+
+def test_sigterm_vents_the_lab_rig():
+    board, camera = Board(), FakeCamera()
+    rig = lab_rig(board, camera)
+    rig.command([90.0, 40.0, 40.0])
+    with pytest.raises(SystemExit), rig:
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
 
 
 def test_lab_rig_refreshes_the_failsafe_while_waiting():

@@ -13,7 +13,10 @@ A rig is a context manager that vents every chamber on every exit path
 
 from __future__ import annotations
 
+import atexit
 import json
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -141,6 +144,7 @@ class LabConfig:
     max_pressure_kpa: float
     calibration: Calibration
     inputs: tuple[Channel, ...] = ()
+    input_gain: float = 1.0  # valve volts per volt read on the inputs (2.0 behind a 2:1 divider)
     camera_serial: str | None = None
     failsafe_ms: int = 1000
     full_scale_kpa: float = field(init=False)
@@ -207,6 +211,9 @@ def load_lab_config(path: str | Path) -> LabConfig:
     inputs = channels(valves.get("inputs", []), "valves.inputs")
     if inputs and len(inputs) != 3:
         raise fail("valves.inputs", f"need 3 channels or none, got {len(inputs)}")
+    input_gain = valves.get("input_gain", 1.0)
+    if not isinstance(input_gain, (int, float)) or not input_gain > 0:
+        raise fail("valves.input_gain", f"must be a positive number, got {input_gain!r}")
     max_p = get(get(raw, "robot", ""), "max_pressure_kpa", "robot.")
     if not isinstance(max_p, (int, float)) or not max_p > 0:
         raise fail("robot.max_pressure_kpa", f"must be a positive number of kPa, got {max_p!r}")
@@ -225,6 +232,7 @@ def load_lab_config(path: str | Path) -> LabConfig:
             valve_part_number=str(get(valves, "part_number", "valves.")),
             outputs=outputs,
             inputs=inputs,
+            input_gain=float(input_gain),
             max_pressure_kpa=float(max_p),
             calibration=calibration,
             camera_serial=(raw.get("camera") or {}).get("serial"),
@@ -238,6 +246,10 @@ def load_lab_config(path: str | Path) -> LabConfig:
             f"{config.max_pressure_kpa} kPa exceeds the valve's {config.full_scale_kpa} kPa",
         )
     return config
+
+
+def _exit_on_sigterm(signum: int, _frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 class LabRig(Rig):
@@ -261,15 +273,22 @@ class LabRig(Rig):
             config.full_scale_kpa,
             config.max_pressure_kpa,
             inputs=list(config.inputs) or None,
+            input_gain=config.input_gain,
             failsafe_ms=config.failsafe_ms,
             api=valve_api,
         )
+        self._vented = False
+        # vent at interpreter exit, and turn SIGTERM into SystemExit so that every
+        # `with`/`finally` block runs (a hard kill is left to the hardware failsafe)
+        atexit.register(self.vent)
+        self._previous_sigterm = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous_sigterm = signal.signal(signal.SIGTERM, _exit_on_sigterm)
         try:
             self._camera = camera or LiveCamera(config.camera_serial, record_to=record_to)
         except BaseException:
-            self._valves.vent()
+            self.vent()
             raise
-        self._vented = False
 
     def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         clamped = clamp_pressure(pressures_kpa, self.max_pressure_kpa)
@@ -291,10 +310,15 @@ class LabRig(Rig):
         if self._vented:
             return
         self._vented = True
+        atexit.unregister(self.vent)
+        if self._previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, self._previous_sigterm)
         try:
             self._valves.vent()
         finally:
-            self._camera.close()
+            camera = getattr(self, "_camera", None)
+            if camera is not None:
+                camera.close()
 
     def describe(self) -> dict[str, Any]:
         c = self.config

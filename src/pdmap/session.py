@@ -201,6 +201,14 @@ class Recording:
         """The recorded frames, loss-free, in order."""
         return play_recording(self.folder / CAMERA_FILE)
 
+    def frame_measurer(self, noise_seed: int) -> Callable[[Frameset], Measurement]:
+        """How to measure this recording's frames: a simulated rig's are noise-free, so
+        seeded camera noise is added first; a real camera's are measured as they are.
+        """
+        if self.meta["rig"].get("kind") == "simulated":
+            return noisy_measure(self.calibration, noise_seed)
+        return lambda frames: vision.measure(frames, self.calibration)
+
 
 def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recording:
     """Read and validate a recording folder; errors name the file, the row and the problem."""

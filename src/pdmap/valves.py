@@ -86,6 +86,10 @@ def _phidget_classes():
     return VoltageOutput, VoltageInput, PhidgetException, ErrorCode
 
 
+#: Phidget22.ErrorEventCode.EEPHIDGET_FAILSAFE: the failsafe timer expired and the output went to 0 V.
+FAILSAFE_EVENT = 4108
+
+
 class ValveBank:
     """One VPPE per chamber on Phidget VoltageOutput channels, optional actual-value inputs.
 
@@ -99,6 +103,7 @@ class ValveBank:
         full_scale: float,
         max_pressure_kpa: float,
         inputs: list[Channel] | None = None,
+        input_gain: float = 1.0,
         failsafe_ms: int = 1000,
         attach_timeout_ms: int = 5000,
         vent_settle_s: float = 0.5,
@@ -107,11 +112,12 @@ class ValveBank:
         if inputs and len(inputs) != len(outputs):
             raise ValueError("give one actual-value input per output, or none")
         self.full_scale, self.max_pressure_kpa = full_scale, max_pressure_kpa
+        self.input_gain = input_gain  # valve volts per volt read (2.0 behind a 2:1 divider)
         self.failsafe_ms, self.vent_settle_s = failsafe_ms, vent_settle_s
         self._api = api or _phidget_classes()
         output_cls, input_cls, self._exception, self._codes = self._api
         self._outputs, self._inputs = [], []
-        self._detached: list[str] = []
+        self._faults: list[str] = []  # detaches and tripped failsafes, by channel
         self._software_watchdog: threading.Thread | None = None
         self._last_refresh = time.monotonic()
         self._lock = threading.Lock()
@@ -135,11 +141,21 @@ class ValveBank:
             ch.setHubPort(spec.hub_port)
         ch.setChannel(spec.channel)
         ch.setOnDetachHandler(self._on_detach)
+        ch.setOnErrorHandler(self._on_error)
         ch.openWaitForAttachment(timeout_ms)
         return ch
 
+    @staticmethod
+    def _name(ch) -> str:
+        return f"serial {ch.getDeviceSerialNumber()} channel {ch.getChannel()}"
+
     def _on_detach(self, ch) -> None:
-        self._detached.append(f"serial {ch.getDeviceSerialNumber()} channel {ch.getChannel()}")
+        self._faults.append(f"valve channel detached: {self._name(ch)}")
+
+    def _on_error(self, ch, code: int, description: str) -> None:
+        if code == FAILSAFE_EVENT:  # the channel now refuses setpoints until reopened
+            self._faults.append(f"failsafe tripped on {self._name(ch)}")
+        log.error("Phidget error event %s on %s: %s", code, self._name(ch), description)
 
     def _enable_failsafe(self) -> None:
         unsupported = False
@@ -165,6 +181,10 @@ class ValveBank:
                 log.error("control loop silent for %d ms: venting", self.failsafe_ms)
                 self.vent()
 
+    def _raise_on_fault(self) -> None:
+        if self._faults:
+            raise ValveError("; ".join(self._faults))
+
     @property
     def hardware_failsafe(self) -> bool:
         return self._software_watchdog is None
@@ -173,8 +193,7 @@ class ValveBank:
         """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
         if self._closed:
             raise ValveError("the valves are vented and closed")
-        if self._detached:
-            raise ValveError(f"valve channel detached: {', '.join(self._detached)}")
+        self._raise_on_fault()
         volts = pressure_to_voltage(pressures_kpa, self.full_scale, self.max_pressure_kpa)
         if volts.shape != (len(self._outputs),):
             raise ValueError(f"expected {len(self._outputs)} pressures, got {volts.shape}")
@@ -186,8 +205,7 @@ class ValveBank:
 
     def refresh(self) -> None:
         """Keep the failsafe from tripping while holding the current setpoints."""
-        if self._detached:
-            raise ValveError(f"valve channel detached: {', '.join(self._detached)}")
+        self._raise_on_fault()
         with self._lock:
             if self.hardware_failsafe:
                 for ch in self._outputs:
@@ -198,7 +216,8 @@ class ValveBank:
         """Pressures from the valves' actual-value outputs, or None without inputs."""
         if not self._inputs:
             return None
-        return voltage_to_pressure([ch.getVoltage() for ch in self._inputs], self.full_scale)
+        volts = [self.input_gain * ch.getVoltage() for ch in self._inputs]
+        return voltage_to_pressure(volts, self.full_scale)
 
     def vent(self) -> None:
         """Setpoints to 0 V, wait for the exhaust, disable and close every channel. Idempotent."""
