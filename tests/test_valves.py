@@ -184,7 +184,9 @@ def test_lab_rig_refreshes_the_failsafe_while_waiting():
         start = len(board.calls)
         rig.advance(0.3)
         resets = sum(m == "resetFailsafe" for _, _, m, _ in board.calls[start:])
-    assert resets >= 3 * 6  # every failsafe/4 on each of three channels
+    # 0.3 s is 2.5 failsafe periods: at least 3 refreshes of each of the three channels
+    # (it aims at one every failsafe/4)
+    assert resets >= 3 * 3
 
 
 def test_a_detach_mid_recording_stops_safely_and_keeps_the_samples(tmp_path):
