@@ -129,33 +129,24 @@ def test_missing_files_are_named(recording_copy):
         session.load_recording(recording_copy)
 
 
-def test_a_truncated_row_is_named(recording_copy):
-    rewrite_log(recording_copy, lambda rows: rows[5].__delitem__(slice(4, None)))
-    with pytest.raises(RecordingError, match=r"pressures\.csv, row 6: 4 fields, expected 11"):
-        session.load_recording(recording_copy, verify_checksums=False)
-
-
-def test_a_malformed_value_is_named(recording_copy):
-    rewrite_log(recording_copy, lambda rows: rows[3].__setitem__(3, "12,5kPa"))
-    with pytest.raises(RecordingError, match=r"row 4:"):
-        session.load_recording(recording_copy, verify_checksums=False)
-
-
-def test_nan_is_named(recording_copy):
-    rewrite_log(recording_copy, lambda rows: rows[2].__setitem__(4, "nan"))
-    with pytest.raises(RecordingError, match=r"row 3: p2_cmd_kpa is NaN"):
-        session.load_recording(recording_copy, verify_checksums=False)
-
-
-def test_time_going_backwards_is_named(recording_copy):
-    rewrite_log(recording_copy, lambda rows: rows[8].__setitem__(1, "0.1"))
-    with pytest.raises(RecordingError, match=r"row 9: time 0\.1 s does not increase"):
-        session.load_recording(recording_copy, verify_checksums=False)
-
-
-def test_pressure_outside_the_valve_range_is_named(recording_copy):
-    rewrite_log(recording_copy, lambda rows: rows[4].__setitem__(3, "250.0"))
-    with pytest.raises(RecordingError, match=r"row 5: p1_cmd_kpa = 250\.0 kPa is outside"):
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda rows: rows[5].__delitem__(slice(4, None)), r"row 6: 4 fields, expected 11"),
+        (lambda rows: rows[3].__setitem__(3, "12,5kPa"), r"row 4: could not convert"),
+        (lambda rows: rows[2].__setitem__(4, "nan"), r"row 3: p2_cmd_kpa is NaN"),
+        (lambda rows: rows[8].__setitem__(1, "0.1"), r"row 9: time 0\.1 s does not increase"),
+        (
+            lambda rows: rows[4].__setitem__(3, "250.0"),
+            r"row 5: p1_cmd_kpa = 250\.0 kPa is outside",
+        ),
+        (lambda rows: rows[7].__setitem__(2, "3"), r"row 8: frame number 3 does not increase"),
+    ],
+    ids=["truncated", "malformed", "nan", "time-backwards", "pressure-range", "frame-order"],
+)
+def test_a_bad_log_row_is_named_with_its_file_and_row(recording_copy, edit, message):
+    rewrite_log(recording_copy, edit)
+    with pytest.raises(RecordingError, match=r"pressures\.csv, " + message):
         session.load_recording(recording_copy, verify_checksums=False)
 
 
