@@ -367,7 +367,11 @@ class SOM:
 
     @classmethod
     def load(cls, path: str | Path) -> SOM:
-        """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly."""
+        """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly.
+
+        Initial weights given as an array are not saved: such a map reloads with
+        ``init="pca"`` for any later ``fit`` (``partial_fit`` continues from its weights).
+        """
         path = Path(path)
         try:
             with path.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
