@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from pdmap.camera import CameraIntrinsics, VirtualCamera, play_recording, recorded_frame_counts
+from pdmap import vision
+from pdmap.camera import (
+    CameraIntrinsics,
+    LiveCamera,
+    VirtualCamera,
+    play_recording,
+    recorded_frame_counts,
+)
 
 INTRINSICS = CameraIntrinsics(320, 240, 300.0, 301.0, 161.0, 119.0)
 
@@ -51,3 +58,22 @@ def test_recordings_must_be_db3_and_missing_files_are_named(tmp_path):
         list(play_recording(tmp_path / "missing.db3"))
     with pytest.raises(FileNotFoundError, match=r"missing\.db3"):
         recorded_frame_counts(tmp_path / "missing.db3")
+
+
+def test_the_live_camera_pipeline_aligns_depth_to_colour(small_recording):
+    # a recording streamed through rs.pipeline, exactly as the lab rig streams its camera
+    camera = LiveCamera(from_file=small_recording / "camera.db3")
+    try:
+        frames = [camera.grab(timeout_ms=5000) for _ in range(3)]
+    finally:
+        camera.close()
+    assert camera.intrinsics == CameraIntrinsics.d435_color()
+    assert camera.depth_scale_m == pytest.approx(0.001)
+    for f in frames:
+        assert f.color_bgr.shape == (480, 640, 3)
+        assert f.depth_raw.shape == (480, 640)
+        body = vision.body_mask(f.color_bgr)
+        # aligned: the robot's depth (500 mm) lies under its colour pixels
+        assert np.median(f.depth_mm[body]) == pytest.approx(500.0, abs=1.0)
+        assert np.median(f.depth_mm[~body]) == pytest.approx(900.0, abs=1.0)
+    assert [f.frame_number for f in frames] == sorted(f.frame_number for f in frames)

@@ -203,7 +203,13 @@ class VirtualCamera:
 
 
 class LiveCamera:
-    """A RealSense camera: colour bgr8 + depth z16, depth aligned to colour (untested without hardware)."""
+    """A RealSense pipeline: colour bgr8 + depth z16, depth aligned to colour.
+
+    Streams from the camera with ``serial`` (any camera if None), or from a
+    ``.db3`` file as if it were live (``from_file``, played once at the
+    recorded rate: frames the consumer is too slow for are dropped, as with a
+    camera; use :func:`play_recording` to get every frame).
+    """
 
     def __init__(
         self,
@@ -212,11 +218,16 @@ class LiveCamera:
         height: int = 480,
         fps: int = 30,
         record_to: str | Path | None = None,
+        from_file: str | Path | None = None,
     ) -> None:
         import pyrealsense2 as rs
 
         config = rs.config()
-        if serial:
+        if from_file is not None:
+            if not Path(from_file).is_file():
+                raise FileNotFoundError(f"{from_file}: RealSense recording not found")
+            config.enable_device_from_file(str(from_file), repeat_playback=False)
+        elif serial:
             config.enable_device(serial)
         config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
         config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
