@@ -53,14 +53,16 @@ def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
     # datasets a notebook derives in its default mode are the ones committed in data/processed
     for dataset in (tmp_path / "processed").glob("*.csv"):
         assert dataset.read_text() == (paths.PROCESSED / dataset.name).read_text(), dataset.name
-    # Rerun logs open and hold one camera image per frame logged
+    # Rerun logs open and hold one camera image and one backbone per replayed frame
+    written = [p for p in (tmp_path / "processed").glob("*.csv") if ".frames" not in p.suffixes]
+    datasets = [session.load_dataset(p) for p in written]
     for rrd in (tmp_path / "results" / "rerun").glob("*.rrd"):
-        images = sum(
-            c.num_rows
-            for c in RrdReader(str(rrd)).store().stream().to_chunks()
-            if c.entity_path == "/camera/image"
-        )
-        assert images > 0, rrd.name
+        rows: dict[str, int] = {}
+        for chunk in RrdReader(str(rrd)).store().stream().to_chunks():
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+        assert rows.get("/camera/image", 0) > 0, rrd.name
+        if datasets:  # nothing is flagged in the shipped recording: every frame was measured
+            assert rows["/camera/image"] == rows["/robot/backbone"] == len(datasets[0].X)
     # the source notebook is untouched: still without outputs
     source = json.loads(notebook.read_text())
     assert all(not c.get("outputs") for c in source["cells"] if c["cell_type"] == "code")
