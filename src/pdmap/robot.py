@@ -312,8 +312,11 @@ class SimulatedSegment:
     ) -> NDArray[np.float64]:
         """q*(p) = argmin_q U(q; p): damped Newton on ∇U, Hessian by central differences.
 
-        ``start`` warm-starts the search (ramps); by default the rest shape.
-        Converges when the Newton step is below ``tol`` relative to q's scale.
+        The Hessian is kept from one step to the next while the gradient keeps
+        shrinking at least tenfold, and recomputed otherwise (warm-started ramps
+        then cost one gradient per step). ``start`` warm-starts the search; by
+        default the rest shape. Converges when the Newton step is below ``tol``
+        relative to q's scale.
         """
         p = np.asarray(pressures_kpa, dtype=float)
         q = (
@@ -324,9 +327,12 @@ class SimulatedSegment:
         lam0 = self.params.rest_length_mm
         scale = np.array([lam0, 1.0 / lam0, 1.0 / lam0])
         energy = self.energy(q, p)
+        h, g_norm = None, np.inf
         for _ in range(100):
             g = self.gradient(q, p)
-            h = self._hessian(q, p, scale)
+            if h is None or np.linalg.norm(g * scale) > 0.1 * g_norm:
+                h = self._hessian(q, p, scale)
+            g_norm = np.linalg.norm(g * scale)
             step = self._newton_step(h, g)
             if np.all(np.abs(step) < tol * scale):
                 return q + step
