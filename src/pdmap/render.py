@@ -48,10 +48,6 @@ class Scene:
         v = k.ppy + k.fy * (points_mm[:, 2] + base_y) / depth
         return np.column_stack([u, v]), depth
 
-    @property
-    def mm_per_pixel(self) -> float:
-        return self.distance_mm / self.intrinsics.fx
-
 
 def _fill(image: NDArray, polygon_px: NDArray, color: tuple[int, ...], antialias: bool) -> None:
     pts = np.round(polygon_px * (1 << _SUBPIXEL_BITS)).astype(np.int32)
