@@ -181,3 +181,10 @@ def test_a_replay_that_misses_logged_frames_fails(small_recording):
     rec.log["frame_number"][4] = 99  # a logged frame that the camera file does not hold
     with pytest.raises(RecordingError, match=r"camera\.db3: playback delivered 11 of the 12"):
         session.extract_dataset(rec, session.noisy_measure(rec.calibration, 0))
+
+
+def test_rows_of_maps_frame_numbers_to_log_rows(small_recording):
+    rec = session.load_recording(small_recording)
+    np.testing.assert_array_equal(rec.rows_of([12, 1, 5]), [11, 0, 4])
+    with pytest.raises(KeyError):
+        rec.rows_of([99])

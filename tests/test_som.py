@@ -227,8 +227,10 @@ def test_partial_fit_continues_and_adapts_to_a_changed_robot(trained, tmp_path):
     assert som.quantization_error(changed) < 0.7 * before
 
 
-def test_progress_bar_can_be_shown():
-    SOM(3, 3).fit(planar_dataset(30), epochs=2, progress=True)
+def test_the_progress_bar_does_not_change_the_training():
+    X = planar_dataset(30)
+    shown = SOM(3, 3).fit(X, epochs=2, progress=True).weights_
+    assert np.array_equal(shown, SOM(3, 3).fit(X, epochs=2).weights_)
 
 
 # -- persistence ---------------------------------------------------------------------------

@@ -92,3 +92,12 @@ def test_arc_from_tip_is_regular_at_zero_curvature():
     assert (length, kappa) == (125.0, 0.0)
     with pytest.raises(ValueError, match="orthogonal"):
         vision.Calibration(base_px=(0, 0), tangent=(0, 1), normal=(0.5, 0.5))
+
+
+def test_the_fitted_arc_runs_from_the_base_to_the_tip_marker():
+    m = vision.measure(frame_of(140.0, -0.006, noise_seed=3), CALIBRATION)
+    np.testing.assert_allclose(m.arc_px[0], SCENE.base_pixel, atol=1e-9)
+    np.testing.assert_allclose(m.arc_px[-1], m.tip_px, atol=1e-6)
+    # the arc's drawn length in pixels is λ over the scale, up to the polyline's chords
+    drawn = np.linalg.norm(np.diff(m.arc_px, axis=0), axis=1).sum() * SCENE.distance_mm / 615.0
+    assert drawn == pytest.approx(m.lambda_mm, rel=1e-3)

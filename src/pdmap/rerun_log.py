@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from pdmap import kinematics
 from pdmap.camera import Frameset
 from pdmap.session import Recording
-from pdmap.vision import Measurement, arc_pixels, body_mask, scale_mm_per_px
+from pdmap.vision import Measurement
 
 PRESSURE_NAMES = ["p1 [kPa]", "p2 [kPa]", "p3 [kPa]"]
 
@@ -85,12 +85,6 @@ class SessionLog:
         self, row: int, frames: Frameset, measurement: Measurement, recording: Recording
     ) -> None:
         """Log one replayed frame with its measurement (an ``on_frame`` callback of a replay)."""
-        arc = None
-        if measurement.found:
-            scale = scale_mm_per_px(frames, body_mask(frames.color_bgr), recording.calibration)
-            arc = arc_pixels(
-                measurement.lambda_mm, measurement.kappa_per_mm, recording.calibration, scale
-            )
         self.log_sample(
             frames.frame_number,
             float(recording.log["time_s"][row]),
@@ -98,7 +92,7 @@ class SessionLog:
             recording.pressures_kpa[row],
             measurement.lambda_mm,
             measurement.kappa_per_mm,
-            arc,
+            measurement.arc_px if measurement.found else None,
         )
 
     def close(self) -> None:

@@ -202,30 +202,32 @@ class SimulatedSegment:
         return cls(params, Fabrication.draw(params, seed, **errors))
 
     # -- the energy and its gradient -------------------------------------------------
+    def _gent_slack(self, stretch: float) -> float:
+        """1 - (I1 - 3)/J_m with I1 = s² + 2/s: positive inside the Gent law's domain."""
+        if stretch <= 0:
+            return -np.inf
+        return 1.0 - (stretch**2 + 2.0 / stretch - 3.0) / self._jm
+
     def _gent_slope(self, stretch: float) -> float:
         """dW/ds of the Gent law per unit reference volume [kPa]; inf outside its domain."""
-        slack = 1.0 - (stretch**2 + 2.0 / stretch - 3.0) / self._jm
-        if stretch <= 0 or slack <= 0:
+        slack = self._gent_slack(stretch)
+        if slack <= 0:
             return np.inf
         return 0.5 * self._shear_modulus * (2.0 * stretch - 2.0 / stretch**2) / slack
 
     def in_domain(self, q: ArrayLike) -> bool:
         """Whether the Gent energy is finite at q (the braid is not past locking)."""
-        s = q[0] / self.params.rest_length_mm
-        return s > 0 and s**2 + 2.0 / s - 3.0 < self._jm
+        return self._gent_slack(q[0] / self.params.rest_length_mm) > 0
 
     def mechanical_energy(self, q: ArrayLike) -> float:
         """U_axial + U_bend + U_gravity [µJ]."""
         lam, kx, ky = q
         p = self.params
-        s = lam / p.rest_length_mm
-        if not self.in_domain(q):
+        slack = self._gent_slack(lam / p.rest_length_mm)
+        if slack <= 0:
             return np.inf
-        axial = (
-            (-0.5 * self._shear_modulus * self._jm * np.log(1 - (s**2 + 2 / s - 3) / self._jm))
-            * p.body_area_mm2
-            * p.rest_length_mm
-        )
+        axial = -0.5 * self._shear_modulus * self._jm * np.log(slack)
+        axial *= p.body_area_mm2 * p.rest_length_mm
         dk = np.array([kx, ky]) - self.fabrication.rest_curvature_per_mm
         bend = 0.5 * self._bending_stiffness * lam * (dk @ dk)
         com, tip = self._arc_points(q)
@@ -395,9 +397,8 @@ class SimulatedSegment:
             p = np.linalg.solve(b2[:2], g[:2])
             return p, float(g[2] - b2[2] @ p)
 
-        if solve(0.0)[1] == 0.0:
-            p = solve(0.0)[0]
-        else:
+        p, residual = solve(0.0)
+        if residual != 0.0:  # symmetric chambers stay in plane exactly
             p = solve(brentq(lambda ky: solve(ky)[1], -0.02, 0.02, xtol=1e-16, rtol=1e-15))[0]
         return float(p[0]), float(p[1])
 

@@ -27,6 +27,7 @@ import subprocess
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -190,12 +191,23 @@ class Recording:
     def __len__(self) -> int:
         return len(self.log["sample"])
 
-    @property
+    @cached_property
     def pressures_kpa(self) -> NDArray[np.float64]:
         """Actual pressures where the rig measured them, else the commanded ones, ``(n, 3)``."""
         actual = np.column_stack([self.log[f"p{i}_actual_kpa"] for i in (1, 2, 3)])
         commanded = np.column_stack([self.log[f"p{i}_cmd_kpa"] for i in (1, 2, 3)])
         return np.where(np.isnan(actual), commanded, actual)
+
+    @cached_property
+    def row_by_frame(self) -> dict[int, int]:
+        """Log row of each recorded frame number."""
+        return {int(f): i for i, f in enumerate(self.log["frame_number"])}
+
+    def rows_of(self, frame_numbers: ArrayLike) -> NDArray[np.int64]:
+        """The log row of each frame number (a KeyError names a frame the log lacks)."""
+        return np.array(
+            [self.row_by_frame[int(f)] for f in np.ravel(frame_numbers)], dtype=np.int64
+        )
 
     def framesets(self) -> Iterator[Frameset]:
         """The recorded frames, loss-free, in order."""
@@ -319,12 +331,11 @@ def extract_dataset(
     which are left out, never silently measured.
     """
     pressures = recording.pressures_kpa
-    row_of_frame = {int(f): i for i, f in enumerate(recording.log["frame_number"])}
     rows, frames, flagged = [], [], []
     seen = 0
     bar = tqdm(recording.framesets(), total=len(recording), desc="replay", disable=not progress)
     for frameset in bar:
-        i = row_of_frame.get(frameset.frame_number)
+        i = recording.row_by_frame.get(frameset.frame_number)
         if i is None:
             continue
         seen += 1

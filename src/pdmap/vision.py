@@ -15,7 +15,7 @@ leaves the body, is flagged (``found = False`` with a reason), never measured.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -42,11 +42,14 @@ class Calibration:
 
 @dataclass(frozen=True)
 class Measurement:
+    """λ and κ of one frame, or why the frame was flagged (``found = False``)."""
+
     found: bool
     lambda_mm: float = np.nan
     kappa_per_mm: float = np.nan
     tip_px: tuple[float, float] = (np.nan, np.nan)
     reason: str = ""
+    arc_px: NDArray[np.float64] | None = field(default=None, compare=False)  # fitted arc, (n, 2)
 
 
 def body_mask(color_bgr: NDArray[np.uint8]) -> NDArray[np.bool_]:
@@ -116,9 +119,10 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     d = (np.asarray(tip) - np.asarray(calibration.base_px)) * mm_per_px
     length, kappa = arc_from_tip(d, calibration)
     # the arc must run inside the body; a stray green blob elsewhere fails this
-    pts = np.round(arc_pixels(length, kappa, calibration, mm_per_px)[5:-5]).astype(int)
+    arc = arc_pixels(length, kappa, calibration, mm_per_px)
+    pts = np.round(arc[5:-5]).astype(int)
     h, w = body.shape
     inside = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
     if not inside.all() or body[pts[:, 1], pts[:, 0]].mean() < 0.9:
-        return Measurement(False, tip_px=tip, reason="fitted arc leaves the body")
-    return Measurement(True, length, kappa, tip)
+        return Measurement(False, tip_px=tip, reason="fitted arc leaves the body", arc_px=arc)
+    return Measurement(True, length, kappa, tip, arc_px=arc)
