@@ -12,13 +12,7 @@ TIMEOUT ?= 3600
 
 export MPLBACKEND := Agg
 
-.PHONY: reproduce test lab bench check-libusb clean-venv
-
-check-libusb:
-	@if ! /sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
-	  echo "error: the system library libusb-1.0.so.0 is missing (pyrealsense2 and Phidget22 load it)."; \
-	  echo "       install it with:  sudo apt-get install libusb-1.0-0"; \
-	  exit 1; fi
+.PHONY: reproduce test lab bench clean-venv
 
 # Re-install only when the pins or the package metadata change.
 $(STAMP): environment.txt pyproject.toml
@@ -28,7 +22,7 @@ $(STAMP): environment.txt pyproject.toml
 	$(BIN)/python -m pip install -q -r environment.txt -e .
 	touch $@
 
-reproduce: check-libusb $(STAMP)
+reproduce: $(STAMP)
 	@mkdir -p results/notebooks results/figures results/tables
 	@set -e; for nb in $(NOTEBOOKS); do \
 	  echo "== $$nb"; \
@@ -37,14 +31,14 @@ reproduce: check-libusb $(STAMP)
 	done
 	@echo "figures in results/figures/, tables in results/tables/, executed notebooks in results/notebooks/"
 
-test: check-libusb $(STAMP)
+test: $(STAMP)
 	$(BIN)/python -m pytest
 
-bench: check-libusb $(STAMP)
+bench: $(STAMP)
 	$(BIN)/python -m pip install -q -r benchmarks/requirements.txt
 	$(BIN)/python benchmarks/bench_som.py
 
-lab: check-libusb $(STAMP)
+lab: $(STAMP)
 	$(BIN)/jupyter lab --notebook-dir=notebooks
 
 clean-venv:

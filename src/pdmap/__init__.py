@@ -6,6 +6,10 @@ Braided Continuum Robots*, Front. Robot. AI 6:4 (2019).
 
 from importlib.metadata import version
 
+from pdmap.libusb import ensure_libusb
+
+LIBUSB = ensure_libusb()  # before any driver import: see pdmap.libusb
+
 from pdmap.som import SOM
 
 __version__ = version("pdmap")
