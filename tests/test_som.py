@@ -150,8 +150,8 @@ def test_batch_epoch_is_the_gaussian_weighted_mean_of_the_samples():
 
 def test_batch_training_reaches_online_quality():
     X = planar_dataset()
-    online = SOM(12, 12, seed=0).fit(X, epochs=40)
-    batch = SOM(12, 12, seed=0).fit(X, mode="batch", epochs=40)
+    online = SOM(12, 12, seed=0, sigma=6.0, sigma_final=1.0).fit(X, epochs=40)
+    batch = SOM(12, 12, seed=0, sigma=6.0, sigma_final=1.0).fit(X, mode="batch", epochs=40)
     assert batch.quantization_error(X) < 1.3 * online.quantization_error(X)
     assert batch.topographic_error(X) < 0.1
     # σ follows equation 8 once per epoch: the last epoch used σ̃ + 1 % of the gap
@@ -166,11 +166,11 @@ def test_complete_predicts_pressures_from_deformation_and_back(trained):
     test = planar_dataset(100, seed=9)
     query = test.copy()
     query[:, :2] = np.nan
-    pressures = som.complete(query)[:, :2]
+    pressures = som.complete(query, on_outside="ignore")[:, :2]
     assert np.abs(pressures - test[:, :2]).mean() < 8.0  # kPa over a 0-100 kPa range
     query = test.copy()
     query[:, 2:] = np.nan
-    deformation = som.complete(query)[:, 2:]
+    deformation = som.complete(query, on_outside="ignore")[:, 2:]
     assert np.abs(deformation[:, 0] - test[:, 2]).mean() < 1.5  # mm
     assert np.abs(deformation[:, 1] - test[:, 3]).mean() < 8e-4  # 1/mm
 
@@ -180,7 +180,7 @@ def test_complete_reads_the_unknowns_from_the_bmu_on_known_columns(trained):
     target = np.array(
         [[np.nan, np.nan, 135.0, 0.002], [30.0, np.nan, np.nan, 0.001], [1, 2, 130, 0]]
     )
-    out = som.complete(target)
+    out = som.complete(target, method="bmu")
     flat = som.codebook.reshape(-1, 4)
     scaled = (flat - som.offset_) / som.scale_
     for row, known in ((0, [2, 3]), (1, [0, 3])):
@@ -253,7 +253,7 @@ def test_loading_an_unknown_version_or_a_damaged_file_fails_clearly(trained, tmp
     with np.load(path) as archive:
         arrays = dict(archive)
     arrays["metadata"] = np.frombuffer(
-        arrays["metadata"].tobytes().replace(b'"format_version": 1', b'"format_version": 99'),
+        arrays["metadata"].tobytes().replace(b'"format_version": 2', b'"format_version": 99'),
         dtype=np.uint8,
     )
     np.savez(tmp_path / "future.npz", **arrays)

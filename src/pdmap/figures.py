@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import matplotlib as mpl
@@ -19,10 +21,20 @@ def save(fig: mpl.figure.Figure, path: str | Path) -> Path:
     """Write ``fig`` as a PNG at ``path`` and close it.
 
     The PNG carries no software or date metadata, so the same run writes the
-    same bytes; the parent folder is created.
+    same bytes; the parent folder is created. The file is written beside its
+    target and renamed over it, so two runs writing the same figure at once,
+    or an interrupted run, never leave a half-written PNG.
     """
     path = Path(path).with_suffix(".png")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", metadata={"Software": None})
-    plt.close(fig)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            fig.savefig(stream, format="png", metadata={"Software": None})
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
     return path

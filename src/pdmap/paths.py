@@ -27,3 +27,10 @@ def results_dir(override: str | Path = "") -> Path:
     for sub in ("figures", "tables", "models", "rerun"):
         (base / sub).mkdir(parents=True, exist_ok=True)
     return base
+
+
+def resolve(path: str | Path) -> Path:
+    """An absolute path as given; a relative one against the repository root, wherever the
+    notebook runs (``"data/processed/x.csv"`` means the repository's, not ``notebooks/data/...``)."""
+    path = Path(path).expanduser()
+    return path if path.is_absolute() else ROOT / path

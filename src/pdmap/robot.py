@@ -201,6 +201,17 @@ class SimulatedSegment:
         params = params or SegmentParameters()
         return cls(params, Fabrication.draw(params, seed, **errors))
 
+    @classmethod
+    def from_description(cls, described: dict) -> SimulatedSegment:
+        """The segment a simulated rig recorded, from its ``describe()`` entry in recording.json."""
+        try:
+            params = SegmentParameters(**described["segment"])
+            fab = described["fabrication"]
+            fabrication = Fabrication(**{key: np.asarray(fab[key], dtype=float) for key in fab})
+        except (KeyError, TypeError) as error:
+            raise ValueError(f"not a simulated rig's description: {error}") from error
+        return cls(params, fabrication)
+
     # -- the energy and its gradient -------------------------------------------------
     def _gent_slack(self, stretch: float) -> float:
         """1 - (I1 - 3)/J_m with I1 = s² + 2/s: positive inside the Gent law's domain."""

@@ -7,14 +7,19 @@ with the training data's range (saved with the map) and works in those units.
 
 Online training is the paper's algorithm exactly (see
 :func:`pdmap.som_kernels.online_epoch`); batch training is Kohonen's batch
-map with the same Gaussian and the same schedule for σ. ``complete`` is the
-paper's partial-vector prediction.
+map with the same Gaussian and the same schedule for σ. ``complete`` is
+partial-vector prediction: the paper's nearest node (``method="bmu"``) or,
+by default, a local linear model over the nearest nodes
+(:mod:`pdmap.local_linear`); rows outside what the map learned are flagged.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 import time
+import warnings
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -23,9 +28,21 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import som_kernels
+from pdmap import local_linear, som_kernels
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions :meth:`SOM.load` reads (version 1 files carry no training support).
+READABLE_VERSIONS = (1, 2)
+#: Training residuals kept with the map to tell when a query lies outside it.
+SUPPORT_ROWS = 10_000
+COMPLETION_METHODS = ("local", "bmu")
+ON_OUTSIDE = ("warn", "nan", "raise", "ignore")
+
+
+class OutsideMapWarning(UserWarning):
+    """Rows given to :meth:`SOM.complete` lie farther from the map than any training sample."""
+
+
 #: Default share of the initial σ - σ̃ (and γ - γ̃) gap left at the last update.
 FINAL_GAP = 0.01
 
@@ -53,11 +70,18 @@ class SOM:
     Parameters, named after the paper:
 
     sigma
-        σ_0, the initial neighbourhood width in lattice units (eq. 6);
-        default half the longer side of the lattice, so that early updates
-        reach the whole map.
+        σ_0, the initial neighbourhood width in lattice units (eq. 6).
+        Default 1 node when the map starts ordered (``init="pca"`` or an
+        array), half the longer side of the lattice for ``init="random"``.
+        The paper does not give its value. A PCA start is already ordered,
+        so the coarse phase with a wide σ is not needed (Kohonen 2013,
+        *Essentials of the self-organizing map*, section 6); a wide σ held for
+        most of training pulls the map in from the border of the data, and the
+        border is where a robot's largest deformations are.
     sigma_final
-        σ̃, the width it approaches (eq. 8); default 1 node.
+        σ̃, the width it approaches (eq. 8); default 1/3 node, so that at the
+        end a sample moves its neighbours by exp(-1/(2σ̃²)) ≈ 1 % of the winner:
+        the last updates place every node on the data near it.
     gamma, gamma_final
         γ_0 and γ̃, the initial and approached learning gains (eq. 7-8);
         defaults 0.5 and 0.01.
@@ -73,6 +97,12 @@ class SOM:
         of initial weights in physical units (e.g. a map of a similar robot).
     seed
         Seeds the sample order of every epoch and the random initialisation.
+
+    Attributes (set by ``fit``): ``weights_`` (rows, cols, d) in scaled units,
+    ``offset_`` and ``scale_`` (physical = offset + scale · scaled),
+    ``sigma_``/``gamma_`` (current values of eq. 8), ``n_updates_``,
+    ``support_`` (scaled residuals of training samples to their winners, used
+    by :meth:`outside`) and ``feature_names``.
     """
 
     def __init__(
@@ -82,14 +112,19 @@ class SOM:
         seed: int = 0,
         *,
         sigma: float | None = None,
-        sigma_final: float = 1.0,
+        sigma_final: float = 1.0 / 3.0,
         gamma: float = 0.5,
         gamma_final: float = 0.01,
         eta: float | None = None,
         init: str | ArrayLike = "pca",
     ) -> None:
-        if int(rows) < 1 or int(cols) < 1 or int(rows) * int(cols) < 2:
+        for name, value in (("rows", rows), ("cols", cols), ("seed", seed)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                raise TypeError(f"{name} must be an integer, got {value!r}")
+        if rows < 1 or cols < 1 or rows * cols < 2:
             raise ValueError(f"a map needs at least 2 nodes, got {rows} x {cols}")
+        if seed < 0:
+            raise ValueError(f"seed must be non-negative, got {seed}")
         if isinstance(init, str) and init not in ("pca", "random"):
             raise ValueError(f"init must be 'pca', 'random' or an array, got {init!r}")
         if not isinstance(init, str):
@@ -97,13 +132,27 @@ class SOM:
             if init.ndim != 3 or init.shape[:2] != (int(rows), int(cols)):
                 raise ValueError(f"initial weights must be ({rows}, {cols}, d), got {init.shape}")
         self.rows, self.cols, self.seed = int(rows), int(cols), int(seed)
-        self.sigma = float(sigma) if sigma is not None else max(rows, cols) / 2.0
-        self.sigma_final, self.gamma, self.gamma_final = sigma_final, gamma, gamma_final
-        for name in ("sigma", "sigma_final", "gamma", "gamma_final"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive")
-        if eta is not None and not eta >= 1:
-            raise ValueError("eta must be at least 1 (equation 8 would overshoot)")
+        if sigma is None:
+            sigma = max(rows, cols) / 2.0 if isinstance(init, str) and init == "random" else 1.0
+        for name, value in (
+            ("sigma", sigma),
+            ("sigma_final", sigma_final),
+            ("gamma", gamma),
+            ("gamma_final", gamma_final),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise TypeError(f"{name} must be a number, got {value!r}")
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value}")
+        for name, value in (("gamma", gamma), ("gamma_final", gamma_final)):
+            if value > 1:
+                raise ValueError(
+                    f"{name} must be at most 1 (equation 7 would overshoot), got {value}"
+                )
+        if eta is not None and not (np.isfinite(eta) and eta >= 1):
+            raise ValueError(f"eta must be at least 1 (equation 8 would overshoot), got {eta}")
+        self.sigma, self.sigma_final = float(sigma), float(sigma_final)
+        self.gamma, self.gamma_final = float(gamma), float(gamma_final)
         self.eta, self.init = eta, init
         self._rng = np.random.default_rng(self.seed)
         self.weights_: NDArray | None = None  # (rows, cols, d), scaled units
@@ -111,6 +160,7 @@ class SOM:
         self.scale_: NDArray | None = None
         self.sigma_, self.gamma_ = self.sigma, self.gamma  # current values of eq. 8
         self.n_updates_ = 0
+        self.support_: NDArray | None = None
         self.feature_names: list[str] | None = None
 
     # -- training ---------------------------------------------------------------------
@@ -133,14 +183,20 @@ class SOM:
         is called after each epoch (e = 1, 2, ...), e.g. to trace errors.
         """
         data = self._validate_training(X, first=True)
-        self.feature_names = list(feature_names) if feature_names is not None else None
+        self._check_training_options(mode, epochs)
+        if feature_names is not None and len(feature_names) != data.shape[1]:
+            raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
         lo, hi = data.min(axis=0), data.max(axis=0)
-        self.offset_ = lo
-        self.scale_ = np.where(hi > lo, hi - lo, 1.0)
-        scaled = self._to_scaled(data)
-        self.weights_ = self._initial_weights(scaled)
+        offset, scale = lo, np.where(hi > lo, hi - lo, 1.0)
+        scaled = np.ascontiguousarray((data - offset) / scale)
+        weights = self._initial_weights(scaled, offset, scale)
+        # nothing above changed the map: a fit that fails on its input leaves a trained map as it was
+        self.offset_, self.scale_, self.weights_ = offset, scale, weights
+        self.feature_names = list(feature_names) if feature_names is not None else None
         self.sigma_, self.gamma_, self.n_updates_ = self.sigma, self.gamma, 0
-        return self._train(scaled, mode, epochs, shuffle, progress, self.eta, on_epoch)
+        self._train(scaled, mode, epochs, shuffle, progress, self.eta, on_epoch)
+        self.support_ = self._residuals(scaled)
+        return self
 
     def partial_fit(
         self,
@@ -164,9 +220,42 @@ class SOM:
         """
         self._require_fitted()
         scaled = self._to_scaled(self._validate_training(X, first=False))
+        self._check_training_options(mode, epochs)
+        for name, value in (("sigma", sigma), ("gamma", gamma)):
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value}")
+        if gamma is not None and gamma > 1:
+            raise ValueError(f"gamma must be at most 1, got {gamma}")
+        if eta is not None and not (np.isfinite(eta) and eta >= 1):
+            raise ValueError(f"eta must be at least 1, got {eta}")
         self.sigma_ = self.sigma_ if sigma is None else float(sigma)
         self.gamma_ = self.gamma_ if gamma is None else float(gamma)
-        return self._train(scaled, mode, epochs, shuffle, progress, eta, on_epoch)
+        self._train(
+            scaled, mode, epochs, shuffle, progress, eta if eta is not None else self.eta, on_epoch
+        )
+        fresh = self._residuals(scaled)
+        old = self.support_ if self.support_ is not None else fresh[:0]
+        self.support_ = self._subsample(np.vstack([fresh, old]))
+        return self
+
+    @staticmethod
+    def _check_training_options(mode: str, epochs: int) -> None:
+        if mode not in ("online", "batch"):
+            raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
+        if isinstance(epochs, bool) or not isinstance(epochs, int | np.integer) or epochs < 1:
+            raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
+
+    def _residuals(self, scaled: NDArray) -> NDArray:
+        """Scaled residuals x - w^i of training samples to their winners (the map's support)."""
+        flat = self._flat()
+        winners = som_kernels.nearest_nodes(flat, scaled)[1]
+        return self._subsample(scaled - flat[winners])
+
+    def _subsample(self, residuals: NDArray) -> NDArray:
+        if len(residuals) <= SUPPORT_ROWS:
+            return residuals
+        keep = np.random.default_rng(self.seed).choice(len(residuals), SUPPORT_ROWS, replace=False)
+        return residuals[np.sort(keep)]
 
     def _train(
         self,
@@ -217,12 +306,17 @@ class SOM:
             raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
         return self
 
-    def _initial_weights(self, scaled: NDArray) -> NDArray:
+    def _initial_weights(
+        self, scaled: NDArray, offset: NDArray | None = None, scale: NDArray | None = None
+    ) -> NDArray:
+        """Initial weights in scaled units (``offset``/``scale``: the column scaling, default the map's)."""
+        offset = self.offset_ if offset is None else offset
+        scale = self.scale_ if scale is None else scale
         n, dim = scaled.shape
         if not isinstance(self.init, str):
             if self.init.shape[-1] != dim:
                 raise ValueError(f"initial weights have {self.init.shape[-1]} columns, data {dim}")
-            return (self.init - self.offset_) / self.scale_
+            return (self.init - offset) / scale
         if self.init == "random":
             picks = self._rng.choice(
                 n, size=self.rows * self.cols, replace=n < self.rows * self.cols
@@ -261,35 +355,103 @@ class SOM:
         data = self._to_scaled(self._validate_rows(X, allow_nan=False))
         return som_kernels.nearest_nodes(self._flat(), data)[1]
 
-    def complete(self, X: ArrayLike, method: str = "bmu") -> NDArray[np.float64]:
+    def complete(
+        self,
+        X: ArrayLike,
+        method: str = "local",
+        *,
+        neighbours: int = local_linear.DEFAULT_NEIGHBOURS,
+        ridge: float = local_linear.DEFAULT_RIDGE,
+        on_outside: str = "warn",
+    ) -> NDArray[np.float64]:
         """Fill in the NaN entries of each row from the map (partial-vector prediction).
 
-        ``method="bmu"`` is the paper's: the best-matching unit is found on the
-        known columns only, and the unknown columns are read from its weight
-        vector. Presenting [NaN, NaN, λ, κ] predicts the pressures of a target
-        deformation; [p1, p23, NaN, NaN] predicts the deformation of given
-        pressures. Rows without NaN come back unchanged.
+        Presenting [NaN, NaN, λ, κ] predicts the pressures that hold a target
+        deformation; [p1, p23, NaN, NaN] the deformation of given pressures;
+        any other pattern (say p1 and λ known) works too, row by row. Rows
+        without NaN come back unchanged.
+
+        ``method="local"`` (default): a ridge-regularised local linear model
+        over the ``neighbours`` nodes nearest on the known columns
+        (:func:`pdmap.local_linear.local_linear`): it interpolates between
+        nodes instead of snapping to one. ``method="bmu"``: the paper's
+        nearest node, the unknown columns read off the best-matching unit
+        found on the known columns.
+
+        Rows whose known part lies outside what the map learned
+        (:meth:`outside`) are handled by ``on_outside``: ``"warn"`` (default)
+        predicts and warns with :class:`OutsideMapWarning` naming the rows,
+        ``"nan"`` leaves their unknown entries NaN, ``"raise"`` raises
+        ``ValueError``, ``"ignore"`` predicts silently.
         """
-        if method != "bmu":
-            raise ValueError(f"unknown completion method {method!r}; available: 'bmu'")
-        data = self._validate_rows(X, allow_nan=True)
-        missing = np.isnan(data)
-        if np.any(missing.all(axis=1)):
-            row = int(np.flatnonzero(missing.all(axis=1))[0])
-            raise ValueError(f"row {row} has no known value to match on")
-        out = data.copy()
+        if method not in COMPLETION_METHODS:
+            raise ValueError(
+                f"unknown completion method {method!r}; available: {COMPLETION_METHODS}"
+            )
+        if on_outside not in ON_OUTSIDE:
+            raise ValueError(f"on_outside must be one of {ON_OUTSIDE}, got {on_outside!r}")
+        if (
+            isinstance(neighbours, bool)
+            or not isinstance(neighbours, int | np.integer)
+            or neighbours < 1
+        ):
+            raise ValueError(f"neighbours must be a positive integer, got {neighbours!r}")
+        if not (np.isfinite(ridge) and ridge > 0):
+            raise ValueError(f"ridge must be positive and finite, got {ridge}")
+        data = self._validate_partial(X)
+        scaled = (data - self.offset_) / self.scale_
         flat = self._flat()
-        physical = self.offset_ + self.scale_ * flat
-        patterns, inverse = np.unique(missing, axis=0, return_inverse=True)
-        for p, pattern in enumerate(patterns):
-            if not pattern.any():
-                continue
-            rows = np.flatnonzero(inverse.ravel() == p)
-            known = ~pattern
-            scaled = (data[np.ix_(rows, known)] - self.offset_[known]) / self.scale_[known]
-            winners = som_kernels.nearest_nodes(flat[:, known], scaled)[1]
-            out[np.ix_(rows, pattern)] = physical[np.ix_(winners, pattern)]
+        if method == "bmu":
+            filled = local_linear.nearest_node(flat, scaled)
+        else:
+            filled = local_linear.local_linear(flat, scaled, neighbours, ridge)
+        out = self.offset_ + self.scale_ * filled
+        out[~np.isnan(data)] = data[~np.isnan(data)]  # known entries exactly as given
+        outside = self.outside(data)
+        if outside.any() and on_outside != "ignore":
+            rows = np.flatnonzero(outside)
+            listed = ", ".join(map(str, rows[:10])) + (", ..." if len(rows) > 10 else "")
+            message = (
+                f"{len(rows)} of {len(data)} rows lie outside what the map learned "
+                f"(farther from it on their known columns than any training sample): rows {listed}"
+            )
+            if on_outside == "raise":
+                raise ValueError(message)
+            if on_outside == "nan":
+                out[np.ix_(rows, np.arange(out.shape[1]))] = np.where(
+                    np.isnan(data[rows]), np.nan, data[rows]
+                )
+            else:
+                warnings.warn(message, OutsideMapWarning, stacklevel=2)
         return out
+
+    def outside(self, X: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each row's known part lies outside what the map learned, ``(n,)``.
+
+        A row is outside when its distance to the nearest node on its known
+        columns K, min_j ‖x_K - w^j_K‖ (scaled units), exceeds the largest
+        ‖(x^k - w^{i(k)})_K‖ of the training samples x^k and their winners,
+        a bound on how far any training sample lies from the map on K: no
+        training sample is ever outside. Maps saved by an older pdmap carry
+        no training support and flag nothing.
+        """
+        data = self._validate_partial(X)
+        flags = np.zeros(len(data), dtype=bool)
+        if self.support_ is None or not len(self.support_):
+            return flags
+        scaled = (data - self.offset_) / self.scale_
+        flat = self._flat()
+        for missing, index in local_linear.patterns_of(scaled):
+            if not missing.any():  # nothing to predict: a complete row is never flagged
+                continue
+            known = ~missing
+            reach = np.linalg.norm(self.support_[:, known], axis=1).max()
+            gap = som_kernels.nearest_nodes(
+                np.ascontiguousarray(flat[:, known]),
+                np.ascontiguousarray(scaled[np.ix_(index, known)]),
+            )[0]
+            flags[index] = gap > reach * (1.0 + 1e-9) + 1e-12
+        return flags
 
     def umatrix(self) -> NDArray[np.float64]:
         """U-matrix (Ultsch & Siemon 1990): each node's mean weight distance to its
@@ -355,14 +517,28 @@ class SOM:
             "n_updates": self.n_updates_,
             "feature_names": self.feature_names,
         }
-        with path.open("wb") as handle:
-            np.savez(
-                handle,
-                weights=self.weights_,
-                offset=self.offset_,
-                scale=self.scale_,
-                metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
-            )
+        support = self.support_ if self.support_ is not None else np.zeros((0, metadata["dim"]))
+        # atomically: a temporary file in the same folder, flushed to disk, then renamed over
+        # the target, so an interrupt or a full disk never leaves a half-written map in its place
+        handle, temporary = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp"
+        )
+        try:
+            with os.fdopen(handle, "wb") as stream:
+                np.savez(
+                    stream,
+                    weights=self.weights_,
+                    offset=self.offset_,
+                    scale=self.scale_,
+                    support=support,
+                    metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
+                )
+                stream.flush()
+                os.fsync(stream.fileno())
+            os.replace(temporary, path)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
         return path
 
     @classmethod
@@ -376,6 +552,7 @@ class SOM:
         try:
             with path.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
                 arrays = {key: archive[key] for key in ("weights", "offset", "scale", "metadata")}
+                arrays["support"] = archive["support"] if "support" in archive.files else None
         except FileNotFoundError:
             raise
         except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as error:
@@ -384,10 +561,10 @@ class SOM:
             meta = json.loads(arrays["metadata"].tobytes().decode())
         except (UnicodeDecodeError, json.JSONDecodeError) as error:
             raise ValueError(f"{path}: damaged metadata ({error})") from error
-        if meta.get("format_version") != FORMAT_VERSION:
+        if meta.get("format_version") not in READABLE_VERSIONS:
             raise ValueError(
                 f"{path}: SOM format version {meta.get('format_version')!r} is not supported "
-                f"(this pdmap reads version {FORMAT_VERSION})"
+                f"(this pdmap reads versions {READABLE_VERSIONS})"
             )
         shape = (meta["rows"], meta["cols"], meta["dim"])
         if arrays["weights"].shape != shape or arrays["offset"].shape != (meta["dim"],):
@@ -407,6 +584,8 @@ class SOM:
         som.offset_, som.scale_ = arrays["offset"].astype(float), arrays["scale"].astype(float)
         som.sigma_, som.gamma_ = meta["sigma_current"], meta["gamma_current"]
         som.n_updates_, som.feature_names = meta["n_updates"], meta["feature_names"]
+        support = arrays["support"]
+        som.support_ = support.astype(float) if support is not None and support.size else None
         return som
 
     # -- helpers --------------------------------------------------------------------------
@@ -425,6 +604,13 @@ class SOM:
         data = self._validate_rows(X, allow_nan=False, check_width=not first)
         if len(data) < 2:
             raise ValueError(f"training needs at least 2 samples, got {len(data)}")
+        return data
+
+    def _validate_partial(self, X: ArrayLike) -> NDArray:
+        data = self._validate_rows(X, allow_nan=True)
+        if np.any(np.isnan(data).all(axis=1)):
+            row = int(np.flatnonzero(np.isnan(data).all(axis=1))[0])
+            raise ValueError(f"row {row} has no known value to match on")
         return data
 
     def _validate_rows(self, X: ArrayLike, allow_nan: bool, check_width: bool = True) -> NDArray:

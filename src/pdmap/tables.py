@@ -1,0 +1,49 @@
+"""The one way a notebook writes a table: CSV for machines, Markdown for the README, atomically."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _cell(value: object, digits: int) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.{digits}f}"
+    return str(value)
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def write(rows: Sequence[dict], path: str | Path, digits: int = 2, markdown: bool = False) -> Path:
+    """Write ``rows`` (dicts with the same keys, in column order) as ``path`` (.csv).
+
+    Floats get ``digits`` decimals (NaN: empty), so the same numbers give the
+    same bytes. ``markdown=True`` also writes the table beside it as ``.md``.
+    """
+    if not rows:
+        raise ValueError(f"{path}: no rows to write")
+    columns = list(rows[0])
+    for i, row in enumerate(rows):
+        if list(row) != columns:
+            raise ValueError(f"{path}: row {i} has columns {list(row)}, expected {columns}")
+    path = Path(path).with_suffix(".csv")
+    body = [[_cell(row[c], digits) for c in columns] for row in rows]
+    _write_atomically(path, "\n".join(",".join(r) for r in [columns, *body]) + "\n")
+    if markdown:
+        lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        _write_atomically(path.with_suffix(".md"), "\n".join(lines) + "\n")
+    return path
