@@ -84,7 +84,7 @@ class SOM:
         the last updates place every node on the data near it.
     gamma, gamma_final
         γ_0 and γ̃, the initial and approached learning gains (eq. 7-8);
-        defaults 0.5 and 0.01.
+        defaults 0.3 and 0.01 (a PCA start is ordered: a gain of 0.5 only shakes it; 0.3 kept held-out errors lower on every unseen robot of notebook 05).
     eta
         η, the time constant of eq. 8 **in updates** (online: one update per
         sample presented; batch: one per epoch). Default ``None``: chosen at
@@ -113,7 +113,7 @@ class SOM:
         *,
         sigma: float | None = None,
         sigma_final: float = 1.0 / 3.0,
-        gamma: float = 0.5,
+        gamma: float = 0.3,
         gamma_final: float = 0.01,
         eta: float | None = None,
         init: str | ArrayLike = "pca",
