@@ -3,11 +3,12 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import papermill as pm
 import pytest
 from rerun.chunk import RrdReader
 
-from pdmap import paths, session
+from pdmap import SOM, paths, session
 
 NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 
@@ -16,6 +17,16 @@ SMALL = {
     "01_kinematics": {"grid_points": 7, "ramp_time_s": 4.0, "hold_time_s": 2.0, "dt_s": 0.1},
     "02_data_collection": {},  # replays the whole shipped recording (734 frames)
     "03_som_training": {"map_sizes": [4, 8], "epochs": 4, "trace_every": 2},
+    "04_umatrix_and_clusters": {"map_sizes": [4, 6, 8, 12], "epochs": 5, "symbol_every": 4},
+    "05_prediction_error": {
+        "n_targets": 30,
+        "n_seeds": 2,
+        "map_side": 12,
+        "lattice_sizes": [6, 12],
+        "sample_counts": [150, 300],
+        "minisom_epochs": 1,
+        "workers": 2,
+    },
 }
 
 
@@ -46,8 +57,9 @@ def test_every_notebook_has_small_parameters():
 def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
     run(notebook, tmp_path, **SMALL[notebook.stem])
     prefix = notebook.stem[:2]
-    written = sorted(p.name for p in (tmp_path / "results" / "figures").glob(f"{prefix}_*.png"))
-    committed = sorted(p.name for p in (paths.RESULTS / "figures").glob(f"{prefix}_*.png"))
+    pattern = "fig2*.png" if prefix == "04" else f"{prefix}_*.png"
+    written = sorted(p.name for p in (tmp_path / "results" / "figures").glob(pattern))
+    committed = sorted(p.name for p in (paths.RESULTS / "figures").glob(pattern))
     assert written, "the notebook wrote no figures"
     assert written == committed, "figures written differ from those committed under results/"
     # datasets a notebook derives in its default mode are the ones committed in data/processed
@@ -56,7 +68,7 @@ def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
     # Rerun logs open and hold one camera image and one backbone per replayed frame
     written = [p for p in (tmp_path / "processed").glob("*.csv") if ".frames" not in p.suffixes]
     datasets = [session.load_dataset(p) for p in written]
-    for rrd in (tmp_path / "results" / "rerun").glob("*.rrd"):
+    for rrd in (tmp_path / "results" / "rerun").glob("02_*.rrd"):
         rows: dict[str, int] = {}
         for chunk in RrdReader(str(rrd)).store().stream().to_chunks():
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
@@ -83,3 +95,33 @@ def test_notebook_02_simulate_mode_records_a_session_that_replays_to_every_sampl
     assert len(rec) == 16
     dataset = session.load_dataset(tmp_path / "processed" / "ci_session.csv")
     assert len(dataset.X) == 16
+
+
+def test_notebook_04_logs_the_best_matching_unit_of_every_sample(tmp_path):
+    parameters = SMALL["04_umatrix_and_clusters"]
+    run(paths.ROOT / "notebooks" / "04_umatrix_and_clusters.ipynb", tmp_path, **parameters)
+    X = session.load_dataset(paths.PROCESSED / "babbling_planar.csv").X
+    n = parameters["map_sizes"][-1]
+    som = SOM(n, n, seed=0).fit(X, epochs=parameters["epochs"])  # the notebook's main map
+    expected = som.lattice_position(som.bmu(X))
+    points, frames = [], []
+    for chunk in (
+        RrdReader(str(tmp_path / "results" / "rerun" / "04_lattice.rrd"))
+        .store()
+        .stream()
+        .to_chunks()
+    ):
+        if chunk.entity_path != "/lattice/bmu":
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        column = next(c for c in names if c.endswith("Points2D:positions"))
+        points += [p[0] for p in batch.column(column).to_pylist()]
+        frames += batch.column("frame").to_pylist()
+    order = np.argsort(frames)
+    assert len(points) == len(X), "one lattice point per sample"
+    xy = np.array(points)[order]
+    np.testing.assert_array_equal(xy[:, ::-1], expected)  # (x, y) = (column, row)
+    committed = sorted(p.name for p in (paths.RESULTS / "figures").glob("fig2*.png"))
+    written = sorted(p.name for p in (tmp_path / "results" / "figures").glob("fig2*.png"))
+    assert written == committed == ["fig2.png"] + [f"fig2_{c}.png" for c in "abcdefghijkl"]

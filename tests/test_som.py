@@ -107,9 +107,10 @@ def test_pca_initialisation_spans_the_two_main_directions():
     som = SOM(10, 5, seed=0)
     som.offset_, som.scale_ = np.zeros(3), np.ones(3)
     w = som._initial_weights(X)
-    # the long side of the lattice runs along the first component, ±2 std
-    assert np.ptp(w[:, 0, 0]) == pytest.approx(4 * X[:, 0].std(ddof=1), rel=1e-3)
-    assert np.ptp(w[0, :, 1]) == pytest.approx(4 * X[:, 1].std(ddof=1), rel=0.05)
+    # the long side of the lattice runs along the first component, over the data's extent
+    assert np.ptp(w[:, 0, 0]) == pytest.approx(np.ptp(X[:, 0]), rel=1e-3)
+    second = np.linalg.eigh(np.cov(X, rowvar=False))[1][:, -2]  # the second principal direction
+    assert np.linalg.norm(w[0, -1] - w[0, 0]) == pytest.approx(np.ptp(X @ second), rel=1e-6)
     assert np.abs(w[..., 2]).max() < 0.01
 
 

@@ -64,3 +64,24 @@ def planar_babbling(
     p1 = np.interp(times, knot_times, knots[:, 0])
     p23 = np.interp(times, knot_times, knots[:, 1])
     return times, np.column_stack([p1, p23, p23])
+
+
+#: Ramps of :data:`PLANAR_KNOTS` that show one motion each (knot from, knot to).
+PLANAR_MOTIONS = {
+    "right bending (p1 alone)": (0, 1),
+    "left bending (p23 alone)": (2, 3),
+    "extension (both pressures)": (4, 5),
+}
+
+
+def planar_motion_rows(times_s: ArrayLike, motion: str) -> NDArray[np.int64]:
+    """Indices of the samples of a planar babbling run (its sample times ``times_s`` [s],
+    from the start of the schedule) that lie on one ramp of :data:`PLANAR_MOTIONS`."""
+    if motion not in PLANAR_MOTIONS:
+        raise ValueError(f"unknown motion {motion!r}; available: {list(PLANAR_MOTIONS)}")
+    times = np.asarray(times_s, dtype=float)
+    if times.ndim != 1 or len(times) < 2:
+        raise ValueError("need the sample times of a whole run (at least 2)")
+    knot_times = np.linspace(times[0], times[-1], len(PLANAR_KNOTS))
+    first, last = PLANAR_MOTIONS[motion]
+    return np.flatnonzero((times >= knot_times[first]) & (times <= knot_times[last]))

@@ -442,3 +442,22 @@ def aggregate(results: list[dict], by: tuple[str, ...], metrics: tuple[str, ...]
             entry[f"{metric}_sd"] = float(finite.std()) if finite.size > 1 else float("nan")
         table.append(entry)
     return table
+
+
+def readable(row: dict) -> dict[str, str]:
+    """One aggregated row as the README's columns: p1 / p23 and λ / κ pairs, mean ± sd over seeds."""
+
+    def pair(prefix: str, a: str, b: str, sd: bool = True) -> str:
+        text = f"{row[f'{prefix}_{a}']:.1f} / {row[f'{prefix}_{b}']:.1f}"
+        spread = [row.get(f"{prefix}_{c}_sd", float("nan")) for c in (a, b)]
+        if sd and np.all(np.isfinite(spread)):
+            text += f" (± {max(spread):.2f})"
+        return "" if "nan" in text.split(" (")[0] else text
+
+    return {
+        "p̄ max, training [%]": pair("train_p_max", "p1", "p23", sd=False),
+        "p̄ RMS, held out [%]": pair("heldout_p_rms", "p1", "p23"),
+        "p̄ max, held out [%]": pair("heldout_p_max", "p1", "p23"),
+        "q reached max [%]": pair("reached_q_max", "lambda", "kappa", sd=False),
+        "q̄ forward max [%]": pair("forward_q_max", "lambda", "kappa"),
+    }

@@ -98,3 +98,88 @@ class SessionLog:
     def close(self) -> None:
         self.stream.flush()
         self.stream.disconnect()
+
+
+def lattice_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/lattice", name="map (U-matrix, clusters, BMU)"),
+                rrb.TimeSeriesView(origin="/q", name="λ, κ"),
+            ),
+            rrb.Spatial3DView(origin="/robot", name="backbone"),
+        ),
+        collapse_panels=True,
+    )
+
+
+class LatticeLog:
+    """A trained map in Rerun: the U-matrix and the cluster labels as images, and the
+    best-matching unit of every sample as a point moving over them.
+
+    Samples are logged on the ``frame`` and ``time`` timelines of the session log
+    (:class:`SessionLog`) under the same recording id, so opening both files
+    together (``rerun 02_….rrd 04_….rrd``) shows the camera, the robot and its
+    place on the map at one position of the timeline. Lattice pixel (x, y) is
+    node (column, row), row 0 at the top as in any image.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        recording_id: str,
+        umatrix: NDArray,
+        cluster_layers: dict[str, tuple[NDArray, tuple[str, ...], tuple[str, ...]]],
+        provenance: dict[str, Any] | None = None,
+    ):
+        import matplotlib as mpl
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
+        self.stream.save(self.path, default_blueprint=lattice_blueprint())
+        if provenance:
+            self.stream.send_property(
+                "provenance", rr.AnyValues(**{k: str(v) for k, v in provenance.items()})
+            )
+        s = self.stream
+        span = np.ptp(umatrix) or 1.0
+        rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
+        s.log("/lattice/umatrix", rr.Image((255 * rgb).astype(np.uint8)), static=True)
+        for name, (labels, names, colours) in cluster_layers.items():
+            infos = [
+                rr.AnnotationInfo(id=k, label=label, color=mpl.colors.to_rgb(colour))
+                for k, (label, colour) in enumerate(zip(names, colours, strict=True))
+            ]
+            s.log(f"/lattice/{name}", rr.AnnotationContext(infos), static=True)
+            s.log(
+                f"/lattice/{name}",
+                rr.SegmentationImage(labels.astype(np.uint8), opacity=0.4),
+                static=True,
+            )
+        s.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
+        s.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
+
+    def log_sample(
+        self,
+        frame_number: int,
+        time_s: float,
+        node_rc: NDArray,
+        lambda_mm: float,
+        kappa_per_mm: float,
+    ) -> None:
+        """One sample: its best-matching unit (row, column), its measured backbone and q."""
+        s = self.stream
+        s.set_time("frame", sequence=int(frame_number))
+        s.set_time("time", duration=float(time_s))
+        row, col = (float(v) for v in node_rc)
+        s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
+        s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
+        s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
+        backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
+        xyz = np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
+        s.log("/robot/backbone", rr.LineStrips3D([xyz], radii=2.0, colors=[[240, 120, 40]]))
+
+    def close(self) -> None:
+        self.stream.flush()
+        self.stream.disconnect()

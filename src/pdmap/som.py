@@ -91,8 +91,8 @@ class SOM:
         each ``fit`` so that σ and γ have covered 99 % of the way from their
         start to σ̃, γ̃ by the last update (:func:`time_constant_for`).
     init
-        ``"pca"`` (default): the lattice spans ±2 standard deviations of the
-        data's first two principal components; ``"random"``: weights are
+        ``"pca"`` (default): the lattice spans the data's extent along its
+        first two principal components; ``"random"``: weights are
         training samples drawn with ``seed``; or an array ``(rows, cols, d)``
         of initial weights in physical units (e.g. a map of a similar robot).
     seed
@@ -329,15 +329,20 @@ class SOM:
         # a sign convention, so that the same data always give the same map
         vectors *= np.where(vectors[np.abs(vectors).argmax(axis=0), range(dim)] < 0, -1.0, 1.0)
         long_axis, short_axis = (0, 1) if self.rows >= self.cols else (1, 0)
-        spans = [np.linspace(-2, 2, self.rows), np.linspace(-2, 2, self.cols)]
-        axes = [None, None]
-        axes[long_axis] = np.sqrt(values[0]) * vectors[:, 0]
-        axes[short_axis] = np.sqrt(values[1]) * vectors[:, 1] if dim > 1 else 0 * vectors[:, 0]
-        return (
-            mean
-            + spans[0][:, None, None] * axes[0][None, None, :]
-            + spans[1][None, :, None] * axes[1][None, None, :]
-        )
+        # the plane spans the data's extent along its two main directions (not ±2 sd, which
+        # overshoots and leaves nodes that never win a sample outside the data for good)
+        projections = (scaled - mean) @ vectors[:, :2] if dim > 1 else (scaled - mean) @ vectors[:, :1]
+        lo, hi = projections.min(axis=0), projections.max(axis=0)
+        sides = [self.rows, self.cols]
+        plane = np.broadcast_to(mean, (self.rows, self.cols, dim)).copy()
+        for pc, axis in ((0, long_axis), (1, short_axis)):
+            if pc >= projections.shape[1]:
+                continue
+            along = np.linspace(lo[pc], hi[pc], sides[axis])
+            shape = [1, 1, 1]
+            shape[axis] = sides[axis]
+            plane = plane + along.reshape(shape) * vectors[:, pc].reshape(1, 1, dim)
+        return plane
 
     # -- using the map --------------------------------------------------------------------
     @property
@@ -453,24 +458,38 @@ class SOM:
             flags[index] = gap > reach * (1.0 + 1e-9) + 1e-12
         return flags
 
-    def umatrix(self) -> NDArray[np.float64]:
-        """U-matrix (Ultsch & Siemon 1990): each node's mean weight distance to its
-        edge neighbours (up, down, left, right), in scaled units, ``(rows, cols)``.
+    def umatrix(self, neighbourhood: int = 4, normalise: bool = False) -> NDArray[np.float64]:
+        """U-matrix (Ultsch & Siemon 1990), ``(rows, cols)``: each node's mean weight distance,
+        in scaled units, to its lattice neighbours.
+
+        ``neighbourhood=4``: the edge neighbours (up, down, left, right), pdmap's
+        default and the one its figures use. ``neighbourhood=8`` adds the four
+        diagonal ones, as MiniSom's ``distance_map`` and somoclu do; with
+        ``normalise=True`` the result is divided by its maximum, as MiniSom's is
+        (MiniSom sums the distances where pdmap averages them; after the
+        normalisation the two differ only on the border, where a node has
+        fewer neighbours).
         """
+        if neighbourhood not in (4, 8):
+            raise ValueError(f"neighbourhood must be 4 or 8, got {neighbourhood!r}")
         w = self._require_fitted()
         total = np.zeros((self.rows, self.cols))
         count = np.zeros((self.rows, self.cols))
-        down = np.linalg.norm(w[1:] - w[:-1], axis=-1)
-        right = np.linalg.norm(w[:, 1:] - w[:, :-1], axis=-1)
-        for dist, here, there in (
-            (down, np.s_[:-1, :], np.s_[1:, :]),
-            (right, np.s_[:, :-1], np.s_[:, 1:]),
-        ):
+        steps = [(1, 0), (0, 1)] + ([(1, 1), (1, -1)] if neighbourhood == 8 else [])
+        for dr, dc in steps:
+            # pairs (r, c) and (r + dr, c + dc) that both lie on the lattice
+            here = np.s_[: self.rows - dr, max(0, -dc) : self.cols - max(0, dc)]
+            there = np.s_[dr:, max(0, dc) : self.cols - max(0, -dc) or None]
+            dist = np.linalg.norm(w[here] - w[there], axis=-1)
             total[here] += dist
             total[there] += dist
             count[here] += 1
             count[there] += 1
-        return total / count
+        u = total / np.maximum(count, 1)
+        if normalise:
+            top = u.max()
+            u = u / top if top > 0 else u
+        return u
 
     def component_planes(self) -> NDArray[np.float64]:
         """One lattice image per input column, physical units, ``(d, rows, cols)``."""

@@ -27,23 +27,33 @@ def _write_atomically(path: Path, text: str) -> None:
         raise
 
 
-def write(rows: Sequence[dict], path: str | Path, digits: int = 2, markdown: bool = False) -> Path:
-    """Write ``rows`` (dicts with the same keys, in column order) as ``path`` (.csv).
-
-    Floats get ``digits`` decimals (NaN: empty), so the same numbers give the
-    same bytes. ``markdown=True`` also writes the table beside it as ``.md``.
-    """
+def _columns_and_cells(rows: Sequence[dict], path: str | Path, digits: int) -> tuple[list, list]:
     if not rows:
         raise ValueError(f"{path}: no rows to write")
     columns = list(rows[0])
     for i, row in enumerate(rows):
         if list(row) != columns:
             raise ValueError(f"{path}: row {i} has columns {list(row)}, expected {columns}")
+    return columns, [[_cell(row[c], digits) for c in columns] for row in rows]
+
+
+def write(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
+    """Write ``rows`` (dicts with the same keys, in column order) as CSV at ``path`` (.csv).
+
+    Floats get ``digits`` decimals (NaN: empty), so the same numbers give the
+    same bytes.
+    """
     path = Path(path).with_suffix(".csv")
-    body = [[_cell(row[c], digits) for c in columns] for row in rows]
+    columns, body = _columns_and_cells(rows, path, digits)
     _write_atomically(path, "\n".join(",".join(r) for r in [columns, *body]) + "\n")
-    if markdown:
-        lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-        lines += ["| " + " | ".join(r) + " |" for r in body]
-        _write_atomically(path.with_suffix(".md"), "\n".join(lines) + "\n")
+    return path
+
+
+def write_markdown(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
+    """Write ``rows`` as a Markdown table at ``path`` (.md), for the README and for reading."""
+    path = Path(path).with_suffix(".md")
+    columns, body = _columns_and_cells(rows, path, digits)
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(r) + " |" for r in body]
+    _write_atomically(path, "\n".join(lines) + "\n")
     return path
