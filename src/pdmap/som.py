@@ -331,7 +331,9 @@ class SOM:
         long_axis, short_axis = (0, 1) if self.rows >= self.cols else (1, 0)
         # the plane spans the data's extent along its two main directions (not ±2 sd, which
         # overshoots and leaves nodes that never win a sample outside the data for good)
-        projections = (scaled - mean) @ vectors[:, :2] if dim > 1 else (scaled - mean) @ vectors[:, :1]
+        projections = (
+            (scaled - mean) @ vectors[:, :2] if dim > 1 else (scaled - mean) @ vectors[:, :1]
+        )
         lo, hi = projections.min(axis=0), projections.max(axis=0)
         sides = [self.rows, self.cols]
         plane = np.broadcast_to(mean, (self.rows, self.cols, dim)).copy()

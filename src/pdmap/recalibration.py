@@ -1,0 +1,232 @@
+"""When the robot changes after training: the changes, two ways to adapt a map, and a drift alarm.
+
+The paper's discussion says the map "can be re-trained when necessary ... by
+reinitializing the parameters in Equation 8 or by using dynamic SOMs
+(Rougier and Boniface, 2011)". Both are here, with what tells that it is
+necessary:
+
+* :func:`changed_segment`: the simulated segment after a partial blockage of
+  chamber 1, a stiffer elastomer, or a payload at the tip;
+* restarting equation 8 is :meth:`pdmap.SOM.partial_fit` with ``sigma`` and
+  ``gamma`` (the plasticity to restart from);
+* :func:`dynamic_som_update`: the dynamic SOM, whose plasticity follows the
+  error of each sample instead of a decaying schedule;
+* :class:`DriftDetector`: an online alarm on the quantization error of
+  incoming samples.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap.robot import Fabrication, SimulatedSegment
+from pdmap.som import SOM
+
+#: The changes of notebook 06, by name: what happens to the robot after training.
+CHANGES = {
+    "chamber 1 blocked by 15 %": {"chamber1_area_factor": 0.85},
+    "elastomer 20 % stiffer": {"stiffness_factor": 1.2},
+    "30 g payload at the tip": {"tip_mass_g": 30.0},
+}
+
+
+def changed_segment(
+    segment: SimulatedSegment,
+    chamber1_area_factor: float = 1.0,
+    stiffness_factor: float = 1.0,
+    tip_mass_g: float | None = None,
+) -> SimulatedSegment:
+    """The same segment (same fabrication errors) after a change.
+
+    ``chamber1_area_factor`` scales chamber 1's effective area A_1 (its
+    pneumatic work p_1 A_1 l_1), ``stiffness_factor`` the elastomer's Young's
+    modulus, ``tip_mass_g`` replaces the mass at the tip.
+    """
+    for name, value in (
+        ("chamber1_area_factor", chamber1_area_factor),
+        ("stiffness_factor", stiffness_factor),
+    ):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be positive, got {value}")
+    if tip_mass_g is not None and not (np.isfinite(tip_mass_g) and tip_mass_g >= 0):
+        raise ValueError(f"tip_mass_g must be non-negative, got {tip_mass_g}")
+    params = replace(
+        segment.params,
+        youngs_modulus_kpa=segment.params.youngs_modulus_kpa * stiffness_factor,
+        tip_mass_g=segment.params.tip_mass_g if tip_mass_g is None else tip_mass_g,
+    )
+    fab = segment.fabrication
+    areas = fab.areas_mm2.copy()
+    areas[0] *= chamber1_area_factor
+    return SimulatedSegment(
+        params, Fabrication(areas, fab.offsets_mm, fab.angles_rad, fab.rest_curvature_per_mm)
+    )
+
+
+def dynamic_som_update(
+    som: SOM,
+    X: ArrayLike,
+    epochs: int = 5,
+    learning_rate: float = 0.1,
+    elasticity: float = 1.0,
+    seed: int = 0,
+) -> SOM:
+    """Adapt a trained map with the dynamic SOM rule (Rougier and Boniface, *Dynamic
+    self-organising map*, Neurocomputing 74, 2011), in place; returns the map.
+
+    For each sample x (in the map's scaled units) with winner s:
+
+        w^j ← w^j + ε ‖x − w^j‖ h^{sj} (x − w^j),
+        h^{sj} = exp(−‖r^s − r^j‖² / (η² ‖x − w^s‖²)),
+
+    with lattice positions r in the unit square, ε = ``learning_rate`` and
+    η = ``elasticity`` (defaults: the paper's ε = 0.1, η = 1). Both are
+    constant: plasticity comes from the error itself. The factor
+    ε ‖x − w^j‖ h^{sj} is capped at 1, so that no update overshoots the sample
+    (Rougier and Boniface's data lie in the unit square; pdmap's scaled
+    vectors can be farther apart than 1/ε). A sample the map already represents (‖x − w^s‖ → 0) changes
+    nothing; a sample far from it (the robot changed) moves the winner and a
+    wide neighbourhood. There is no schedule to restart.
+    """
+    data = som._validate_training(X, first=False)
+    if isinstance(epochs, bool) or not isinstance(epochs, int | np.integer) or epochs < 1:
+        raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
+    if not (0 < learning_rate <= 1 and np.isfinite(learning_rate)):
+        raise ValueError(f"learning_rate must lie in (0, 1], got {learning_rate}")
+    if not (elasticity > 0 and np.isfinite(elasticity)):
+        raise ValueError(f"elasticity must be positive, got {elasticity}")
+    scaled = som._to_scaled(data)
+    dim = scaled.shape[1]
+    w = som.weights_.reshape(-1, dim).copy()
+    rr, cc = np.meshgrid(np.arange(som.rows), np.arange(som.cols), indexing="ij")
+    positions = np.column_stack(
+        [rr.ravel() / max(som.rows - 1, 1), cc.ravel() / max(som.cols - 1, 1)]
+    )
+    rng = np.random.default_rng(seed)
+    for _ in range(int(epochs)):
+        for k in rng.permutation(len(scaled)):
+            x = scaled[k]
+            diff = x - w
+            dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+            s = int(np.argmin(dist))
+            if dist[s] == 0.0:
+                continue
+            lattice_sq = np.sum((positions - positions[s]) ** 2, axis=1)
+            h = np.exp(-lattice_sq / (elasticity**2 * dist[s] ** 2))
+            w += np.minimum(learning_rate * dist * h, 1.0)[:, None] * diff
+    som.weights_ = w.reshape(som.rows, som.cols, dim)
+    som.support_ = som._subsample(np.vstack([som._residuals(scaled), som.support_]))
+    return som
+
+
+class DriftDetector:
+    """An online alarm: the robot no longer matches the map.
+
+    The signal is the median quantization error (distance of a sample to its
+    best-matching unit, the map's scaled units) over the last ``window``
+    samples. :meth:`calibrate` sets the threshold from samples of the
+    unchanged robot that the map was **not** trained on (a validation run:
+    training samples sit closer to the map than any new sample will), as
+    ``margin`` times the largest windowed signal seen on them. :meth:`update`
+    takes samples as they arrive and says, per sample, whether the alarm is on.
+    """
+
+    def __init__(self, som: SOM, window: int = 25, margin: float = 1.5) -> None:
+        if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
+            raise ValueError(f"window must be a positive integer, got {window!r}")
+        if not (margin >= 1 and np.isfinite(margin)):
+            raise ValueError(f"margin must be at least 1, got {margin}")
+        self.som, self.window, self.margin = som, int(window), float(margin)
+        self.threshold: float | None = None
+        self._recent: deque[float] = deque(maxlen=self.window)
+
+    def errors(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Quantization error of each sample, ``(n,)``."""
+        data = self.som._to_scaled(self.som._validate_rows(X, allow_nan=False))
+        flat = self.som._flat()
+        return np.linalg.norm(data - flat[self.som.bmu(X)], axis=1)
+
+    def windowed(self, errors: ArrayLike) -> NDArray[np.float64]:
+        """The signal over a sequence: median of the last ``window`` errors (fewer at the start)."""
+        errors = np.asarray(errors, dtype=float)
+        return np.array(
+            [np.median(errors[max(0, k - self.window + 1) : k + 1]) for k in range(len(errors))]
+        )
+
+    def calibrate(self, X_unchanged: ArrayLike) -> float:
+        """Set and return the threshold from a validation run of the unchanged robot."""
+        X_unchanged = np.asarray(X_unchanged, dtype=float)
+        if len(X_unchanged) < self.window:
+            raise ValueError(
+                f"calibration needs at least window = {self.window} samples, got {len(X_unchanged)}"
+            )
+        signal = self.windowed(self.errors(X_unchanged))[self.window - 1 :]
+        self.threshold = self.margin * float(signal.max())
+        return self.threshold
+
+    def reset(self) -> None:
+        self._recent.clear()
+
+    def update(self, X: ArrayLike) -> NDArray[np.bool_]:
+        """Feed samples in arrival order; whether the alarm is on after each, ``(n,)``.
+
+        The alarm needs a full window: it stays off for the first ``window - 1``
+        samples after a reset.
+        """
+        if self.threshold is None:
+            raise RuntimeError(
+                "calibrate the detector on a validation run of the unchanged robot first"
+            )
+        alarms = []
+        for error in self.errors(np.atleast_2d(X)):
+            self._recent.append(float(error))
+            full = len(self._recent) == self.window
+            alarms.append(full and float(np.median(self._recent)) > self.threshold)
+        return np.array(alarms, dtype=bool)
+
+
+#: The recalibration methods of :func:`recalibrate`.
+METHODS = ("restart", "dynamic", "scratch")
+
+
+def recalibrate(som: SOM, X_new: ArrayLike, method: str, seed: int = 0, **options: float) -> SOM:
+    """A copy of ``som`` adapted to new samples of a changed robot; ``som`` is left as it was.
+
+    * ``"restart"``: continue online training with equation 8 restarted at
+      ``sigma`` and ``gamma`` (defaults 5 nodes and 0.3) for ``epochs``
+      passes (default 50): :meth:`SOM.partial_fit`;
+    * ``"dynamic"``: :func:`dynamic_som_update` with ``learning_rate``,
+      ``elasticity`` and ``epochs``;
+    * ``"scratch"``: a new map of the same size and settings trained on the
+      new samples alone (the reference).
+    """
+    import copy
+
+    if method not in METHODS:
+        raise ValueError(f"unknown recalibration method {method!r}; available: {METHODS}")
+    som._require_fitted()
+    if method == "scratch":
+        fresh = SOM(
+            som.rows, som.cols, seed=seed, sigma_final=som.sigma_final, gamma_final=som.gamma_final
+        )
+        return fresh.fit(X_new, epochs=int(options.get("epochs", 100)))
+    adapted = copy.deepcopy(som)
+    if method == "restart":
+        return adapted.partial_fit(
+            X_new,
+            sigma=float(options.get("sigma", 5.0)),
+            gamma=float(options.get("gamma", 0.3)),
+            epochs=int(options.get("epochs", 50)),
+        )
+    return dynamic_som_update(
+        adapted,
+        X_new,
+        epochs=int(options.get("epochs", 10)),
+        learning_rate=float(options.get("learning_rate", 0.1)),
+        elasticity=float(options.get("elasticity", 1.0)),
+        seed=seed,
+    )
