@@ -55,6 +55,35 @@ def nearest_node(codebook: NDArray, rows: NDArray) -> NDArray[np.float64]:
     return out
 
 
+def local_affine(
+    codebook: NDArray,
+    x_known: NDArray,
+    known: NDArray[np.bool_],
+    neighbours: int = DEFAULT_NEIGHBOURS,
+    ridge: float = DEFAULT_RIDGE,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The local affine model at each query: values a ``(n, |U|)`` and Jacobians J ``(n, |U|, |K|)``
+    of the unknown columns U with respect to the known ones K (scaled units)."""
+    n_nodes = len(codebook)
+    n_known = int(known.sum())
+    k = min(n_nodes, max(n_known + 2, min(int(neighbours), n_nodes // 4)))
+    distance, nearest = cKDTree(codebook[:, known]).query(x_known, k=k)
+    distance, nearest = distance.reshape(len(x_known), k), nearest.reshape(len(x_known), k)
+    radius = np.maximum(distance[:, -1:] * (1.0 + 1e-6), 1e-9)
+    weight = (1.0 - (distance / radius) ** 3) ** 3  # tricube, (n, k)
+    nodes = codebook[nearest]  # (n, k, d)
+    design = np.concatenate(
+        [np.ones((len(x_known), k, 1)), nodes[:, :, known] - x_known[:, None, :]], axis=-1
+    )
+    weighted = design.transpose(0, 2, 1) * weight[:, None, :]  # (n, 1 + |K|, k)
+    gram = weighted @ design
+    penalty = np.eye(n_known + 1)
+    penalty[0, 0] = 0.0  # the intercept is not shrunk
+    gram += (ridge * weight.sum(axis=1) * radius[:, 0] ** 2)[:, None, None] * penalty
+    coef = np.linalg.solve(gram, weighted @ nodes[:, :, ~known])  # (n, 1 + |K|, |U|)
+    return coef[:, 0, :], coef[:, 1:, :].transpose(0, 2, 1)
+
+
 def local_linear(
     codebook: NDArray,
     rows: NDArray,
@@ -62,28 +91,11 @@ def local_linear(
     ridge: float = DEFAULT_RIDGE,
 ) -> NDArray[np.float64]:
     """Fill NaNs with a ridge-regularised local affine fit over the nearest nodes on the known columns."""
-    n_nodes = len(codebook)
     out = rows.copy()
     for missing, index in patterns_of(rows):
         if not missing.any():
             continue
         known = ~missing
-        n_known = int(known.sum())
-        k = min(n_nodes, max(n_known + 2, min(int(neighbours), n_nodes // 4)))
-        x_known = rows[np.ix_(index, known)]
-        distance, nearest = cKDTree(codebook[:, known]).query(x_known, k=k)
-        distance, nearest = distance.reshape(len(index), k), nearest.reshape(len(index), k)
-        radius = np.maximum(distance[:, -1:] * (1.0 + 1e-6), 1e-9)
-        weight = (1.0 - (distance / radius) ** 3) ** 3  # tricube, (n, k)
-        nodes = codebook[nearest]  # (n, k, d)
-        design = np.concatenate(
-            [np.ones((len(index), k, 1)), nodes[:, :, known] - x_known[:, None, :]], axis=-1
-        )
-        weighted = design.transpose(0, 2, 1) * weight[:, None, :]  # (n, 1 + |K|, k)
-        gram = weighted @ design
-        penalty = np.eye(n_known + 1)
-        penalty[0, 0] = 0.0  # the intercept is not shrunk
-        gram += (ridge * weight.sum(axis=1) * radius[:, 0] ** 2)[:, None, None] * penalty
-        coef = np.linalg.solve(gram, weighted @ nodes[:, :, missing])
-        out[np.ix_(index, missing)] = coef[:, 0, :]
+        values, _ = local_affine(codebook, rows[np.ix_(index, known)], known, neighbours, ridge)
+        out[np.ix_(index, missing)] = values
     return out

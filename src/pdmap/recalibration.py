@@ -74,6 +74,7 @@ def dynamic_som_update(
     learning_rate: float = 0.1,
     elasticity: float = 1.0,
     seed: int = 0,
+    max_reach: float = 0.2,
 ) -> SOM:
     """Adapt a trained map with the dynamic SOM rule (Rougier and Boniface, *Dynamic
     self-organising map*, Neurocomputing 74, 2011), in place; returns the map.
@@ -88,7 +89,10 @@ def dynamic_som_update(
     constant: plasticity comes from the error itself. The factor
     ε ‖x − w^j‖ h^{sj} is capped at 1, so that no update overshoots the sample
     (Rougier and Boniface's data lie in the unit square; pdmap's scaled
-    vectors can be farther apart than 1/ε). A sample the map already represents (‖x − w^s‖ → 0) changes
+    vectors can be farther apart than 1/ε). The width η ‖x − w^s‖ is capped
+    at ``max_reach`` (lattice units, the side is 1): without the cap a single
+    sample far from the map (a large change, an outlier of the vision step)
+    gives h ≈ 1 on every node and pulls the whole map onto itself. A sample the map already represents (‖x − w^s‖ → 0) changes
     nothing; a sample far from it (the robot changed) moves the winner and a
     wide neighbourhood. There is no schedule to restart.
     """
@@ -99,6 +103,8 @@ def dynamic_som_update(
         raise ValueError(f"learning_rate must lie in (0, 1], got {learning_rate}")
     if not (elasticity > 0 and np.isfinite(elasticity)):
         raise ValueError(f"elasticity must be positive, got {elasticity}")
+    if not (max_reach > 0 and np.isfinite(max_reach)):
+        raise ValueError(f"max_reach must be positive, got {max_reach}")
     scaled = som._to_scaled(data)
     dim = scaled.shape[1]
     w = som.weights_.reshape(-1, dim).copy()
@@ -116,7 +122,8 @@ def dynamic_som_update(
             if dist[s] == 0.0:
                 continue
             lattice_sq = np.sum((positions - positions[s]) ** 2, axis=1)
-            h = np.exp(-lattice_sq / (elasticity**2 * dist[s] ** 2))
+            width = min(elasticity * dist[s], max_reach)
+            h = np.exp(-lattice_sq / width**2)
             w += np.minimum(learning_rate * dist * h, 1.0)[:, None] * diff
     som.weights_ = w.reshape(som.rows, som.cols, dim)
     som.support_ = som._subsample(np.vstack([som._residuals(scaled), som.support_]))
@@ -228,5 +235,6 @@ def recalibrate(som: SOM, X_new: ArrayLike, method: str, seed: int = 0, **option
         epochs=int(options.get("epochs", 10)),
         learning_rate=float(options.get("learning_rate", 0.1)),
         elasticity=float(options.get("elasticity", 1.0)),
+        max_reach=float(options.get("max_reach", 0.2)),
         seed=seed,
     )

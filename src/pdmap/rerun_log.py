@@ -183,3 +183,77 @@ class LatticeLog:
     def close(self) -> None:
         self.stream.flush()
         self.stream.disconnect()
+
+
+def _planar_xyz(lambda_mm: float, kappa_per_mm: float) -> NDArray[np.float64]:
+    """The planar backbone in the 3D view's frame (x across, z down the robot)."""
+    backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
+    return np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
+
+
+def control_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/camera", name="camera"),
+                rrb.Spatial2DView(origin="/lattice", name="map: best-matching unit"),
+            ),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="/robot", name="target (green) and reached (orange)"),
+                rrb.TimeSeriesView(origin="/pressure", name="pressures"),
+                rrb.TimeSeriesView(origin="/error", name="error [% of range]"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+class ControlLog:
+    """Closed-loop control in Rerun, one ``step`` (iteration) at a time: the camera frame,
+    target and reached backbones, pressures, error, and the reached shape's
+    best-matching unit over the map's U-matrix."""
+
+    def __init__(self, path: str | Path, recording_id: str, umatrix: NDArray) -> None:
+        import matplotlib as mpl
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
+        self.stream.save(self.path, default_blueprint=control_blueprint())
+        span = np.ptp(umatrix) or 1.0
+        rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
+        s = self.stream
+        s.log("/lattice/umatrix", rr.Image((255 * rgb).astype(np.uint8)), static=True)
+        s.log("/pressure", rr.SeriesLines(names=["p1 [kPa]", "p23 [kPa]"]), static=True)
+        s.log("/error", rr.SeriesLines(names=["λ [%]", "κ [%]"]), static=True)
+        self.step = 0
+
+    def log_step(
+        self,
+        color_bgr: NDArray[np.uint8],
+        target: NDArray,
+        reached: NDArray,
+        pressures_kpa: NDArray,
+        error_pct: NDArray,
+        node_rc: NDArray,
+    ) -> None:
+        s = self.stream
+        s.set_time("step", sequence=self.step)
+        s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
+        s.log(
+            "/robot/target",
+            rr.LineStrips3D([_planar_xyz(*target)], radii=1.5, colors=[[60, 200, 40]]),
+        )
+        s.log(
+            "/robot/reached",
+            rr.LineStrips3D([_planar_xyz(*reached)], radii=2.0, colors=[[240, 120, 40]]),
+        )
+        s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
+        s.log("/error", rr.Scalars(np.asarray(error_pct, dtype=float)))
+        row, col = (float(v) for v in node_rc)
+        s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
+        self.step += 1
+
+    def close(self) -> None:
+        self.stream.flush()
+        self.stream.disconnect()

@@ -432,6 +432,29 @@ class SOM:
                 warnings.warn(message, OutsideMapWarning, stacklevel=2)
         return out
 
+    def jacobian(
+        self,
+        X: ArrayLike,
+        neighbours: int = local_linear.DEFAULT_NEIGHBOURS,
+        ridge: float = local_linear.DEFAULT_RIDGE,
+    ) -> NDArray[np.float64]:
+        """The map's local Jacobian ∂x_U/∂x_K at each row, in physical units, ``(n, |U|, |K|)``.
+
+        Every row must have the same pattern of NaN (the unknown columns U);
+        the derivative is the slope of the local linear model that
+        :meth:`complete` evaluates (:func:`pdmap.local_linear.local_affine`):
+        with [p1, p23, NaN, NaN] rows, ∂(λ, κ)/∂(p1, p23), the "local
+        Jacobian-like transformation" a controller needs.
+        """
+        data = self._validate_partial(X)
+        missing = np.isnan(data)
+        if not missing.any() or np.any(missing != missing[0]):
+            raise ValueError("every row needs the same unknown (NaN) columns, at least one")
+        known = ~missing[0]
+        scaled = (data[:, known] - self.offset_[known]) / self.scale_[known]
+        _, slope = local_linear.local_affine(self._flat(), scaled, known, neighbours, ridge)
+        return slope * self.scale_[~known][None, :, None] / self.scale_[known][None, None, :]
+
     def outside(self, X: ArrayLike) -> NDArray[np.bool_]:
         """Whether each row's known part lies outside what the map learned, ``(n,)``.
 

@@ -1,0 +1,252 @@
+"""Reaching a target shape: feedforward pressures from the map, then closed-loop correction from vision.
+
+The paper says its lattice "facilitates the computation of controls" and
+announces nodes with "local Jacobian-like transformations". The controller
+here uses both, through the rig interface only (so clamps, the failsafe and
+venting apply, on the simulated rig and the lab rig alike):
+
+1. feedforward: p₀ from the map's partial-vector prediction of the target
+   q̄ = (λ̄, κ̄), ``SOM.complete([NaN, NaN, λ̄, κ̄])``;
+2. apply p_k (p2 = p3 = p23), let the robot settle, measure q_k with vision;
+3. stop when every coordinate of e_k = q̄ − q_k is within the tolerance
+   (percent of its range), or when the error stops shrinking;
+4. correct with the map's local Jacobian J = ∂q/∂p at p_k
+   (``SOM.jacobian``), by a damped least-squares step in the map's scaled
+   units, Δp = (JᵀJ + μ I)⁻¹ Jᵀ e (e averaged over a few frames, so that camera
+   noise is not chased), limited to ``max_step_kpa`` and clamped to
+   [0, the rig's maximum pressure]; go to 2.
+
+:class:`ModelController` does the same with the true model of a simulated
+segment (its exact inverse), the reference a map cannot beat.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap import live
+from pdmap.rig import Rig
+from pdmap.robot import SimulatedSegment
+from pdmap.som import SOM
+
+#: How a reach ended.
+STATUSES = ("converged", "no progress", "unreachable", "iteration limit", "not measured")
+
+
+@dataclass
+class Step:
+    """One iteration: the pressures applied, the shape measured (and the simulator's truth)."""
+
+    pressures_kpa: NDArray[np.float64]  # (2,) p1, p23
+    measured: NDArray[np.float64]  # (2,) λ, κ
+    true: NDArray[np.float64] | None  # (2,) the simulator's λ, κ, None on the lab rig
+    error_pct: NDArray[np.float64]  # (2,) |q̄ - q| / range, measured
+
+
+@dataclass
+class Reach:
+    """The outcome of :meth:`Controller.reach`: the status, the best step and every step."""
+
+    target: NDArray[np.float64]
+    status: str
+    steps: list[Step] = field(default_factory=list)
+
+    @property
+    def best(self) -> Step:
+        return min(self.steps, key=lambda s: float(np.max(s.error_pct)))
+
+    @property
+    def corrections(self) -> int:
+        """Closed-loop iterations after the feedforward step."""
+        return max(0, len(self.steps) - 1)
+
+
+class Controller:
+    """Feedforward plus closed-loop correction of planar shape (λ, κ) on a rig.
+
+    Settings: ``tolerance_pct`` per coordinate (% of ``span``, the ranges of λ
+    and κ), at most ``max_corrections`` corrections after the feedforward,
+    ``settle_s`` between applying pressures and measuring (default 5 s: more
+    than twice the creep time constant of the simulated segment; on a real
+    robot, measure it with a step as in notebook 01), ``frames_per_step``
+    averaged measurements, and ``gain`` < 1 on each correction (default 0.7):
+    an overshoot must be undone through the hysteresis band (2h of dead
+    pressure on every reversal), so an under-relaxed step converges in fewer
+    iterations than a full Newton step.
+    """
+
+    def __init__(
+        self,
+        rig: Rig,
+        span: ArrayLike,
+        tolerance_pct: float = 0.5,
+        max_corrections: int = 5,
+        settle_s: float = 5.0,
+        max_step_kpa: float = 25.0,
+        damping: float = 1e-3,
+        frames_per_step: int = 3,
+        gain: float = 0.7,
+        noise_seed: int | None = 0,
+    ) -> None:
+        span = np.asarray(span, dtype=float)
+        if span.shape != (2,) or np.any(~np.isfinite(span)) or np.any(span <= 0):
+            raise ValueError(f"span must be the positive ranges of (λ, κ), got {span}")
+        for name, value in (
+            ("tolerance_pct", tolerance_pct),
+            ("settle_s", settle_s),
+            ("max_step_kpa", max_step_kpa),
+        ):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive, got {value}")
+        for name, value, least in (
+            ("max_corrections", max_corrections, 0),
+            ("frames_per_step", frames_per_step, 1),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ValueError(f"{name} must be an integer of at least {least}, got {value!r}")
+        if not (0 < gain <= 1):
+            raise ValueError(f"gain must lie in (0, 1], got {gain}")
+        self.frames_per_step, self.gain = frames_per_step, float(gain)
+        self.rig, self.span = rig, span
+        self.tolerance_pct, self.max_corrections = float(tolerance_pct), max_corrections
+        self.settle_s, self.max_step_kpa, self.damping = (
+            float(settle_s),
+            float(max_step_kpa),
+            float(damping),
+        )
+        self.measure = live.frame_measurer(rig, noise_seed)
+
+    # what a controller knows about the robot
+    def feedforward(self, target: NDArray) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+    def correction(
+        self, pressures: NDArray, measured: NDArray, target: NDArray
+    ) -> NDArray[np.float64]:
+        raise NotImplementedError
+
+    def _clamp(self, pressures: NDArray) -> NDArray[np.float64]:
+        return np.clip(pressures, 0.0, self.rig.max_pressure_kpa)
+
+    def _apply(self, pressures: NDArray, target: NDArray) -> Step | None:
+        """Apply, settle, then average ``frames_per_step`` measurements 0.1 s apart."""
+        command = [pressures[0], pressures[1], pressures[1]]
+        taken = [live.sample(self.rig, command, self.settle_s, self.measure)]
+        taken += [
+            live.sample(self.rig, command, 0.1, self.measure)
+            for _ in range(self.frames_per_step - 1)
+        ]
+        found = [t for t in taken if t.found]
+        if not found:
+            return None
+        measured = np.mean([t.q for t in found], axis=0)
+        truth = found[-1].capture.truth
+        true = np.array([truth["lambda_mm"], truth["kappa_per_mm"]]) if truth else None
+        error = 100.0 * np.abs(target - measured) / self.span
+        self.last_sample = found[-1]
+        return Step(np.asarray(pressures, dtype=float).copy(), measured, true, error)
+
+    def reach(
+        self,
+        target: ArrayLike,
+        start_kpa: ArrayLike | None = None,
+        on_step: Callable[[Step, live.Sample], None] | None = None,
+    ) -> Reach:
+        """Drive the robot to ``target`` = (λ mm, κ 1/mm); ``start_kpa`` replaces the feedforward;
+        ``on_step(step, sample)`` sees every iteration (its last camera sample), e.g. to log it.
+
+        Ends ``"converged"`` (within tolerance), ``"unreachable"`` (the error stopped
+        shrinking with a pressure at its limit: the robot is left at the best shape
+        found, the nearest it can reach), ``"no progress"`` (stopped shrinking
+        inside the limits), ``"iteration limit"``, or ``"not measured"`` (vision
+        lost the robot). The best pressures found are applied last.
+        """
+        target = np.asarray(target, dtype=float)
+        if target.shape != (2,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"target must be a finite (λ, κ) pair, got {target}")
+        pressures = self._clamp(
+            self.feedforward(target) if start_kpa is None else np.asarray(start_kpa, dtype=float)
+        )
+        result = Reach(target, "iteration limit")
+        stalled = 0
+        for k in range(self.max_corrections + 1):
+            step = self._apply(pressures, target)
+            if step is None:
+                result.status = "not measured"
+                break
+            result.steps.append(step)
+            if on_step is not None:
+                on_step(step, self.last_sample)
+            if np.all(step.error_pct <= self.tolerance_pct):
+                result.status = "converged"
+                break
+            if k > 0 and np.max(step.error_pct) > 0.95 * np.max(result.steps[-2].error_pct):
+                stalled += 1
+            else:
+                stalled = 0
+            if stalled >= 2:
+                at_limit = np.any((pressures <= 0.0) | (pressures >= self.rig.max_pressure_kpa))
+                result.status = "unreachable" if at_limit else "no progress"
+                break
+            if k == self.max_corrections:
+                break
+            delta = self.gain * self.correction(pressures, step.measured, target)
+            norm = np.linalg.norm(delta)
+            if norm > self.max_step_kpa:
+                delta *= self.max_step_kpa / norm
+            pressures = self._clamp(pressures + delta)
+        if result.steps and result.status != "converged" and result.best is not result.steps[-1]:
+            self._apply(result.best.pressures_kpa, target)  # end at the best shape found
+        return result
+
+
+class MapController(Controller):
+    """Feedforward from ``SOM.complete``, corrections from the map's local Jacobians."""
+
+    def __init__(self, som: SOM, rig: Rig, span: ArrayLike, **options) -> None:
+        super().__init__(rig, span, **options)
+        if som.codebook.shape[-1] != 4:
+            raise ValueError("the map must hold [p1, p23, λ, κ] vectors")
+        self.som = som
+
+    def feedforward(self, target: NDArray) -> NDArray[np.float64]:
+        return self.som.complete([[np.nan, np.nan, *target]], on_outside="ignore")[0, :2]
+
+    def correction(
+        self, pressures: NDArray, measured: NDArray, target: NDArray
+    ) -> NDArray[np.float64]:
+        jac = self.som.jacobian([[pressures[0], pressures[1], np.nan, np.nan]])[
+            0
+        ]  # ∂(λ, κ)/∂(p1, p23)
+        p_scale, q_scale = self.som.scale_[:2], self.som.scale_[2:]
+        j_scaled = jac * p_scale[None, :] / q_scale[:, None]
+        e_scaled = (target - measured) / q_scale
+        step = np.linalg.solve(
+            j_scaled.T @ j_scaled + self.damping * np.eye(2), j_scaled.T @ e_scaled
+        )
+        return step * p_scale
+
+
+class ModelController(Controller):
+    """The reference: a controller that knows the simulated segment exactly (its inverse p = f(q))."""
+
+    def __init__(self, segment: SimulatedSegment, rig: Rig, span: ArrayLike, **options) -> None:
+        super().__init__(rig, span, **options)
+        self.segment = segment
+
+    def feedforward(self, target: NDArray) -> NDArray[np.float64]:
+        return np.array(self.segment.planar_pressures(*target))
+
+    def correction(
+        self,
+        pressures: NDArray,  # noqa: ARG002 (the exact model needs no current pressures)
+        measured: NDArray,
+        target: NDArray,
+    ) -> NDArray[np.float64]:
+        return np.array(self.segment.planar_pressures(*target)) - np.array(
+            self.segment.planar_pressures(*measured)
+        )
