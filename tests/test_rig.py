@@ -77,7 +77,7 @@ def test_a_good_lab_configuration_loads(tmp_path):
         (lambda c: c["valves"]["outputs"][1].pop("serial"), r"valves.outputs\[1\].serial: missing"),
         (
             lambda c: c["robot"].update(max_pressure_kpa=-1),
-            "robot.max_pressure_kpa: must be a positive number",
+            "robot.max_pressure_kpa: must be positive",
         ),
         (lambda c: c["robot"].update(max_pressure_kpa=300), "exceeds the valve's 200.0 kPa"),
         (lambda c: c["valves"].update(part_number="VPPE-9"), "valves.part_number: unknown Festo"),

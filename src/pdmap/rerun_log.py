@@ -8,6 +8,8 @@ Open the file with the pinned viewer: ``.venv/bin/rerun results/rerun/x.rrd``.
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -38,20 +40,45 @@ def blueprint() -> rrb.Blueprint:
     )
 
 
-class SessionLog:
+class _RrdFile:
+    """An .rrd file written beside its target and renamed over it on :meth:`close`, so two
+    runs writing the same log at once, or an interrupted run, never leave a mixed file."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        recording_id: str,
+        default_blueprint: rrb.Blueprint,
+        provenance: dict[str, Any] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(
+            dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=".rrd"
+        )
+        os.close(handle)
+        self._temporary = Path(temporary)
+        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
+        self.stream.save(self._temporary, default_blueprint=default_blueprint)
+        if provenance:
+            self.stream.send_property(
+                "provenance", rr.AnyValues(**{k: str(v) for k, v in provenance.items()})
+            )
+
+    def close(self) -> None:
+        """Flush, close and move the finished file into place."""
+        self.stream.flush()
+        self.stream.disconnect()
+        os.replace(self._temporary, self.path)
+
+
+class SessionLog(_RrdFile):
     """One .rrd file per session; call :meth:`log_sample` per frame, then :meth:`close`."""
 
     def __init__(
         self, path: str | Path, recording_id: str, provenance: dict[str, Any] | None = None
     ):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
-        self.stream.save(self.path, default_blueprint=blueprint())
-        if provenance:
-            self.stream.send_property(
-                "provenance", rr.AnyValues(**{k: str(v) for k, v in provenance.items()})
-            )
+        super().__init__(path, recording_id, blueprint(), provenance)
         self.stream.log("/pressure", rr.SeriesLines(names=PRESSURE_NAMES), static=True)
         self.stream.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
         self.stream.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
@@ -95,10 +122,6 @@ class SessionLog:
             measurement.arc_px if measurement.found else None,
         )
 
-    def close(self) -> None:
-        self.stream.flush()
-        self.stream.disconnect()
-
 
 def lattice_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
@@ -113,7 +136,7 @@ def lattice_blueprint() -> rrb.Blueprint:
     )
 
 
-class LatticeLog:
+class LatticeLog(_RrdFile):
     """A trained map in Rerun: the U-matrix and the cluster labels as images, and the
     best-matching unit of every sample as a point moving over them.
 
@@ -134,14 +157,7 @@ class LatticeLog:
     ):
         import matplotlib as mpl
 
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
-        self.stream.save(self.path, default_blueprint=lattice_blueprint())
-        if provenance:
-            self.stream.send_property(
-                "provenance", rr.AnyValues(**{k: str(v) for k, v in provenance.items()})
-            )
+        super().__init__(path, recording_id, lattice_blueprint(), provenance)
         s = self.stream
         span = np.ptp(umatrix) or 1.0
         rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
@@ -180,10 +196,6 @@ class LatticeLog:
         xyz = np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
         s.log("/robot/backbone", rr.LineStrips3D([xyz], radii=2.0, colors=[[240, 120, 40]]))
 
-    def close(self) -> None:
-        self.stream.flush()
-        self.stream.disconnect()
-
 
 def _planar_xyz(lambda_mm: float, kappa_per_mm: float) -> NDArray[np.float64]:
     """The planar backbone in the 3D view's frame (x across, z down the robot)."""
@@ -208,7 +220,7 @@ def control_blueprint() -> rrb.Blueprint:
     )
 
 
-class ControlLog:
+class ControlLog(_RrdFile):
     """Closed-loop control in Rerun, one ``step`` (iteration) at a time: the camera frame,
     target and reached backbones, pressures, error, and the reached shape's
     best-matching unit over the map's U-matrix."""
@@ -216,10 +228,7 @@ class ControlLog:
     def __init__(self, path: str | Path, recording_id: str, umatrix: NDArray) -> None:
         import matplotlib as mpl
 
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
-        self.stream.save(self.path, default_blueprint=control_blueprint())
+        super().__init__(path, recording_id, control_blueprint())
         span = np.ptp(umatrix) or 1.0
         rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
         s = self.stream
@@ -253,7 +262,3 @@ class ControlLog:
         row, col = (float(v) for v in node_rc)
         s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
         self.step += 1
-
-    def close(self) -> None:
-        self.stream.flush()
-        self.stream.disconnect()

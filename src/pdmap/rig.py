@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import atexit
 import json
+import math
 import signal
 import threading
 import time
@@ -30,7 +31,7 @@ from pdmap.camera import Frameset, LiveCamera, VirtualCamera
 from pdmap.dynamics import Dynamics, SegmentSimulation
 from pdmap.robot import SimulatedSegment
 from pdmap.valves import Channel, ValveBank, clamp_pressure, full_scale_kpa
-from pdmap.vision import Calibration
+from pdmap.vision import Calibration, Segmentation
 
 
 @dataclass
@@ -153,8 +154,37 @@ class LabConfig:
         object.__setattr__(self, "full_scale_kpa", full_scale_kpa(self.valve_part_number))
 
 
+#: Every key the lab configuration may hold, by section ("" is the top level).
+LAB_CONFIG_KEYS = {
+    "": {"valves", "robot", "camera", "calibration", "vision", "failsafe_ms"},
+    "valves": {"part_number", "outputs", "inputs", "input_gain"},
+    "valves.outputs[]": {"serial", "channel", "hub_port"},
+    "valves.inputs[]": {"serial", "channel", "hub_port"},
+    "robot": {"max_pressure_kpa"},
+    "camera": {"serial"},
+    "calibration": {
+        "base_px",
+        "tangent",
+        "normal",
+        "mm_per_px",
+        "lambda_range_mm",
+        "max_abs_kappa_per_mm",
+    },
+    "vision": {
+        "body_red_minus_blue",
+        "body_red_min",
+        "marker_green_margin",
+        "marker_green_min",
+        "body_channels",
+        "marker_channels",
+    },
+}
+#: The Phidget failsafe timer's limits [ms] (VoltageOutput MinFailsafeTime / MaxFailsafeTime).
+FAILSAFE_RANGE_MS = (500, 30000)
+
+
 def load_lab_config(path: str | Path) -> LabConfig:
-    """Read and validate a lab configuration; errors name the file and the key.
+    """Read and validate a lab configuration; every error names the file and the key.
 
     Example::
 
@@ -164,8 +194,16 @@ def load_lab_config(path: str | Path) -> LabConfig:
          "robot": {"max_pressure_kpa": 120},
          "camera": {"serial": "843112070000"},
          "calibration": {"base_px": [320, 60], "tangent": [0, 1], "normal": [-1, 0]},
+         "vision": {"marker_green_margin": 60},
          "failsafe_ms": 1000}
+
+    Unknown or misplaced keys are rejected with the closest known key
+    (:data:`LAB_CONFIG_KEYS`); numbers are checked for type and range: serials,
+    channels and hub ports are integers, no channel is used twice, the
+    failsafe time lies within the board's limits, calibration values are finite.
     """
+    import difflib
+
     path = Path(path)
 
     def fail(key: str, problem: str) -> ValueError:
@@ -178,65 +216,142 @@ def load_lab_config(path: str | Path) -> LabConfig:
     except json.JSONDecodeError as error:
         raise fail("(file)", f"not valid JSON ({error})") from error
 
+    everywhere = {key: section for section, keys in LAB_CONFIG_KEYS.items() for key in keys}
+
+    def check_keys(mapping: Any, section: str, where: str) -> dict:
+        if not isinstance(mapping, dict):
+            raise fail(
+                where or "(file)", f"must be an object with keys {sorted(LAB_CONFIG_KEYS[section])}"
+            )
+        allowed = LAB_CONFIG_KEYS[section]
+        for key in mapping:
+            if key in allowed:
+                continue
+            hint = difflib.get_close_matches(key, sorted(allowed), n=1)
+            if hint:
+                raise fail(f"{where}{key}", f"unknown key; did you mean {where}{hint[0]!r}?")
+            if key in everywhere:
+                home = everywhere[key].replace("[]", "[i]")
+                raise fail(
+                    f"{where}{key}",
+                    f"misplaced: this key belongs under {home or 'the top level'!r}",
+                )
+            raise fail(f"{where}{key}", f"unknown key; allowed here: {sorted(allowed)}")
+        return mapping
+
     def get(mapping: dict, key: str, where: str) -> Any:
-        if not isinstance(mapping, dict) or key not in mapping:
+        if key not in mapping:
             raise fail(f"{where}{key}", "missing")
         return mapping[key]
+
+    def integer(value: Any, key: str, low: int, high: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise fail(key, f"must be an integer, got {value!r}")
+        if value < low or (high is not None and value > high):
+            raise fail(
+                key, f"must lie in {low} .. {high if high is not None else '∞'}, got {value}"
+            )
+        return value
+
+    def number(value: Any, key: str, positive: bool = True) -> float:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise fail(key, f"must be a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise fail(key, f"must be positive, got {value}")
+        return float(value)
+
+    def vector(value: Any, key: str, size: int) -> tuple[float, ...]:
+        if not isinstance(value, list) or len(value) != size:
+            raise fail(key, f"must be a list of {size} numbers, got {value!r}")
+        return tuple(number(v, f"{key}[{i}]", positive=False) for i, v in enumerate(value))
 
     def channels(items: Any, where: str) -> tuple[Channel, ...]:
         if not isinstance(items, list):
             raise fail(where, "must be a list of channels")
         out = []
         for i, item in enumerate(items):
-            try:
-                out.append(
-                    Channel(
-                        int(get(item, "serial", f"{where}[{i}].")),
-                        int(get(item, "channel", f"{where}[{i}].")),
-                        int(item.get("hub_port", -1)),
-                    )
+            here = f"{where}[{i}]."
+            check_keys(item, f"{where}[]", here)
+            out.append(
+                Channel(
+                    integer(get(item, "serial", here), f"{here}serial", 0),
+                    integer(get(item, "channel", here), f"{here}channel", 0, 63),
+                    integer(item.get("hub_port", -1), f"{here}hub_port", -1, 63),
                 )
-            except (TypeError, ValueError) as error:
-                if str(error).startswith(str(path)):
-                    raise
-                raise fail(
-                    f"{where}[{i}]", f"serial and channel must be integers ({error})"
-                ) from None
+            )
         return tuple(out)
 
-    valves = get(raw, "valves", "")
+    check_keys(raw, "", "")
+    valves = check_keys(get(raw, "valves", ""), "valves", "valves.")
     outputs = channels(get(valves, "outputs", "valves."), "valves.outputs")
     if len(outputs) != 3:
         raise fail("valves.outputs", f"need 3 channels (one per chamber), got {len(outputs)}")
     inputs = channels(valves.get("inputs", []), "valves.inputs")
     if inputs and len(inputs) != 3:
         raise fail("valves.inputs", f"need 3 channels or none, got {len(inputs)}")
-    input_gain = valves.get("input_gain", 1.0)
-    if not isinstance(input_gain, (int, float)) or not input_gain > 0:
-        raise fail("valves.input_gain", f"must be a positive number, got {input_gain!r}")
-    max_p = get(get(raw, "robot", ""), "max_pressure_kpa", "robot.")
-    if not isinstance(max_p, (int, float)) or not max_p > 0:
-        raise fail("robot.max_pressure_kpa", f"must be a positive number of kPa, got {max_p!r}")
-    cal = get(raw, "calibration", "")
+    for where, group in (("valves.outputs", outputs), ("valves.inputs", inputs)):
+        seen: dict[Channel, int] = {}
+        for i, ch in enumerate(group):
+            if ch in seen:
+                raise fail(
+                    f"{where}[{i}]", f"same serial, hub port and channel as {where}[{seen[ch]}]"
+                )
+            seen[ch] = i
+    input_gain = number(valves.get("input_gain", 1.0), "valves.input_gain")
+    robot = check_keys(get(raw, "robot", ""), "robot", "robot.")
+    max_p = number(get(robot, "max_pressure_kpa", "robot."), "robot.max_pressure_kpa")
+    camera = check_keys(raw.get("camera") or {}, "camera", "camera.")
+    serial = camera.get("serial")
+    if serial is not None and not isinstance(serial, str):
+        raise fail(
+            "camera.serial", f"must be a string (RealSense serials are text), got {serial!r}"
+        )
+    failsafe_ms = integer(raw.get("failsafe_ms", 1000), "failsafe_ms", *FAILSAFE_RANGE_MS)
+    cal = check_keys(get(raw, "calibration", ""), "calibration", "calibration.")
+    rules = check_keys(raw.get("vision", {}), "vision", "vision.")
     try:
-        calibration = Calibration(
-            base_px=tuple(float(v) for v in get(cal, "base_px", "calibration.")),
-            tangent=tuple(float(v) for v in cal.get("tangent", (0.0, 1.0))),
-            normal=tuple(float(v) for v in cal.get("normal", (-1.0, 0.0))),
-            mm_per_px=cal.get("mm_per_px"),
+        segmentation = Segmentation(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in rules.items()}
         )
     except (TypeError, ValueError) as error:
+        raise fail("vision", str(error)) from None
+    try:
+        calibration = Calibration(
+            base_px=vector(get(cal, "base_px", "calibration."), "calibration.base_px", 2),
+            tangent=vector(cal.get("tangent", [0.0, 1.0]), "calibration.tangent", 2),
+            normal=vector(cal.get("normal", [-1.0, 0.0]), "calibration.normal", 2),
+            mm_per_px=None
+            if cal.get("mm_per_px") is None
+            else number(cal["mm_per_px"], "calibration.mm_per_px"),
+            lambda_range_mm=vector(
+                cal.get("lambda_range_mm", [30.0, 500.0]), "calibration.lambda_range_mm", 2
+            ),
+            max_abs_kappa_per_mm=number(
+                cal.get("max_abs_kappa_per_mm", 0.05), "calibration.max_abs_kappa_per_mm"
+            ),
+            segmentation=segmentation,
+        )
+    except ValueError as error:
+        if str(error).startswith(str(path)):
+            raise
         raise fail("calibration", str(error)) from None
+    part_number = get(valves, "part_number", "valves.")
+    if not isinstance(part_number, str):
+        raise fail("valves.part_number", f"must be a string, got {part_number!r}")
     try:
         config = LabConfig(
-            valve_part_number=str(get(valves, "part_number", "valves.")),
+            valve_part_number=part_number,
             outputs=outputs,
             inputs=inputs,
-            input_gain=float(input_gain),
-            max_pressure_kpa=float(max_p),
+            input_gain=input_gain,
+            max_pressure_kpa=max_p,
             calibration=calibration,
-            camera_serial=(raw.get("camera") or {}).get("serial"),
-            failsafe_ms=int(raw.get("failsafe_ms", 1000)),
+            camera_serial=serial,
+            failsafe_ms=failsafe_ms,
         )
     except ValueError as error:
         raise fail("valves.part_number", str(error)) from None

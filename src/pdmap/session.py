@@ -20,10 +20,13 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import math
 import os
 import subprocess
+import tempfile
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -36,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
 import pdmap
-from pdmap import paths, render, vision
+from pdmap import paths, render, units, vision
 from pdmap.camera import Frameset, play_recording, recorded_frame_counts
 from pdmap.rig import Capture, Rig
 from pdmap.vision import Calibration, Measurement
@@ -157,6 +160,7 @@ def record(
                 ]
             )
             log.flush()
+            os.fsync(log.fileno())  # a power cut now loses at most the sample being written
             taken = k + 1
             if on_sample is not None:
                 on_sample(k, capture)
@@ -243,7 +247,7 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
     if "rig" not in meta:
         raise RecordingError(f"{meta_path}: no rig description (the recording never started)")
     full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
-    log = _read_log(folder / LOG_FILE, full_scale)
+    log = _read_log(folder / LOG_FILE, full_scale, complete=bool(meta.get("complete")))
     frames = recorded_frame_counts(folder / CAMERA_FILE)
     n = len(log["sample"])
     if meta.get("complete"):
@@ -265,28 +269,54 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
     return Recording(folder, meta, log)
 
 
-def _numeric_rows(path: Path, columns: tuple[str, ...]) -> Iterator[tuple[int, list[float]]]:
-    """(line number, values) of a CSV with exactly this header and only numbers."""
+class RecordingWarning(UserWarning):
+    """Something was recovered from an interrupted recording (and what was dropped)."""
+
+
+def _numeric_rows(
+    path: Path, columns: tuple[str, ...], torn_tail_ok: bool = False
+) -> Iterator[tuple[int, list[float]]]:
+    """(line number, values) of a CSV with exactly this header and only numbers.
+
+    A last line without its line ending was being written when the recording
+    stopped (a power cut, a killed process). With ``torn_tail_ok`` (an
+    incomplete recording) it is dropped with a :class:`RecordingWarning` naming
+    the file and the row; otherwise, and anywhere else in the file, a bad row
+    is an error.
+    """
     with path.open(newline="") as handle:
-        reader = csv.reader(handle)
-        header = next(reader, None)
-        if header is None or tuple(header) != columns:
-            raise RecordingError(f"{path}, row 1: header {header} is not {list(columns)}")
-        for line, row in enumerate(reader, start=2):
-            if len(row) != len(columns):
-                raise RecordingError(
-                    f"{path}, row {line}: {len(row)} fields, expected "
-                    f"{len(columns)} (truncated or malformed)"
-                )
-            try:
-                yield line, [float(v) for v in row]
-            except ValueError as error:
-                raise RecordingError(f"{path}, row {line}: {error}") from None
+        text = handle.read()
+    lines = text.splitlines(keepends=True)
+    torn = bool(lines) and not lines[-1].endswith(("\n", "\r"))
+    if torn and torn_tail_ok and len(lines) > 1:
+        warnings.warn(
+            f"{path}, row {len(lines)}: torn last row {lines[-1]!r} (the recording was "
+            "interrupted while writing it): dropped, every whole row kept",
+            RecordingWarning,
+            stacklevel=3,
+        )
+        lines = lines[:-1]
+    reader = csv.reader(lines)
+    header = next(reader, None)
+    if header is None or tuple(header) != columns:
+        raise RecordingError(f"{path}, row 1: header {header} is not {list(columns)}")
+    for line, row in enumerate(reader, start=2):
+        if len(row) != len(columns):
+            raise RecordingError(
+                f"{path}, row {line}: {len(row)} fields, expected "
+                f"{len(columns)} (truncated or malformed)"
+            )
+        try:
+            yield line, [float(v) for v in row]
+        except ValueError as error:
+            raise RecordingError(f"{path}, row {line}: {error}") from None
 
 
-def _read_log(path: Path, full_scale_kpa: float) -> dict[str, NDArray[np.float64]]:
+def _read_log(
+    path: Path, full_scale_kpa: float, complete: bool = True
+) -> dict[str, NDArray[np.float64]]:
     rows: list[list[float]] = []
-    for line, values in _numeric_rows(path, LOG_COLUMNS):
+    for line, values in _numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete):
         for name, value in zip(LOG_COLUMNS, values, strict=True):
             if math.isnan(value) and not name.startswith(
                 ("p1_actual", "p2_actual", "p3_actual", "true_")
@@ -353,6 +383,15 @@ def extract_dataset(
             f"{recording.folder / CAMERA_FILE}: playback delivered {seen} of the "
             f"{len(recording)} logged frames"
         )
+    if seen < len(recording):  # an interrupted recording: the last frames never reached the file
+        missing = sorted(set(recording.row_by_frame) - set(frames) - {f for f, _ in flagged})
+        warnings.warn(
+            f"{recording.folder / CAMERA_FILE}: {len(recording) - seen} logged samples have no "
+            f"frame in the camera file (the recording stopped before they were written), "
+            f"frames {missing[:10]}: left out",
+            RecordingWarning,
+            stacklevel=2,
+        )
     return Dataset(np.array(rows).reshape(-1, 4), np.array(frames, dtype=np.int64)), flagged
 
 
@@ -361,19 +400,36 @@ def frames_sidecar(path: Path) -> Path:
 
 
 def write_dataset(path: str | Path, dataset: Dataset) -> Path:
-    """Write the dataset CSV (DESIGN.md header) and its frames sidecar."""
+    """Write the dataset CSV (header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm``) and its
+    frames sidecar, each to a temporary file renamed over the target (two runs writing the
+    same dataset at once, or an interrupted one, never leave a mixed or half file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(DATASET_COLUMNS)
-        for row in dataset.X:
-            writer.writerow([f"{row[0]:.4f}", f"{row[1]:.4f}", f"{row[2]:.4f}", f"{row[3]:.8f}"])
-    with frames_sidecar(path).open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(("row", "frame_number"))
-        writer.writerows(enumerate(dataset.frame_numbers.tolist()))
+    body = io.StringIO()
+    writer = csv.writer(body, lineterminator="\r\n")
+    writer.writerow(DATASET_COLUMNS)
+    for row in dataset.X:
+        writer.writerow([f"{row[0]:.4f}", f"{row[1]:.4f}", f"{row[2]:.4f}", f"{row[3]:.8f}"])
+    frames = io.StringIO()
+    writer = csv.writer(frames, lineterminator="\r\n")
+    writer.writerow(("row", "frame_number"))
+    writer.writerows(enumerate(dataset.frame_numbers.tolist()))
+    _write_text_atomically(path, body.getvalue())
+    _write_text_atomically(frames_sidecar(path), frames.getvalue())
     return path
+
+
+def _write_text_atomically(path: Path, text: str) -> None:
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w", newline="") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
 
 
 def load_dataset(path: str | Path) -> Dataset:
@@ -396,6 +452,7 @@ def load_dataset(path: str | Path) -> Dataset:
     )
     if len(frames) != len(rows):
         raise RecordingError(f"{sidecar}: {len(frames)} rows, but {path} has {len(rows)}")
+    units.check_planar(np.array(rows), str(path))
     return Dataset(np.array(rows), frames)
 
 

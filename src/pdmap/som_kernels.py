@@ -18,6 +18,8 @@ NEIGHBOURHOOD_CUTOFF_SIGMAS = 9.0
 
 
 _FAST = {"contract", "nsz", "reassoc"}
+#: Nearest candidates inspected for exact ties in :func:`nearest_nodes`.
+TIE_PROBE = 4
 #: Distances are searched for their minimum block by block (vectorised), then within one block.
 _BLOCK = 64
 
@@ -145,12 +147,19 @@ def nearest_nodes(
 ) -> tuple[NDArray, NDArray]:
     """Exact k nearest codebook rows of each data row (KD-tree), in chunks to bound memory.
 
-    Returns distances and indices, ``(n,)`` for k = 1 or ``(n, k)``.
+    Returns distances and indices, ``(n,)`` for k = 1 or ``(n, k)``. For k = 1,
+    exact ties go to the lowest index, as in training (equation 5's argmin,
+    :func:`_first_minimum`); the tree alone would break them arbitrarily.
     """
     tree = cKDTree(codebook)
+    probe = min(TIE_PROBE, len(codebook)) if k == 1 else k
     dists, idx = [], []
     for start in range(0, len(data), chunk):
-        d, i = tree.query(data[start : start + chunk], k=k)
+        d, i = tree.query(data[start : start + chunk], k=probe)
+        if k == 1 and probe > 1:
+            tied = d == d[:, :1]  # the nearest and every node exactly as near
+            i = np.where(tied, i, np.iinfo(np.int64).max).min(axis=1)
+            d = d[:, 0]
         dists.append(d)
         idx.append(i)
     return np.concatenate(dists), np.concatenate(idx)

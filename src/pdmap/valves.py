@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import logging
 import re
+import signal
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,6 +92,36 @@ def _phidget_classes():
 FAILSAFE_EVENT = 4108
 
 
+class _DeferredSignals:
+    """SIGINT and SIGTERM that arrived while venting, re-delivered once it is done."""
+
+    def __init__(self) -> None:
+        self.caught: list[int] = []
+
+    def handler(self, signum: int, _frame: object) -> None:
+        self.caught.append(signum)
+
+    def deliver(self) -> None:
+        for signum in self.caught:
+            signal.raise_signal(signum)
+        self.caught.clear()
+
+
+@contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM back inside the block (main thread only; elsewhere a no-op)."""
+    deferred = _DeferredSignals()
+    if threading.current_thread() is not threading.main_thread():
+        yield deferred
+        return
+    previous = {s: signal.signal(s, deferred.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield deferred
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 class ValveBank:
     """One VPPE per chamber on Phidget VoltageOutput channels, optional actual-value inputs.
 
@@ -120,8 +152,11 @@ class ValveBank:
         self._faults: list[str] = []  # detaches and tripped failsafes, by channel
         self._software_watchdog: threading.Thread | None = None
         self._last_refresh = time.monotonic()
-        self._lock = threading.Lock()
-        self._closed = False
+        self._lock = threading.RLock()
+        self._closed = False  # every channel vented, disabled and closed
+        self._venting = False  # vent() has started: no new setpoints
+        self._vented: set[int] = set()  # outputs confirmed at 0 V
+        self._shut: set[int] = set()  # vented outputs that were disabled and closed
         try:
             for spec in outputs:
                 self._outputs.append(self._open(output_cls(), spec, attach_timeout_ms))
@@ -172,7 +207,7 @@ class ValveBank:
             self._software_watchdog.start()
 
     def _watch(self) -> None:
-        while not self._closed:
+        while not self._closed:  # alive until every channel is vented and closed
             time.sleep(self.failsafe_ms / 3000.0)
             if (
                 time.monotonic() - self._last_refresh > self.failsafe_ms / 1000.0
@@ -191,7 +226,7 @@ class ValveBank:
 
     def set_pressures(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
-        if self._closed:
+        if self._closed or self._venting:
             raise ValveError("the valves are vented and closed")
         self._raise_on_fault()
         volts = pressure_to_voltage(pressures_kpa, self.full_scale, self.max_pressure_kpa)
@@ -220,26 +255,68 @@ class ValveBank:
         return voltage_to_pressure(volts, self.full_scale)
 
     def vent(self) -> None:
-        """Setpoints to 0 V, wait for the exhaust, disable and close every channel. Idempotent."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-            for ch in self._outputs:
+        """Setpoints to 0 V, wait for the exhaust, disable and close every channel.
+
+        Safe to call again, and safe to interrupt: a channel counts as vented
+        only once its 0 V setpoint was accepted, an interrupt (Ctrl-C, any
+        ``BaseException``) raised while one channel is set does not stop the
+        others from being set, and it is raised again only after every
+        channel was tried; SIGINT and SIGTERM are held back while venting
+        (main thread) and delivered afterwards. A later ``vent()`` retries every
+        channel not yet at 0 V. The software watchdog keeps running until all are.
+        """
+        with _signals_deferred() as deferred, self._lock:
+            self._venting = True  # refuse new setpoints from here on
+            pending: BaseException | None = None
+            for i, ch in enumerate(self._outputs):
+                if i in self._vented:
+                    continue
                 try:
                     ch.setVoltage(0.0)
+                    self._vented.add(i)
                 except Exception as error:  # noqa: BLE001 (keep venting the others)
                     log.error("could not set 0 V on a valve: %s", error)
-            time.sleep(self.vent_settle_s)
-            for ch in self._outputs:
-                for step in (lambda c: c.setEnabled(False), lambda c: c.close()):
-                    try:
-                        step(ch)
-                    except Exception as error:  # noqa: BLE001
-                        log.warning("while closing a valve channel: %s", error)
-            for ch in self._inputs:
+                except BaseException as interrupt:  # noqa: BLE001 (vent the rest first)
+                    pending = pending or interrupt
+            to_close = sorted(self._vented - self._shut)
+            if to_close:
                 try:
-                    ch.close()
+                    time.sleep(self.vent_settle_s)  # let the exhaust run before disabling
+                except BaseException as interrupt:  # noqa: BLE001
+                    pending = pending or interrupt
+                self._close_outputs(to_close)
+            if len(self._shut) == len(self._outputs) and not self._closed:
+                self._close_inputs()
+                self._closed = True
+                log.info("valves vented; now switch off supply air, then 24 V (Festo manual §8)")
+            elif not self._closed:
+                log.error(
+                    "valve channels %s not confirmed at 0 V: call vent() again",
+                    sorted(set(range(len(self._outputs))) - self._vented),
+                )
+        if pending is not None:
+            raise pending
+        deferred.deliver()
+
+    def _close_outputs(self, indices: list[int]) -> None:
+        """Disable and close vented outputs (Festo's order: 0 V, wait, disable, close)."""
+        for i in indices:
+            ch = self._outputs[i]
+            for step in (lambda c: c.setEnabled(False), lambda c: c.close()):
+                try:
+                    step(ch)
                 except Exception as error:  # noqa: BLE001
-                    log.warning("while closing an input channel: %s", error)
-        log.info("valves vented; now switch off supply air, then 24 V (Festo manual §8)")
+                    log.warning("while closing a valve channel: %s", error)
+            self._shut.add(i)
+
+    def _close_inputs(self) -> None:
+        for ch in self._inputs:
+            try:
+                ch.close()
+            except Exception as error:  # noqa: BLE001
+                log.warning("while closing an input channel: %s", error)
+
+    @property
+    def vented(self) -> bool:
+        """Every output confirmed at 0 V."""
+        return len(self._vented) == len(self._outputs)

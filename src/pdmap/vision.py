@@ -9,8 +9,17 @@ a = t·d, c = n·d, the constant-curvature arc through b with tangent t gives
 
     κ = 2c / |d|²,   λ = atan2(κ a, 1 - κ c) / κ   (→ a as κ → 0).
 
-A frame where the body or the marker is not found, or where the fitted arc
-leaves the body, is flagged (``found = False`` with a reason), never measured.
+A frame is flagged (``found = False`` with a reason), never measured, when:
+the body or the marker is not found; colour and depth differ in size; more
+than one green region is seen (a second marker, a green object, a green patch
+on the body); the body does not run connected from the base to the marker or
+goes on past it (the marker is not at the tip); the fitted arc leaves the
+body; or λ, κ fall outside the calibration's workspace (a depth scale off by
+an order of magnitude gives a length ten times too long or too short).
+
+The colour rules are parameters (:class:`Segmentation`), so a robot that is
+not orange with a green tip can be measured; :func:`mask_overlay` shows what
+they select on a frame.
 """
 
 from __future__ import annotations
@@ -26,18 +35,73 @@ from pdmap.kinematics import arc_offsets
 
 
 @dataclass(frozen=True)
+class Segmentation:
+    """Colour rules on 8-bit BGR pixels (defaults: an orange body and a green tip marker).
+
+    Body: R − B > ``body_red_minus_blue`` and R > ``body_red_min``.
+    Marker: G − max(R, B) > ``marker_green_margin`` and G > ``marker_green_min``.
+    ``channels`` reorders the image first, e.g. ``(1, 0, 2)`` to treat a green
+    body as red: the rule's "red" is the image channel ``channels[2]``.
+    """
+
+    body_red_minus_blue: int = 110
+    body_red_min: int = 150
+    marker_green_margin: int = 80
+    marker_green_min: int = 120
+    body_channels: tuple[int, int, int] = (0, 1, 2)
+    marker_channels: tuple[int, int, int] = (0, 1, 2)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "body_red_minus_blue",
+            "body_red_min",
+            "marker_green_margin",
+            "marker_green_min",
+        ):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | np.integer)
+                or not -255 <= value <= 255
+            ):
+                raise ValueError(
+                    f"{name} must be an integer grey level in -255 .. 255, got {value!r}"
+                )
+        for name in ("body_channels", "marker_channels"):
+            if sorted(getattr(self, name)) != [0, 1, 2]:
+                raise ValueError(
+                    f"{name} must be a permutation of (0, 1, 2), got {getattr(self, name)!r}"
+                )
+
+
+@dataclass(frozen=True)
 class Calibration:
-    """Where the robot's base is in the image and which way is 'right' (κ > 0)."""
+    """Where the robot's base is in the image, which way is 'right' (κ > 0), and what
+    shapes are plausible (the workspace a measurement must fall in)."""
 
     base_px: tuple[float, float]
     tangent: tuple[float, float] = (0.0, 1.0)  # image direction from the base into the robot
     normal: tuple[float, float] = (-1.0, 0.0)  # image direction the tip moves under p1 alone
     mm_per_px: float | None = None  # fixed scale; None: Z / fx from the depth over the body
+    lambda_range_mm: tuple[float, float] = (30.0, 500.0)  # plausible backbone lengths
+    max_abs_kappa_per_mm: float = 0.05  # plausible curvature (a 20 mm bend radius)
+    segmentation: Segmentation = field(default_factory=Segmentation)
 
     def __post_init__(self) -> None:
         t, n = np.asarray(self.tangent, float), np.asarray(self.normal, float)
         if not (np.isclose(t @ t, 1) and np.isclose(n @ n, 1) and abs(t @ n) < 1e-9):
             raise ValueError("calibration tangent and normal must be orthogonal unit vectors")
+        lo, hi = self.lambda_range_mm
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
+            raise ValueError(
+                f"lambda_range_mm must be (low, high) with 0 <= low < high, got {self.lambda_range_mm}"
+            )
+        if not (np.isfinite(self.max_abs_kappa_per_mm) and self.max_abs_kappa_per_mm > 0):
+            raise ValueError(
+                f"max_abs_kappa_per_mm must be positive, got {self.max_abs_kappa_per_mm}"
+            )
+        if self.mm_per_px is not None and not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
+            raise ValueError(f"mm_per_px must be positive, got {self.mm_per_px}")
 
 
 @dataclass(frozen=True)
@@ -52,26 +116,40 @@ class Measurement:
     arc_px: NDArray[np.float64] | None = field(default=None, compare=False)  # fitted arc, (n, 2)
 
 
-def body_mask(color_bgr: NDArray[np.uint8]) -> NDArray[np.bool_]:
-    """Orange pixels: red high, blue low."""
-    c = color_bgr.astype(np.int16)
-    return (c[..., 2] - c[..., 0] > 110) & (c[..., 2] > 150)
+def body_mask(color_bgr: NDArray[np.uint8], rules: Segmentation | None = None) -> NDArray[np.bool_]:
+    """Body pixels (default orange: red high, blue low)."""
+    rules = rules or Segmentation()
+    c = color_bgr.astype(np.int16)[..., list(rules.body_channels)]
+    return (c[..., 2] - c[..., 0] > rules.body_red_minus_blue) & (c[..., 2] > rules.body_red_min)
 
 
-def marker_mask(color_bgr: NDArray[np.uint8]) -> NDArray[np.bool_]:
-    """Green pixels: green well above red and blue."""
-    c = color_bgr.astype(np.int16)
-    return (c[..., 1] - np.maximum(c[..., 0], c[..., 2]) > 80) & (c[..., 1] > 120)
+def marker_mask(
+    color_bgr: NDArray[np.uint8], rules: Segmentation | None = None
+) -> NDArray[np.bool_]:
+    """Marker pixels (default green: green well above red and blue)."""
+    rules = rules or Segmentation()
+    c = color_bgr.astype(np.int16)[..., list(rules.marker_channels)]
+    return (c[..., 1] - np.maximum(c[..., 0], c[..., 2]) > rules.marker_green_margin) & (
+        c[..., 1] > rules.marker_green_min
+    )
 
 
-def _largest_blob_centroid(mask: NDArray[np.bool_], min_pixels: int) -> tuple[float, float] | None:
-    n, _labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
-    if n < 2:
-        return None
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    if stats[best, cv2.CC_STAT_AREA] < min_pixels:
-        return None
-    return float(centroids[best, 0]), float(centroids[best, 1])
+def mask_overlay(
+    color_bgr: NDArray[np.uint8], rules: Segmentation | None = None
+) -> NDArray[np.uint8]:
+    """The frame with the body mask tinted blue and the marker mask magenta (RGB, for imshow):
+    check a :class:`Segmentation` on one frame of a new robot before recording with it."""
+    rgb = color_bgr[..., ::-1].astype(np.float64) * 0.5
+    rgb[body_mask(color_bgr, rules)] = (40, 90, 255)
+    rgb[marker_mask(color_bgr, rules)] = (255, 0, 255)
+    return rgb.astype(np.uint8)
+
+
+def _blobs(mask: NDArray[np.bool_], min_pixels: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Labels image, areas and centroids of the connected regions of at least ``min_pixels``."""
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    keep = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_pixels]
+    return labels, stats[keep, cv2.CC_STAT_AREA], centroids[keep]
 
 
 def arc_from_tip(displacement_mm: NDArray, calibration: Calibration) -> tuple[float, float]:
@@ -106,18 +184,47 @@ def scale_mm_per_px(frames: Frameset, mask: NDArray[np.bool_], calibration: Cali
 
 
 def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) -> Measurement:
-    """λ and signed κ of the robot in one frameset, or a flagged measurement."""
-    body = body_mask(frames.color_bgr)
+    """λ and signed κ of the robot in one frameset, or a flagged measurement with its reason."""
+    color, depth = frames.color_bgr, frames.depth_raw
+    if depth is not None and depth.shape[:2] != color.shape[:2]:
+        return Measurement(
+            False,
+            reason=f"colour {color.shape[1]}x{color.shape[0]} and depth "
+            f"{depth.shape[1]}x{depth.shape[0]} differ in size (align depth to colour)",
+        )
+    rules = calibration.segmentation
+    body = body_mask(color, rules)
     if body.sum() < 20 * min_pixels:
         return Measurement(False, reason="robot body not found")
-    tip = _largest_blob_centroid(marker_mask(frames.color_bgr), min_pixels)
-    if tip is None:
+    _, areas, centroids = _blobs(marker_mask(color, rules), min_pixels)
+    if len(areas) == 0:
         return Measurement(False, reason="tip marker not found")
+    if len(areas) > 1:
+        return Measurement(False, reason=f"{len(areas)} green regions: the tip marker is ambiguous")
+    tip = (float(centroids[0, 0]), float(centroids[0, 1]))
     mm_per_px = scale_mm_per_px(frames, body, calibration)
     if not np.isfinite(mm_per_px) or mm_per_px <= 0:
         return Measurement(False, tip_px=tip, reason="no valid depth over the body")
+    problem = _body_problem(body, tip, calibration)
+    if problem:
+        return Measurement(False, tip_px=tip, reason=problem)
     d = (np.asarray(tip) - np.asarray(calibration.base_px)) * mm_per_px
     length, kappa = arc_from_tip(d, calibration)
+    lo, hi = calibration.lambda_range_mm
+    if not lo <= length <= hi:
+        return Measurement(
+            False,
+            tip_px=tip,
+            reason=f"λ = {length:.1f} mm is outside the workspace "
+            f"{lo:g}-{hi:g} mm (is the depth scale right?)",
+        )
+    if abs(kappa) > calibration.max_abs_kappa_per_mm:
+        return Measurement(
+            False,
+            tip_px=tip,
+            reason=f"|κ| = {abs(kappa):.4f} 1/mm exceeds the workspace's "
+            f"{calibration.max_abs_kappa_per_mm:g} 1/mm",
+        )
     # the arc must run inside the body; a stray green blob elsewhere fails this
     arc = arc_pixels(length, kappa, calibration, mm_per_px)
     pts = np.round(arc[5:-5]).astype(int)
@@ -126,3 +233,29 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     if not inside.all() or body[pts[:, 1], pts[:, 0]].mean() < 0.9:
         return Measurement(False, tip_px=tip, reason="fitted arc leaves the body", arc_px=arc)
     return Measurement(True, length, kappa, tip, arc_px=arc)
+
+
+def _body_problem(
+    body: NDArray[np.bool_], tip: tuple[float, float], calibration: Calibration
+) -> str:
+    """Why the body and the marker do not form one robot from the base to the tip, or "".
+
+    The largest body region must start at the calibrated base (within a few body
+    widths) and must not go on along the base tangent past the marker by more
+    than about a body width (then the marker is not at the tip). Along the
+    tangent an arc is monotonic up to a quarter turn, beyond any soft
+    segment's workspace here.
+    """
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(body.astype(np.uint8), 8)
+    main = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    ys, xs = np.nonzero(labels == main)
+    pixels = np.column_stack([xs, ys]) - np.asarray(calibration.base_px)
+    tip_offset = np.asarray(tip) - np.asarray(calibration.base_px)
+    width = stats[main, cv2.CC_STAT_AREA] / max(1.0, float(np.hypot(*tip_offset)))
+    if np.hypot(pixels[:, 0], pixels[:, 1]).min() > 3.0 * width + 5.0:
+        return "the body does not start at the calibrated base"
+    along = pixels @ np.asarray(calibration.tangent)
+    beyond = np.count_nonzero(along > tip_offset @ np.asarray(calibration.tangent) + 2.0 * width)
+    if beyond > 2.0 * width * width:
+        return "the body goes on past the green marker: the marker is not at the tip"
+    return ""
