@@ -221,7 +221,8 @@ def load_lab_config(path: str | Path) -> LabConfig:
     def check_keys(mapping: Any, section: str, where: str) -> dict:
         if not isinstance(mapping, dict):
             raise fail(
-                where or "(file)", f"must be an object with keys {sorted(LAB_CONFIG_KEYS[section])}"
+                where.rstrip(".") or "(file)",
+                f"must be an object with keys {sorted(LAB_CONFIG_KEYS[section])}",
             )
         allowed = LAB_CONFIG_KEYS[section]
         for key in mapping:

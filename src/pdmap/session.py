@@ -59,7 +59,7 @@ LOG_COLUMNS = (
     "true_lambda_mm",
     "true_kappa_per_mm",
 )
-DATASET_COLUMNS = ("p1_kpa", "p23_kpa", "lambda_mm", "kappa_per_mm")
+DATASET_COLUMNS = units.PLANAR_COLUMNS
 
 
 class RecordingError(ValueError):
@@ -274,7 +274,7 @@ class RecordingWarning(UserWarning):
 
 
 def _numeric_rows(
-    path: Path, columns: tuple[str, ...], torn_tail_ok: bool = False
+    path: Path, columns: tuple[str, ...], torn_tail_ok: bool = False, logged: bool = False
 ) -> Iterator[tuple[int, list[float]]]:
     """(line number, values) of a CSV with exactly this header and only numbers.
 
@@ -282,7 +282,8 @@ def _numeric_rows(
     stopped (a power cut, a killed process). With ``torn_tail_ok`` (an
     incomplete recording) it is dropped with a :class:`RecordingWarning` naming
     the file and the row; otherwise, and anywhere else in the file, a bad row
-    is an error.
+    is an error. ``logged`` files (written row by row by :func:`record`) must end
+    every row with a line ending; a hand-made dataset may omit the last one.
     """
     with path.open(newline="") as handle:
         text = handle.read()
@@ -296,6 +297,11 @@ def _numeric_rows(
             stacklevel=3,
         )
         lines = lines[:-1]
+    elif torn and logged and len(lines) > 1:
+        raise RecordingError(
+            f"{path}, row {len(lines)}: the last row has no line ending: it was cut while "
+            "being written, in a recording that says it is complete"
+        )
     reader = csv.reader(lines)
     header = next(reader, None)
     if header is None or tuple(header) != columns:
@@ -316,7 +322,7 @@ def _read_log(
     path: Path, full_scale_kpa: float, complete: bool = True
 ) -> dict[str, NDArray[np.float64]]:
     rows: list[list[float]] = []
-    for line, values in _numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete):
+    for line, values in _numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete, logged=True):
         for name, value in zip(LOG_COLUMNS, values, strict=True):
             if math.isnan(value) and not name.startswith(
                 ("p1_actual", "p2_actual", "p3_actual", "true_")
@@ -393,6 +399,13 @@ def extract_dataset(
             stacklevel=2,
         )
     return Dataset(np.array(rows).reshape(-1, 4), np.array(frames, dtype=np.int64)), flagged
+
+
+def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
+    """The dataset a replay writes: ``<recording>.csv`` for the default camera noise,
+    ``<recording>_noise<k>.csv`` otherwise, so that a replay with other settings never
+    replaces the shipped dataset by accident."""
+    return f"{recording}.csv" if noise_seed == 0 else f"{recording}_noise{noise_seed}.csv"
 
 
 def frames_sidecar(path: Path) -> Path:

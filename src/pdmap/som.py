@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import local_linear, som_kernels
+from pdmap import local_linear, som_kernels, units
 
 FORMAT_VERSION = 2
 #: Versions :meth:`SOM.load` reads (version 1 files carry no training support).
@@ -186,6 +186,8 @@ class SOM:
         self._check_training_options(mode, epochs)
         if feature_names is not None and len(feature_names) != data.shape[1]:
             raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
+        if feature_names is not None and tuple(feature_names) == units.PLANAR_COLUMNS:
+            units.check_planar(data, "training data")
         lo, hi = data.min(axis=0), data.max(axis=0)
         offset, scale = lo, np.where(hi > lo, hi - lo, 1.0)
         scaled = np.ascontiguousarray((data - offset) / scale)

@@ -13,6 +13,8 @@ import warnings
 import numpy as np
 from numpy.typing import ArrayLike
 
+#: The planar dataset's columns (the CSV header), units in the names.
+PLANAR_COLUMNS = ("p1_kpa", "p23_kpa", "lambda_mm", "kappa_per_mm")
 #: What a soft continuum segment's data look like in pdmap's units.
 PLAUSIBLE = {
     "pressure_kpa": (-1.0, 1000.0),  # gauge pressure; 10 bar is far above any elastomer segment

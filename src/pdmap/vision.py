@@ -251,11 +251,10 @@ def _body_problem(
     ys, xs = np.nonzero(labels == main)
     pixels = np.column_stack([xs, ys]) - np.asarray(calibration.base_px)
     tip_offset = np.asarray(tip) - np.asarray(calibration.base_px)
-    width = stats[main, cv2.CC_STAT_AREA] / max(1.0, float(np.hypot(*tip_offset)))
+    along = pixels @ np.asarray(calibration.tangent)
+    width = stats[main, cv2.CC_STAT_AREA] / max(1.0, float(np.ptp(along)))  # body diameter [px]
     if np.hypot(pixels[:, 0], pixels[:, 1]).min() > 3.0 * width + 5.0:
         return "the body does not start at the calibrated base"
-    along = pixels @ np.asarray(calibration.tangent)
-    beyond = np.count_nonzero(along > tip_offset @ np.asarray(calibration.tangent) + 2.0 * width)
-    if beyond > 2.0 * width * width:
+    if along.max() - tip_offset @ np.asarray(calibration.tangent) > width:
         return "the body goes on past the green marker: the marker is not at the tip"
     return ""
