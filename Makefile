@@ -7,7 +7,6 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
 TIMEOUT ?= 3600
 
 export MPLBACKEND := Agg
@@ -23,12 +22,7 @@ $(STAMP): environment.txt pyproject.toml
 	touch $@
 
 reproduce: $(STAMP)
-	@mkdir -p results/notebooks results/figures results/tables
-	@set -e; for nb in $(NOTEBOOKS); do \
-	  echo "== $$nb"; \
-	  $(BIN)/papermill "$$nb" "results/notebooks/$$(basename $$nb)" \
-	    -k python3 --cwd notebooks --execution-timeout $(TIMEOUT) --log-level WARNING; \
-	done
+	@$(BIN)/python -m pdmap.notebooks --timeout $(TIMEOUT)
 	@echo "figures in results/figures/, tables in results/tables/, executed notebooks in results/notebooks/"
 
 test: $(STAMP)

@@ -8,7 +8,7 @@ import papermill as pm
 import pytest
 from rerun.chunk import RrdReader
 
-from pdmap import SOM, paths, session
+from pdmap import SOM, notebooks, paths, session
 
 NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 
@@ -27,6 +27,29 @@ SMALL = {
         "minisom_epochs": 1,
         "workers": 2,
     },
+    "06_recalibration": {
+        "n_samples": 30,
+        "fractions": [0.5, 1.0],
+        "map_side": 10,
+        "restart_epochs": 3,
+        "dsom_epochs": 1,
+        "dsom_elasticities": [4.0],
+        "n_targets": 20,
+        "window": 8,
+        "n_validation": 12,
+        "n_unchanged_runs": 1,
+    },
+    "07_control": {"n_targets": 4, "map_side": 16, "sweep_points": 3, "max_corrections": 2},
+}
+#: Notebooks whose outputs a second run must reproduce byte for byte (02 replays the
+#: shipped recording, and its dataset is compared with the committed one instead).
+TWICE = {
+    "01_kinematics",
+    "03_som_training",
+    "04_umatrix_and_clusters",
+    "05_prediction_error",
+    "06_recalibration",
+    "07_control",
 }
 
 
@@ -36,15 +59,7 @@ def run(notebook: Path, tmp_path: Path, **parameters) -> Path:
     redirect = {"results_dir": tmp_path / "results", "dataset_dir": tmp_path / "processed"}
     parameters = {**{k: str(v) for k, v in redirect.items() if k in known}, **parameters}
     executed = tmp_path / notebook.name
-    pm.execute_notebook(
-        notebook,
-        executed,
-        parameters=parameters,
-        kernel_name="python3",
-        cwd=notebook.parent,
-        execution_timeout=900,
-        progress_bar=False,
-    )
+    notebooks.run(notebook, executed, parameters, timeout_s=900)
     return executed
 
 
@@ -56,6 +71,18 @@ def test_every_notebook_has_small_parameters():
 @pytest.mark.parametrize("notebook", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
     run(notebook, tmp_path, **SMALL[notebook.stem])
+    if (
+        notebook.stem in TWICE
+    ):  # the same inputs give the same bytes: make reproduce leaves git clean
+        again = tmp_path / "again"
+        again.mkdir()
+        run(notebook, again, **SMALL[notebook.stem])
+        for first in sorted((tmp_path / "results").rglob("*")):
+            if first.is_file() and first.parent.name in ("figures", "tables"):
+                second = again / "results" / first.relative_to(tmp_path / "results")
+                assert first.read_bytes() == second.read_bytes(), (
+                    f"{first.name} differs between two runs"
+                )
     prefix = notebook.stem[:2]
     pattern = "fig2*.png" if prefix == "04" else f"{prefix}_*.png"
     written = sorted(p.name for p in (tmp_path / "results" / "figures").glob(pattern))

@@ -461,3 +461,20 @@ def readable(row: dict) -> dict[str, str]:
         "q reached max [%]": pair("reached_q_max", "lambda", "kappa", sd=False),
         "q̄ forward max [%]": pair("forward_q_max", "lambda", "kappa"),
     }
+
+
+def inverse_rms_pct(som: SOM, pressures: NDArray, states: NDArray, span: NDArray) -> float:
+    """A map's held-out pressure error: RMS over the targets of ``complete`` (default
+    predictor) for [NaN, NaN, λ, κ], in % of ``span`` (the training ranges, (4,) or (2,)),
+    averaged over p1 and p23."""
+    predicted = som.complete(inverse_query(states), on_outside="ignore")[:, :2]
+    return float(
+        summarise(percent_of_range(predicted, pressures, np.asarray(span)[:2]))["rms"].mean()
+    )
+
+
+def shape_error_pct(reached: NDArray, target: NDArray, span: NDArray) -> float:
+    """The worse coordinate of |reached − target| for shapes (λ, κ), in % of their ranges."""
+    return float(
+        np.max(100.0 * np.abs(np.asarray(reached) - np.asarray(target)) / np.asarray(span))
+    )

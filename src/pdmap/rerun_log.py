@@ -262,3 +262,20 @@ class ControlLog(_RrdFile):
         row, col = (float(v) for v in node_rc)
         s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
         self.step += 1
+
+    def step_logger(self, som: Any, target: NDArray):
+        """An ``on_step`` callback for :meth:`pdmap.control.Controller.reach` logging every
+        iteration towards ``target`` with the reached shape's best-matching unit on ``som``."""
+
+        def on_step(step: Any, sample: Any) -> None:
+            node = som.lattice_position(som.bmu([[*step.pressures_kpa, *step.measured]]))[0]
+            self.log_step(
+                sample.capture.frames.color_bgr,
+                target,
+                step.measured,
+                step.pressures_kpa,
+                step.error_pct,
+                node,
+            )
+
+        return on_step
