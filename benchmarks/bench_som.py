@@ -6,8 +6,8 @@
 Prints a Markdown table (times are medians over repeats; ratios = peer / pdmap)
 and the peak memory of a 1,000,000-sample batch run. Errors (QE, TE) are
 computed for every library by the same pdmap functions on the same scaled data.
-The data follow the research note (som_libraries.md §4): synthetic ramps like
-the paper's 734 samples, min-max scaled, seed 0.
+The data are synthetic ramps like the paper's 734 samples, min-max scaled,
+seed 0.
 """
 
 from __future__ import annotations

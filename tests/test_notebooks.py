@@ -14,6 +14,7 @@ NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 
 #: Small sizes per notebook so that the suite stays fast.
 SMALL = {
+    "00_overview": {},
     "01_kinematics": {"grid_points": 7, "ramp_time_s": 4.0, "hold_time_s": 2.0, "dt_s": 0.1},
     "02_data_collection": {},  # replays the whole shipped recording (734 frames)
     "03_som_training": {"map_sizes": [4, 8], "epochs": 4, "trace_every": 2},
@@ -44,6 +45,7 @@ SMALL = {
 #: Notebooks whose outputs a second run must reproduce byte for byte (02 replays the
 #: shipped recording, and its dataset is compared with the committed one instead).
 TWICE = {
+    "00_overview",
     "01_kinematics",
     "03_som_training",
     "04_umatrix_and_clusters",

@@ -87,7 +87,7 @@ def test_raising_p23_alone_bends_the_other_way_and_elongates_more():
     lam1, k1 = seg.planar_equilibrium(100.0, 0.0)
     lam23, k23 = seg.planar_equilibrium(0.0, 100.0)
     assert k1 > 0 > k23
-    # two chambers push: the same |κ| comes with a longer backbone (research note §3.2.6)
+    # two chambers push: the same |κ| comes with a longer backbone
     assert lam23 > lam1
 
 

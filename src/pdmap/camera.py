@@ -10,7 +10,8 @@ camera is the same whichever produced the frames.
   colour sensor, fed with rendered images and read back from frame queues;
   with ``record_to`` it writes a genuine RealSense recording.
 * :func:`play_recording`: loss-free playback of a ``.db3`` (every frame, once,
-  then stop), following the recipe of the research note §6.6.
+  then stop): the playback is paused before any sensor starts and read
+  frame by frame with ``set_real_time(False)``, so none is dropped.
 """
 
 from __future__ import annotations
@@ -123,7 +124,7 @@ class VirtualCamera:
             0,
             0,
             1,
-        ]  # the default is all zeros (research note §6.3)
+        ]  # librealsense's default extrinsics are all zeros, not the identity
         identity.translation = [0, 0, 0]
         self._depth_profile.register_extrinsics_to(self._color_profile, identity)
         if record_to is not None:
@@ -286,7 +287,7 @@ def play_recording(path: str | Path, timeout_s: float = 20.0) -> Iterator[Frames
     playback.set_real_time(False)
     sensors = list(device.query_sensors())
     queues = {}
-    # paused before the first sensor starts: pausing only after it (the research note's
+    # paused before the first sensor starts: pausing only after it (a common
     # recipe) lost the first frame of the other stream in 4 of 32 playbacks under load
     playback.pause()
     for sensor in sensors:

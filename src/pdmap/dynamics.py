@@ -7,7 +7,7 @@ The chain for each chamber, stepped at a fixed time step:
     q*(p_effective) ──creep (fraction β relaxes with τ_c)──> q
 
 * Valve: p_valve follows the command as a first-order lag, its rate capped
-  by the slew limit (Festo VPPE: τ ≈ 0.1 s, research note §4).
+  by the slew limit (a Festo VPPE answers a step in about 0.1 s).
 * Hysteresis: a rate-independent play (backlash) operator per chamber,
   y ← clip(y, x - h, x + h). On a slow up-ramp the effective pressure lags
   the valve's by h, on the down-ramp it leads by h: the two branches are

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import RBFInterpolator
 from scipy.spatial import cKDTree
 
-from pdmap import babbling
+from pdmap import babbling, kinematics
 from pdmap.dynamics import Dynamics, SegmentSimulation
 from pdmap.robot import SegmentParameters, SimulatedSegment
 from pdmap.som import SOM
@@ -149,7 +149,7 @@ def simulate_babbling(
     rows = []
     for command in commands:
         p_valve, _, q = sim.step(command, dt)
-        rows.append((p_valve[0], p_valve[1], q[0], -q[1]))  # planar κ = -κx (pdmap.kinematics)
+        rows.append((p_valve[0], p_valve[1], *kinematics.planar_state(q)))
     return np.array(rows)
 
 

@@ -9,8 +9,8 @@ base, z along the base tangent (into the robot), x towards chamber 1
 (φ = 0), y completing a right-handed frame. The segment bends *towards*
 the direction ψ: the chamber at angle ψ is the shortest one.
 
-Signed planar curvature, the convention used everywhere else in pdmap
-(DESIGN.md): with p2 = p3 the bending plane is x-z and
+Signed planar curvature, the convention used everywhere else in pdmap:
+with p2 = p3 the bending plane is x-z and
 
     κ_planar = -κ cos ψ,
 
@@ -68,6 +68,18 @@ def configuration_from_lengths(
 def planar_curvature(curvature_per_mm: ArrayLike, direction_rad: ArrayLike) -> NDArray[np.float64]:
     """Signed planar curvature κ_planar = -κ cos ψ (positive: bent away from chamber 1)."""
     return -np.asarray(curvature_per_mm, dtype=float) * np.cos(direction_rad)
+
+
+def planar_state(state: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(λ, κ_planar) of simulator states q = (λ, κx, κy), ``(..., 3)``: κ_planar = -κx.
+
+    The one place the sign flip of the state form is written: κx > 0 bends
+    towards chamber 1 (+x), which is κ_planar < 0 (left); κy, the bending
+    out of the plane that fabrication errors cause, is not seen by a planar
+    camera and is dropped.
+    """
+    q = np.asarray(state, dtype=float)
+    return q[..., 0], -q[..., 1]
 
 
 def planar_to_spatial(

@@ -111,7 +111,8 @@ class SimulatedRig(Rig):
         backbone = kinematics.backbone(lam, np.hypot(kx, ky), np.arctan2(ky, kx), n_points=80)
         color, depth = render.render(self.scene, backbone)
         frames = self._camera.push(color, depth, timestamp_ms=1e3 * self._time_s)
-        truth = {"lambda_mm": float(lam), "kappa_per_mm": float(-kx)}
+        length, kappa = kinematics.planar_state(self._q)
+        truth = {"lambda_mm": float(length), "kappa_per_mm": float(kappa)}
         return Capture(frames, self._p_valve.copy(), truth)
 
     def vent(self) -> None:

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from pdmap.kinematics import CHAMBER_ANGLES_RAD
+from pdmap.kinematics import CHAMBER_ANGLES_RAD, planar_state
 
 #: Gravity direction ĝ in the base frame (z along the base tangent, into the robot).
 MOUNT_GRAVITY = {
@@ -48,7 +48,12 @@ MOUNT_GRAVITY = {
 
 @dataclass(frozen=True)
 class SegmentParameters:
-    """Geometry and material of one segment (defaults: research note §3.3, all assumptions)."""
+    """Geometry and material of one segment.
+
+    The defaults are assumptions for an elastomer segment of the paper's kind
+    (it gives none): 120 mm long, 30 mm across, three 9 mm chambers 8.5 mm off
+    the axis, an effective Young's modulus of 0.2 MPa with the braid included.
+    """
 
     rest_length_mm: float = 120.0
     outer_radius_mm: float = 15.0
@@ -388,7 +393,8 @@ class SimulatedSegment:
     def planar_equilibrium(self, p1_kpa: float, p23_kpa: float) -> tuple[float, float]:
         """(λ, κ_planar) under p = (p1, p23, p23); κ_planar = -κx, the curvature seen in the x-z plane."""
         q = self.equilibrium([p1_kpa, p23_kpa, p23_kpa])
-        return float(q[0]), float(-q[1])
+        length, kappa = planar_state(q)
+        return float(length), float(kappa)
 
     def planar_pressures(
         self, length_mm: float, planar_curvature_per_mm: float
@@ -432,7 +438,7 @@ def planar_steady_state_map(
         for j, a in enumerate(p1):
             q = segment.equilibrium([a, b, b], start=q)
             row_start = q if j == 0 else row_start
-            length[i, j], kappa[i, j] = q[0], -q[1]
+            length[i, j], kappa[i, j] = planar_state(q)
     return length, kappa
 
 

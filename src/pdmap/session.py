@@ -12,7 +12,7 @@ A recording is a folder ``data/raw/<name>/``:
 
 An interrupted recording keeps every sample already taken and stays marked
 incomplete; :func:`load_recording` reads it as it is. A dataset is a CSV
-with the header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm`` (DESIGN.md) and a
+with the header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm`` and a
 sidecar ``<name>.frames.csv`` giving the frame each row came from.
 """
 

@@ -5,7 +5,7 @@ V = 10 V · p / p_FS, with p first clamped to [0, min(p_robot_max, p_FS)] so
 that no pressure above the robot's limit and no negative voltage is ever
 sent (Phidget outputs can go to -10 V). Below 0.1 V the VPPE exhausts.
 
-Safety (research note §4-5): the Phidget failsafe timer is enabled on every
+Safety: the Phidget failsafe timer is enabled on every
 output and refreshed by every setpoint, so the outputs drop to 0 V if the
 process dies; where a board lacks failsafe (EPHIDGET_UNSUPPORTED), a
 software watchdog thread vents when the control loop stops refreshing.

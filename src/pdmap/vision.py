@@ -1,6 +1,6 @@
 """Measure backbone length λ and signed curvature κ from one camera frame.
 
-Method (research note §7): segment the body (orange) and the tip marker
+Method: segment the body (orange) and the tip marker
 (green) by colour; the marker's centroid is the tip. Calibrated once per
 rig: the base point b in the image and the base tangent t; n is t turned
 towards where the tip moves under p1 alone, so κ > 0 is pdmap's sign. With
