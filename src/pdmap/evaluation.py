@@ -478,3 +478,19 @@ def shape_error_pct(reached: NDArray, target: NDArray, span: NDArray) -> float:
     return float(
         np.max(100.0 * np.abs(np.asarray(reached) - np.asarray(target)) / np.asarray(span))
     )
+
+
+def split_held_out(
+    X: NDArray, share: float = 0.2, seed: int = 0
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """For a robot without a simulator behind it: a seeded random ``share`` of the samples
+    held out. Returns the training rows and the held-out pressures ``(m, 2)`` and shapes
+    ``(m, 2)``, the measured ones standing in for the truth."""
+    if not 0 < share < 1:
+        raise ValueError(f"share must lie in (0, 1), got {share}")
+    X = np.asarray(X, dtype=float)
+    held = np.zeros(len(X), dtype=bool)
+    held[
+        np.random.default_rng(seed).choice(len(X), max(1, round(share * len(X))), replace=False)
+    ] = True
+    return X[~held], X[held, :2], X[held, 2:]

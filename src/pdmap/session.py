@@ -188,8 +188,22 @@ class Recording:
     @property
     def calibration(self) -> Calibration:
         cal = self.meta["rig"]["calibration"]
+        optional = {}
+        if "lambda_range_mm" in cal:
+            optional["lambda_range_mm"] = tuple(cal["lambda_range_mm"])
+        if "max_abs_kappa_per_mm" in cal:
+            optional["max_abs_kappa_per_mm"] = cal["max_abs_kappa_per_mm"]
+        if "segmentation" in cal:
+            rules = {
+                k: tuple(v) if isinstance(v, list) else v for k, v in cal["segmentation"].items()
+            }
+            optional["segmentation"] = vision.Segmentation(**rules)
         return Calibration(
-            tuple(cal["base_px"]), tuple(cal["tangent"]), tuple(cal["normal"]), cal.get("mm_per_px")
+            tuple(cal["base_px"]),
+            tuple(cal["tangent"]),
+            tuple(cal["normal"]),
+            cal.get("mm_per_px"),
+            **optional,
         )
 
     def __len__(self) -> int:

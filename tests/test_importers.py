@@ -1,0 +1,146 @@
+"""Bringing a lab's own data in: CSVs with other names and units, and a foreign session."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pdmap import importers, paths, session, units, vision
+
+
+def test_the_template_is_a_valid_dataset():
+    data = session.load_dataset(paths.DATA / "templates" / "dataset_template.csv")
+    assert data.X.shape == (3, 4)
+    assert data.X[1, 3] > 0 > data.X[2, 3]  # p1 alone bends right (κ > 0), p23 alone left
+
+
+def test_a_csv_with_other_names_and_units_round_trips(tmp_path):
+    X = np.array(
+        [[0.0, 0.0, 120.5, 0.0002], [60.0, 10.0, 128.4, 0.0075], [5.0, 70.0, 136.2, -0.0074]]
+    )
+    path = tmp_path / "lab.csv"
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["t", "P1 [bar]", "P2 [bar]", "P3 [bar]", "length_m", "curv_per_m"])
+        for k, (p1, p23, lam, kap) in enumerate(X):
+            writer.writerow([k, p1 / 100, p23 / 100, p23 / 100, lam / 1000, kap * 1000])
+    data = importers.import_csv(
+        path,
+        {
+            "p1_kpa": "P1 [bar]",
+            "p23_kpa": ["P2 [bar]", "P3 [bar]"],
+            "lambda_mm": "length_m",
+            "kappa_per_mm": "curv_per_m",
+        },
+        {"p1_kpa": "bar", "p23_kpa": "bar", "lambda_mm": "m", "kappa_per_mm": "1/m"},
+    )
+    np.testing.assert_allclose(data.X, X, rtol=1e-12, atol=1e-12)
+
+
+def test_a_csv_given_in_the_wrong_unit_warns_and_a_bad_cell_names_its_row(tmp_path):
+    path = tmp_path / "lab.csv"
+    path.write_text("a,b,c,d\n10,20,130,4.0\n20,30,131,5.0\n")
+    mapping = {"p1_kpa": "a", "p23_kpa": "b", "lambda_mm": "c", "kappa_per_mm": "d"}
+    with pytest.warns(units.UnitsWarning, match="kappa_per_mm .* 1/m"):
+        importers.import_csv(path, mapping)  # κ of 4-5 given as 1/mm: really 1/m
+    path.write_text("a,b,c,d\n10,20,130,0.004\n20,x,131,0.005\n")
+    with pytest.raises(ValueError, match=r"lab\.csv, row 3, column 'b': 'x' is not a number"):
+        importers.import_csv(path, mapping)
+    with pytest.raises(ValueError, match="unknown unit 'furlong'"):
+        importers.import_csv(path, mapping, {"lambda_mm": "furlong"})
+    with pytest.raises(ValueError, match="missing"):
+        importers.import_csv(path, {"p1_kpa": "a"})
+
+
+def foreign_log(rec, path, offset_s=0.0):
+    """The recording's pressures as another program would log them: ms, bar, its own names."""
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["timestamp_ms", "valve_A_bar", "valve_B_bar", "valve_C_bar", "supply_bar"])
+        for t, p in zip(rec.log["time_s"], rec.pressures_kpa, strict=True):
+            writer.writerow([f"{1e3 * (t - offset_s):.3f}", *(f"{v / 100:.8f}" for v in p), "6.0"])
+
+
+def test_a_recording_from_elsewhere_becomes_a_session_that_replays_to_the_same_dataset(
+    small_recording, tmp_path
+):
+    """End to end: a simulated-rig session passed through the importer as if it came from elsewhere."""
+    original = session.load_recording(small_recording)
+    log = tmp_path / "valves.csv"
+    foreign_log(original, log, offset_s=2.0)  # the valve software's clock started 2 s later
+    calibration = original.meta["rig"]["calibration"]
+    folder = importers.import_session(
+        small_recording / session.CAMERA_FILE,
+        log,
+        tmp_path / "imported",
+        time_column="timestamp_ms",
+        time_unit="ms",
+        time_offset_s=2.0,
+        pressure_columns=["valve_A_bar", "valve_B_bar", "valve_C_bar"],
+        pressure_unit="bar",
+        calibration={k: calibration[k] for k in ("base_px", "tangent", "normal")},
+        description="test: the simulated rig's session, imported",
+    )
+    imported = session.load_recording(folder)
+    assert imported.complete
+    assert len(imported) == len(original)
+    np.testing.assert_allclose(imported.pressures_kpa, original.pressures_kpa, atol=1e-5)
+    meta = json.loads((folder / session.META_FILE).read_text())
+    assert meta["source"]["pressure_log_sha256"] == session.sha256(log)
+    assert meta["rig"]["kind"] == "imported"
+    measure = session.noisy_measure(imported.calibration, 0)
+    new, _ = session.extract_dataset(imported, measure)
+    old, _ = session.extract_dataset(original, session.noisy_measure(original.calibration, 0))
+    np.testing.assert_allclose(new.X, old.X, atol=1e-5)
+
+
+def test_the_command_line_imports_and_refuses_clearly(small_recording, tmp_path):
+    original = session.load_recording(small_recording)
+    log = tmp_path / "valves.csv"
+    foreign_log(original, log)
+    base = ",".join(str(v) for v in original.meta["rig"]["calibration"]["base_px"])
+    command = [
+        sys.executable,
+        "-m",
+        "pdmap.importers",
+        str(small_recording / session.CAMERA_FILE),
+        str(log),
+        str(tmp_path / "cli"),
+        "--time-column",
+        "timestamp_ms",
+        "--time-unit",
+        "ms",
+        "--pressure-unit",
+        "bar",
+        "--pressure-columns",
+        "valve_A_bar,valve_B_bar,valve_C_bar",
+        "--base-px",
+        base,
+    ]
+    done = subprocess.run(command, capture_output=True, text=True, check=False, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(original)} samples" in done.stdout
+    again = subprocess.run(command, capture_output=True, text=True, check=False, timeout=300)
+    assert again.returncode != 0
+    assert "exists" in again.stderr
+    wrong = [*command[:-2], "--base-px", "320"]
+    wrong[5] = str(tmp_path / "cli2")
+    bad = subprocess.run(wrong, capture_output=True, text=True, check=False, timeout=300)
+    assert "--base-px must be two numbers" in bad.stderr
+
+
+def test_a_lab_colour_rule_travels_with_the_session(tmp_path):
+    rules = vision.Segmentation(marker_green_margin=50, body_channels=(1, 0, 2))
+    cal = vision.Calibration(base_px=(320.0, 60.0), segmentation=rules)
+    meta = {
+        "rig": {
+            "calibration": json.loads(
+                json.dumps(__import__("dataclasses").asdict(cal), default=list)
+            )
+        }
+    }
+    rec = session.Recording(tmp_path, meta, {})
+    assert rec.calibration.segmentation == rules
