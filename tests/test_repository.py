@@ -8,6 +8,7 @@ import sys
 
 import matplotlib.pyplot as plt
 import numpy as np
+import papermill as pm
 import pytest
 
 from pdmap import figures, paths
@@ -50,11 +51,21 @@ def test_notebook_is_stored_clean_with_a_tagged_parameters_cell(notebook):
     assert "parameters" in code[0]["metadata"].get("tags", [])
     assert nb["cells"][0]["cell_type"] == "markdown", "a notebook opens with its explanation"
     params = "".join(code[0]["source"])
-    for name in ("results_dir", "seed"):
+    random_free = {"00_overview"}  # draws diagrams only: nothing to seed
+    for name in ("results_dir", "seed") if notebook.stem not in random_free else ("results_dir",):
         assert re.search(rf"^{name}: \w+ = ", params, re.MULTILINE), (
             f"{name} is not a typed parameter"
         )
     assert not any("def " in "".join(c["source"]) for c in code), "logic belongs in src/pdmap"
+    # papermill must parse every parameter (a comment with '=' or ')' can hide one)
+    declared = re.findall(r"^(\w+): \w+ = ", params, re.MULTILINE)
+    assert sorted(pm.inspect_notebook(str(notebook))) == sorted(declared)
+    # teaching material: every notebook ends with take-aways and exercises
+    text = " ".join(
+        "".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown"
+    ).lower()
+    assert "take-aways" in text, "no take-aways"
+    assert "try this" in text, "no 'try this' exercises"
 
 
 def test_saved_figures_are_byte_for_byte_reproducible(tmp_path):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib as mpl
 import matplotlib.pyplot as plt
+
+from pdmap import atomic
 
 STYLE = "pdmap.paper"
 
@@ -27,14 +27,9 @@ def save(fig: mpl.figure.Figure, path: str | Path) -> Path:
     """
     path = Path(path).with_suffix(".png")
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
     try:
-        with os.fdopen(handle, "wb") as stream:
+        with atomic.replacing(path, "wb") as stream:
             fig.savefig(stream, format="png", metadata={"Software": None})
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
     finally:
         plt.close(fig)
     return path

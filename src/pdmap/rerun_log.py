@@ -9,7 +9,6 @@ Open the file with the pinned viewer: ``.venv/bin/rerun results/rerun/x.rrd``.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from pdmap import kinematics
+from pdmap import atomic, kinematics
 from pdmap.camera import Frameset
 from pdmap.session import Recording
 from pdmap.vision import Measurement
@@ -40,6 +39,29 @@ def blueprint() -> rrb.Blueprint:
     )
 
 
+def _planar_xyz(lambda_mm: float, kappa_per_mm: float) -> NDArray[np.float64]:
+    """The planar backbone in the 3D view's frame (x across, z down the robot)."""
+    backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
+    return np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
+
+
+def _backbone(
+    lambda_mm: float, kappa_per_mm: float, color=(240, 120, 40), radius=2.0
+) -> rr.LineStrips3D:
+    return rr.LineStrips3D(
+        [_planar_xyz(lambda_mm, kappa_per_mm)], radii=radius, colors=[list(color)]
+    )
+
+
+def _umatrix_image(umatrix: NDArray) -> rr.Image:
+    """The U-matrix as an RGB image (magma: dark valleys, bright ridges), node (row, column) at pixel (y, x)."""
+    import matplotlib as mpl
+
+    span = np.ptp(umatrix) or 1.0
+    rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
+    return rr.Image((255 * rgb).astype(np.uint8))
+
+
 class _RrdFile:
     """An .rrd file written beside its target and renamed over it on :meth:`close`, so two
     runs writing the same log at once, or an interrupted run, never leave a mixed file."""
@@ -53,11 +75,7 @@ class _RrdFile:
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(
-            dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=".rrd"
-        )
-        os.close(handle)
-        self._temporary = Path(temporary)
+        self._temporary = atomic.temporary_beside(self.path, ".rrd")
         self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
         self.stream.save(self._temporary, default_blueprint=default_blueprint)
         if provenance:
@@ -104,9 +122,7 @@ class SessionLog(_RrdFile):
         if np.isfinite(lambda_mm):
             s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
             s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
-            backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
-            xyz = np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
-            s.log("/robot/backbone", rr.LineStrips3D([xyz], radii=2.0, colors=[[240, 120, 40]]))
+            s.log("/robot/backbone", _backbone(lambda_mm, kappa_per_mm))
 
     def log_measurement(
         self, row: int, frames: Frameset, measurement: Measurement, recording: Recording
@@ -159,9 +175,7 @@ class LatticeLog(_RrdFile):
 
         super().__init__(path, recording_id, lattice_blueprint(), provenance)
         s = self.stream
-        span = np.ptp(umatrix) or 1.0
-        rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
-        s.log("/lattice/umatrix", rr.Image((255 * rgb).astype(np.uint8)), static=True)
+        s.log("/lattice/umatrix", _umatrix_image(umatrix), static=True)
         for name, (labels, names, colours) in cluster_layers.items():
             infos = [
                 rr.AnnotationInfo(id=k, label=label, color=mpl.colors.to_rgb(colour))
@@ -192,15 +206,7 @@ class LatticeLog(_RrdFile):
         s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
         s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
         s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
-        backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
-        xyz = np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
-        s.log("/robot/backbone", rr.LineStrips3D([xyz], radii=2.0, colors=[[240, 120, 40]]))
-
-
-def _planar_xyz(lambda_mm: float, kappa_per_mm: float) -> NDArray[np.float64]:
-    """The planar backbone in the 3D view's frame (x across, z down the robot)."""
-    backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
-    return np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
+        s.log("/robot/backbone", _backbone(lambda_mm, kappa_per_mm))
 
 
 def control_blueprint() -> rrb.Blueprint:
@@ -226,13 +232,10 @@ class ControlLog(_RrdFile):
     best-matching unit over the map's U-matrix."""
 
     def __init__(self, path: str | Path, recording_id: str, umatrix: NDArray) -> None:
-        import matplotlib as mpl
 
         super().__init__(path, recording_id, control_blueprint())
-        span = np.ptp(umatrix) or 1.0
-        rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
         s = self.stream
-        s.log("/lattice/umatrix", rr.Image((255 * rgb).astype(np.uint8)), static=True)
+        s.log("/lattice/umatrix", _umatrix_image(umatrix), static=True)
         s.log("/pressure", rr.SeriesLines(names=["p1 [kPa]", "p23 [kPa]"]), static=True)
         s.log("/error", rr.SeriesLines(names=["λ [%]", "κ [%]"]), static=True)
         self.step = 0
@@ -249,14 +252,8 @@ class ControlLog(_RrdFile):
         s = self.stream
         s.set_time("step", sequence=self.step)
         s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
-        s.log(
-            "/robot/target",
-            rr.LineStrips3D([_planar_xyz(*target)], radii=1.5, colors=[[60, 200, 40]]),
-        )
-        s.log(
-            "/robot/reached",
-            rr.LineStrips3D([_planar_xyz(*reached)], radii=2.0, colors=[[240, 120, 40]]),
-        )
+        s.log("/robot/target", _backbone(*target, color=(60, 200, 40), radius=1.5))
+        s.log("/robot/reached", _backbone(*reached))
         s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
         s.log("/error", rr.Scalars(np.asarray(error_pct, dtype=float)))
         row, col = (float(v) for v in node_rc)

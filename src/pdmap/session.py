@@ -25,7 +25,6 @@ import json
 import math
 import os
 import subprocess
-import tempfile
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -39,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
 import pdmap
-from pdmap import paths, render, units, vision
+from pdmap import atomic, paths, render, units, vision
 from pdmap.camera import Frameset, play_recording, recorded_frame_counts
 from pdmap.rig import Capture, Rig
 from pdmap.vision import Calibration, Measurement
@@ -90,9 +89,7 @@ def git_commit() -> str:
 
 
 def _write_json_atomically(path: Path, content: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(content, indent=2) + "\n")
-    os.replace(tmp, path)
+    _write_text_atomically(path, json.dumps(content, indent=2) + "\n")
 
 
 # -- recording ----------------------------------------------------------------------------
@@ -447,16 +444,8 @@ def write_dataset(path: str | Path, dataset: Dataset) -> Path:
 
 
 def _write_text_atomically(path: Path, text: str) -> None:
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", newline="") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic.replacing(path, "w", newline="") as stream:
+        stream.write(text)
 
 
 def load_dataset(path: str | Path) -> Dataset:

@@ -16,8 +16,6 @@ by default, a local linear model over the nearest nodes
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 import warnings
 import zipfile
@@ -28,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import local_linear, som_kernels, units
+from pdmap import atomic, local_linear, som_kernels, units
 
 FORMAT_VERSION = 2
 #: Versions :meth:`SOM.load` reads (version 1 files carry no training support).
@@ -564,27 +562,16 @@ class SOM:
             "feature_names": self.feature_names,
         }
         support = self.support_ if self.support_ is not None else np.zeros((0, metadata["dim"]))
-        # atomically: a temporary file in the same folder, flushed to disk, then renamed over
-        # the target, so an interrupt or a full disk never leaves a half-written map in its place
-        handle, temporary = tempfile.mkstemp(
-            dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp"
-        )
-        try:
-            with os.fdopen(handle, "wb") as stream:
-                np.savez(
-                    stream,
-                    weights=self.weights_,
-                    offset=self.offset_,
-                    scale=self.scale_,
-                    support=support,
-                    metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
-                )
-                stream.flush()
-                os.fsync(stream.fileno())
-            os.replace(temporary, path)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
+        # atomically (pdmap.atomic): an interrupt or a full disk never destroys the previous map
+        with atomic.replacing(path, "wb") as stream:
+            np.savez(
+                stream,
+                weights=self.weights_,
+                offset=self.offset_,
+                scale=self.scale_,
+                support=support,
+                metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
+            )
         return path
 
     @classmethod

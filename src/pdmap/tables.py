@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+
+from pdmap import atomic
 
 
 def _cell(value: object, digits: int) -> str:
@@ -16,15 +16,8 @@ def _cell(value: object, digits: int) -> str:
 
 
 def _write_atomically(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic.replacing(path, "w") as stream:
+        stream.write(text)
 
 
 def _columns_and_cells(rows: Sequence[dict], path: str | Path, digits: int) -> tuple[list, list]:

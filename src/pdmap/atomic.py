@@ -1,0 +1,47 @@
+"""Writing a file so that it is either the old one or the whole new one, never half of either.
+
+Every output pdmap writes (maps, figures, tables, datasets, recording
+metadata, Rerun logs) goes through here: the content goes to a temporary file
+in the target's folder, is flushed to disk, and is renamed over the target
+(``os.replace`` is atomic within one file system). A full disk, an
+interrupt or a second run writing the same file at the same time leave the
+previous file intact, and no temporary file behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO
+
+
+def temporary_beside(path: Path, suffix: str = ".tmp") -> Path:
+    """A new, empty, hidden file in ``path``'s folder (created with the folder if needed)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(handle)
+    return Path(name)
+
+
+@contextmanager
+def replacing(path: str | Path, mode: str = "w", **open_options) -> Iterator[IO]:
+    """Open a stream whose content replaces ``path`` when the block ends without an error.
+
+    ``mode`` is ``"w"`` (text; ``open_options`` such as ``newline=""`` apply) or ``"wb"``.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
+    path = Path(path)
+    temporary = temporary_beside(path)
+    try:
+        with temporary.open(mode, **open_options) as stream:
+            yield stream
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
