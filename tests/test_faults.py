@@ -778,22 +778,36 @@ for _name, _call, _error, _match in (
     )
 
 
-@case(
-    "7 arguments",
-    "notebook 04 with an empty lattice list",
-    "the notebook stops with a ValueError saying what it needs",
-)
-def _notebook_parameters(tmp_path):
-    import papermill as pm
+def _notebook_rejects(notebook, parameters, match):
+    def check(tmp_path):
+        import papermill as pm
 
-    with pytest.raises(pm.PapermillExecutionError, match="map_sizes needs four lattice sides"):
-        pm.execute_notebook(
-            paths.ROOT / "notebooks" / "04_umatrix_and_clusters.ipynb",
-            tmp_path / "04.ipynb",
-            parameters={"map_sizes": [], "results_dir": str(tmp_path)},
-            kernel_name="python3",
-            progress_bar=False,
-        )
+        with pytest.raises(pm.PapermillExecutionError, match=match):
+            pm.execute_notebook(
+                paths.ROOT / "notebooks" / notebook,
+                tmp_path / notebook,
+                parameters={**parameters, "results_dir": str(tmp_path)},
+                kernel_name="python3",
+                progress_bar=False,
+            )
+
+    return check
+
+
+for _notebook, _parameters, _match in (
+    ("04_umatrix_and_clusters.ipynb", {"map_sizes": []}, "map_sizes needs four lattice sides"),
+    (
+        "03_som_training.ipynb",
+        {"map_sizes": [0, 10]},
+        "map_sizes needs lattice sides of at least 2",
+    ),
+    ("01_kinematics.ipynb", {"dt_s": 0.0}, "dt_s > 0"),
+):
+    case(
+        "7 arguments",
+        f"notebook {_notebook[:2]} with {_parameters}",
+        "the notebook stops with a ValueError saying what it needs",
+    )(_notebook_rejects(_notebook, _parameters, _match))
 
 
 # -- 8. concurrent runs ------------------------------------------------------------------------

@@ -15,6 +15,8 @@ def piecewise_linear(
     returns times ``(n,)`` and pressures ``(n, n_channels)`` from the first
     knot to the last.
     """
+    if not (np.isfinite(dt_s) and dt_s > 0):
+        raise ValueError(f"dt_s must be a positive time step, got {dt_s}")
     knots_t = np.asarray(knot_times_s, dtype=float)
     knots_p = np.asarray(knot_pressures_kpa, dtype=float)
     if knots_p.ndim == 1:
