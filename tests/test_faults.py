@@ -134,6 +134,16 @@ case(
     "held back, delivered after every channel is at 0 V",
 )
 def _sigint_deferred():
+    # a shell's background jobs (CI) start with SIGINT ignored; a user's Ctrl-C reaches
+    # Python's own handler, which is what this case is about
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _vent_under_sigint()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _vent_under_sigint():
     board = Board()
     bank = _bank(board)
     bank.set_pressures([50.0, 50.0, 50.0])
