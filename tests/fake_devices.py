@@ -152,3 +152,32 @@ class FakeCamera:
 
     def close(self):
         self.closed = True
+
+
+class RenderingCamera(FakeCamera):
+    """A camera that films a simulated segment at the pressures the fake valves hold.
+
+    The lab rig's whole path without hardware: the voltages the valve bank set on
+    the board's outputs become pressures (VPPE: p = V / 10 V · full scale), the
+    segment settles at its steady state, and the frame is rendered as the
+    simulated rig renders it, so vision measures it.
+    """
+
+    def __init__(self, board, segment, full_scale_kpa=200.0):
+        super().__init__()
+        from pdmap import render
+
+        self.board, self.segment, self.full_scale_kpa = board, segment, full_scale_kpa
+        self.scene = render.Scene()
+        self.intrinsics = self.scene.intrinsics
+
+    def grab(self, timeout_ms=5000):  # noqa: ARG002 (the real signature)
+        from pdmap import kinematics, render
+
+        outputs = [ch for ch in self.board.channels if hasattr(ch, "enabled")][:3]
+        pressures = [ch.voltage / 10.0 * self.full_scale_kpa for ch in outputs]
+        lam, kx, ky = self.segment.equilibrium(pressures)
+        backbone = kinematics.backbone(lam, np.hypot(kx, ky), np.arctan2(ky, kx), n_points=80)
+        color, depth = render.render(self.scene, backbone)
+        self.frame_number += 1
+        return Frameset(self.frame_number, 33.3 * self.frame_number, color, depth, self.intrinsics)

@@ -150,3 +150,24 @@ def test_default_map_nearest_node_is_no_worse_than_minisom_held_out():
     theirs = evaluation.score(evaluation.predictor_for(minisom), X, pressures, states)
     assert ours.heldout_pressure["rms"].mean() <= theirs.heldout_pressure["rms"].mean()
     assert ours.heldout_pressure["max"].max() <= theirs.heldout_pressure["max"].max()
+
+
+def test_aggregate_over_seeds_and_the_held_out_split_by_hand():
+    rows = [
+        {"method": "a", "seed": 0, "err": 1.0},
+        {"method": "a", "seed": 1, "err": 3.0},
+        {"method": "b", "seed": 0, "err": 5.0},
+    ]
+    table = evaluation.aggregate(rows, ("method",), ("err",))
+    assert [r["method"] for r in table] == ["a", "b"]
+    assert table[0]["err"] == 2.0
+    assert table[0]["err_sd"] == 1.0  # population sd of 1 and 3
+    assert table[0]["seeds"] == 2
+    assert np.isnan(table[1]["err_sd"])  # one seed: no spread
+    X = np.arange(40.0).reshape(10, 4)
+    train, pressures, states = evaluation.split_held_out(X, 0.2, seed=0)
+    assert len(train) == 8
+    assert len(pressures) == len(states) == 2
+    held = {tuple(r) for r in np.column_stack([pressures, states])}
+    assert held.isdisjoint({tuple(r) for r in train})
+    assert held | {tuple(r) for r in train} == {tuple(r) for r in X}

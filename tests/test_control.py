@@ -1,0 +1,100 @@
+"""The controller: feedforward from the map, closed loop from vision, on both rigs."""
+
+import json
+
+import numpy as np
+import pytest
+from fake_devices import Board, RenderingCamera, phidget_api
+
+from pdmap import SOM, evaluation, paths
+from pdmap.control import MapController, ModelController
+from pdmap.dynamics import Dynamics
+from pdmap.rig import LabConfig, LabRig, SimulatedRig
+from pdmap.robot import SimulatedSegment
+from pdmap.session import load_dataset
+from pdmap.valves import Channel
+from pdmap.vision import Calibration
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    X = load_dataset(paths.PROCESSED / "babbling_planar.csv").X
+    rig = json.loads((paths.RAW / "babbling_planar" / "recording.json").read_text())["rig"]
+    segment = SimulatedSegment.from_description(rig)
+    return SOM(30, 30, seed=0).fit(X, epochs=40), segment, evaluation.training_span(X)[2:]
+
+
+def test_the_true_model_reaches_a_target_in_one_step_without_rig_effects(shipped):
+    """Hand case: no lag, hysteresis or creep, and no camera noise: the exact inverse's
+    pressures hold the target, so feedforward alone is within the vision step's accuracy."""
+    _, segment, span = shipped
+    target = np.array(segment.planar_equilibrium(40.0, 20.0))
+    with SimulatedRig(segment, Dynamics.off()) as rig:
+        reach = ModelController(segment, rig, span, noise_seed=None, settle_s=0.5).reach(target)
+    np.testing.assert_allclose(reach.steps[0].pressures_kpa, [40.0, 20.0], atol=1e-6)
+    assert reach.status == "converged"
+    assert reach.corrections == 0
+
+
+def test_the_map_controller_converges_on_the_simulated_rig(shipped):
+    som, segment, span = shipped
+    targets = [
+        segment.planar_equilibrium(a, b) for a, b in ((60.0, 10.0), (15.0, 70.0), (50.0, 50.0))
+    ]
+    with SimulatedRig(segment) as rig:  # valve lag, hysteresis, creep and camera noise on
+        controller = MapController(som, rig, span)  # tolerance 0.5 % of each range, measured
+        results = [controller.reach(np.array(t)) for t in targets]
+    for r in results:
+        final = evaluation.shape_error_pct(r.best.true, r.target, span)
+        first = evaluation.shape_error_pct(r.steps[0].true, r.target, span)
+        assert final <= 1.5, (r.status, final)
+        assert final < first or first <= 1.0  # the closed loop does not make it worse
+        assert r.corrections <= 5
+
+
+def test_an_unreachable_target_ends_at_the_limit_with_its_status(shipped):
+    som, segment, span = shipped
+    with SimulatedRig(segment) as rig:
+        r = MapController(som, rig, span, settle_s=2.0).reach(
+            np.array([170.0, 0.0])
+        )  # far beyond the braid
+        assert r.status in ("unreachable", "iteration limit")
+        assert np.all(r.best.pressures_kpa <= rig.max_pressure_kpa)
+        assert r.best.true[0] < 160.0
+
+
+def test_the_same_controller_runs_unchanged_on_the_lab_rig_with_its_clamps(shipped):
+    """The lab path with fakes: Phidget outputs drive a simulated segment that a fake
+    camera films; every voltage passes the valve bank's clamp, and the valves vent."""
+    som, segment, span = shipped
+    board = Board()
+    config = LabConfig(
+        "VPPE-3-1-1/8-2-010-E1",
+        tuple(Channel(527000, c) for c in range(3)),
+        100.0,
+        Calibration(base_px=(320.0, 60.0)),
+    )
+    target = np.array(segment.planar_equilibrium(50.0, 20.0))
+    with LabRig(
+        config, valve_api=phidget_api(board), camera=RenderingCamera(board, segment)
+    ) as rig:
+        rig._valves.vent_settle_s = 0.0
+        r = MapController(som, rig, span, settle_s=0.01, frames_per_step=1, noise_seed=None).reach(
+            target
+        )
+    assert r.status == "converged", r.status
+    assert r.steps[-1].true is None  # the lab rig has no truth: only what vision measured
+    volts = [args[0] for _, _, method, args in board.calls if method == "setVoltage"]
+    assert max(volts) <= 10.0 * 100.0 / 200.0 + 1e-9  # clamped to the robot's 100 kPa
+    assert all(ch.voltage == 0.0 for ch in board.channels[:3])
+
+
+def test_bad_controller_settings_fail_clearly(shipped):
+    som, segment, span = shipped
+    with SimulatedRig(segment) as rig:
+        with pytest.raises(ValueError, match="span"):
+            MapController(som, rig, [1.0])
+        with pytest.raises(ValueError, match="gain"):
+            MapController(som, rig, span, gain=1.5)
+        with pytest.raises(ValueError, match="target"):
+            MapController(som, rig, span).reach([130.0, np.nan])
