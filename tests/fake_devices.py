@@ -106,6 +106,18 @@ class FakeVoltageOutput(FakeChannel):
         self._log("setEnabled", enabled)
         self.enabled = enabled
 
+    def getMinFailsafeTime(self):
+        self._require_attached()
+        if not self.board.failsafe:
+            raise PhidgetException(ErrorCode.EPHIDGET_UNSUPPORTED)
+        return 500
+
+    def getMaxFailsafeTime(self):
+        self._require_attached()
+        if not self.board.failsafe:
+            raise PhidgetException(ErrorCode.EPHIDGET_UNSUPPORTED)
+        return 30000
+
     def enableFailsafe(self, ms):
         self._require_attached()
         if not self.board.failsafe:

@@ -194,6 +194,18 @@ def _watchdog():
     assert bank.vented
 
 
+@case(
+    "1 venting",
+    "a failsafe time the board does not allow",
+    "ValueError naming the limits; nothing stays pressurised",
+)
+def _failsafe_range():
+    board = Board()
+    with pytest.raises(ValueError, match="outside the 500-30000 ms this board allows"):
+        _bank(board, failsafe_ms=100)
+    assert all(ch.voltage == 0.0 for ch in board.channels)
+
+
 # -- 2. power cut ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def interrupted_recording(tmp_path_factory):

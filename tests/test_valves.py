@@ -179,12 +179,12 @@ def test_sigterm_vents_the_lab_rig():
 
 def test_lab_rig_refreshes_the_failsafe_while_waiting():
     board = Board()
-    with lab_rig(board, failsafe_ms=120) as rig:
+    with lab_rig(board, failsafe_ms=500) as rig:  # the board's shortest failsafe time
         rig.command([10.0, 10.0, 10.0])
         start = len(board.calls)
-        rig.advance(0.3)
+        rig.advance(1.25)
         resets = sum(m == "resetFailsafe" for _, _, m, _ in board.calls[start:])
-    # 0.3 s is 2.5 failsafe periods: at least 3 refreshes of each of the three channels
+    # 1.25 s is 2.5 failsafe periods: at least 3 refreshes of each of the three channels
     # (it aims at one every failsafe/4)
     assert resets >= 3 * 3
 

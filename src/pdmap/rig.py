@@ -180,7 +180,8 @@ LAB_CONFIG_KEYS = {
         "marker_channels",
     },
 }
-#: The Phidget failsafe timer's limits [ms] (VoltageOutput MinFailsafeTime / MaxFailsafeTime).
+#: The usual limits of a VoltageOutput's failsafe timer [ms]; the board's own
+#: (getMinFailsafeTime / getMaxFailsafeTime) are checked again when the valves open.
 FAILSAFE_RANGE_MS = (500, 30000)
 
 

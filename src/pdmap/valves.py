@@ -196,6 +196,12 @@ class ValveBank:
         unsupported = False
         for ch in self._outputs:
             try:
+                low, high = ch.getMinFailsafeTime(), ch.getMaxFailsafeTime()
+                if not low <= self.failsafe_ms <= high:
+                    raise ValueError(
+                        f"failsafe_ms = {self.failsafe_ms} is outside the {low}-{high} ms this "
+                        f"board allows ({self._name(ch)})"
+                    )
                 ch.enableFailsafe(self.failsafe_ms)
             except self._exception as error:
                 if error.code != self._codes.EPHIDGET_UNSUPPORTED:
