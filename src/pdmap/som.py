@@ -15,10 +15,8 @@ by default, a local linear model over the nearest nodes
 
 from __future__ import annotations
 
-import json
 import time
 import warnings
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,11 +24,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import atomic, local_linear, som_kernels, units
+from pdmap import local_linear, som_io, som_kernels, units
 
-FORMAT_VERSION = 2
-#: Versions :meth:`SOM.load` reads (version 1 files carry no training support).
-READABLE_VERSIONS = (1, 2)
 #: Training residuals kept with the map to tell when a query lies outside it.
 SUPPORT_ROWS = 10_000
 COMPLETION_METHODS = ("local", "bmu")
@@ -540,86 +535,15 @@ class SOM:
 
     # -- persistence ----------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write the map to an ``.npz`` (no pickle) with its metadata as JSON inside."""
-        self._require_fitted()
-        path = Path(path).with_suffix(".npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        metadata = {
-            "format_version": FORMAT_VERSION,
-            "rows": self.rows,
-            "cols": self.cols,
-            "dim": int(self.weights_.shape[-1]),
-            "seed": self.seed,
-            "init": self.init if isinstance(self.init, str) else "array",
-            "sigma": self.sigma,
-            "sigma_final": self.sigma_final,
-            "gamma": self.gamma,
-            "gamma_final": self.gamma_final,
-            "eta": self.eta,
-            "sigma_current": self.sigma_,
-            "gamma_current": self.gamma_,
-            "n_updates": self.n_updates_,
-            "feature_names": self.feature_names,
-        }
-        support = self.support_ if self.support_ is not None else np.zeros((0, metadata["dim"]))
-        # atomically (pdmap.atomic): an interrupt or a full disk never destroys the previous map
-        with atomic.replacing(path, "wb") as stream:
-            np.savez(
-                stream,
-                weights=self.weights_,
-                offset=self.offset_,
-                scale=self.scale_,
-                support=support,
-                metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
-            )
-        return path
+        """Write the map to an ``.npz`` (no pickle) with its metadata as JSON inside,
+        atomically (:func:`pdmap.som_io.save`)."""
+        return som_io.save(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> SOM:
-        """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly.
-
-        Initial weights given as an array are not saved: such a map reloads with
-        ``init="pca"`` for any later ``fit`` (``partial_fit`` continues from its weights).
-        """
-        path = Path(path)
-        try:
-            with path.open("rb") as handle, np.load(handle, allow_pickle=False) as archive:
-                arrays = {key: archive[key] for key in ("weights", "offset", "scale", "metadata")}
-                arrays["support"] = archive["support"] if "support" in archive.files else None
-        except FileNotFoundError:
-            raise
-        except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as error:
-            raise ValueError(f"{path}: not a readable pdmap SOM file ({error})") from error
-        try:
-            meta = json.loads(arrays["metadata"].tobytes().decode())
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise ValueError(f"{path}: damaged metadata ({error})") from error
-        if meta.get("format_version") not in READABLE_VERSIONS:
-            raise ValueError(
-                f"{path}: SOM format version {meta.get('format_version')!r} is not supported "
-                f"(this pdmap reads versions {READABLE_VERSIONS})"
-            )
-        shape = (meta["rows"], meta["cols"], meta["dim"])
-        if arrays["weights"].shape != shape or arrays["offset"].shape != (meta["dim"],):
-            raise ValueError(f"{path}: weights {arrays['weights'].shape} do not match {shape}")
-        som = cls(
-            meta["rows"],
-            meta["cols"],
-            meta["seed"],
-            sigma=meta["sigma"],
-            sigma_final=meta["sigma_final"],
-            gamma=meta["gamma"],
-            gamma_final=meta["gamma_final"],
-            eta=meta["eta"],
-            init=meta["init"] if meta["init"] != "array" else "pca",
-        )
-        som.weights_ = arrays["weights"].astype(float)
-        som.offset_, som.scale_ = arrays["offset"].astype(float), arrays["scale"].astype(float)
-        som.sigma_, som.gamma_ = meta["sigma_current"], meta["gamma_current"]
-        som.n_updates_, som.feature_names = meta["n_updates"], meta["feature_names"]
-        support = arrays["support"]
-        som.support_ = support.astype(float) if support is not None and support.size else None
-        return som
+        """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly
+        (:func:`pdmap.som_io.load`)."""
+        return som_io.load(path, cls)
 
     # -- helpers --------------------------------------------------------------------------
     def _require_fitted(self) -> NDArray:
