@@ -7,7 +7,7 @@ import pytest
 from fake_devices import Board, RenderingCamera, phidget_api
 
 from pdmap import SOM, evaluation, paths
-from pdmap.control import MapController, ModelController
+from pdmap.control import STATUSES, MapController, ModelController
 from pdmap.dynamics import Dynamics
 from pdmap.rig import LabConfig, LabRig, SimulatedRig
 from pdmap.robot import SimulatedSegment
@@ -59,6 +59,7 @@ def test_an_unreachable_target_ends_at_the_limit_with_its_status(shipped):
             np.array([170.0, 0.0])
         )  # far beyond the braid
         assert r.status in ("unreachable", "iteration limit")
+        assert r.status in STATUSES
         assert np.all(r.best.pressures_kpa <= rig.max_pressure_kpa)
         assert r.best.true[0] < 160.0
 
