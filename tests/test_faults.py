@@ -24,7 +24,6 @@ from __future__ import annotations
 import errno
 import json
 import multiprocessing
-import shutil
 import signal
 import sys
 import warnings
@@ -207,36 +206,26 @@ def _failsafe_range():
 
 
 # -- 2. power cut ------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def interrupted_recording(tmp_path_factory):
-    """A recording cut after 6 samples: complete = false, as a crash leaves it."""
-    folder = tmp_path_factory.mktemp("raw") / "cut"
-    times, commands = babbling.planar_babbling(6, 2.0, 100.0)
-    session.record(
-        lambda camera: SimulatedRig(SimulatedSegment(), record_to=camera),
-        folder,
-        times,
-        commands,
-        {"name": "t"},
-    )
-    meta = json.loads((folder / session.META_FILE).read_text())
+@pytest.fixture
+def cut(recording_copy):
+    """A fresh copy of the suite's 12-sample recording, marked incomplete as a crash leaves it."""
+    meta = json.loads((recording_copy / session.META_FILE).read_text())
     meta["complete"] = False
-    (folder / session.META_FILE).write_text(json.dumps(meta))
-    return folder
+    (recording_copy / session.META_FILE).write_text(json.dumps(meta))
+    return recording_copy
 
 
 def _torn_at(fraction):
-    def check(tmp_path, interrupted_recording):
-        folder = tmp_path / "cut"
-        shutil.copytree(interrupted_recording, folder)
+    def check(cut):
+        folder = cut
         log = folder / session.LOG_FILE
         text = log.read_bytes()
         last = text.rstrip(b"\r\n").rfind(b"\n") + 1
         cut = last + max(1, int(fraction * (len(text) - last - 2)))
         log.write_bytes(text[:cut])
-        with pytest.warns(session.RecordingWarning, match=r"pressures\.csv, row 7: torn last row"):
+        with pytest.warns(session.RecordingWarning, match=r"pressures\.csv, row 13: torn last row"):
             rec = session.load_recording(folder)
-        assert len(rec) == 5, "every whole row kept"
+        assert len(rec) == 11, "every whole row kept"
 
     return check
 
@@ -252,9 +241,8 @@ for _f in (0.05, 0.3, 0.6, 0.95):
 @case(
     "2 power cut", "a row in the middle of the log cut short", "error naming the file and the row"
 )
-def _torn_middle(tmp_path, interrupted_recording):
-    folder = tmp_path / "cut"
-    shutil.copytree(interrupted_recording, folder)
+def _torn_middle(cut):
+    folder = cut
     log = folder / session.LOG_FILE
     lines = log.read_text().splitlines(keepends=True)
     lines[3] = lines[3][:10] + "\n"
@@ -268,9 +256,8 @@ def _torn_middle(tmp_path, interrupted_recording):
     "torn last row in a recording marked complete",
     "error (a complete recording has no torn tail)",
 )
-def _torn_complete(tmp_path, interrupted_recording):
-    folder = tmp_path / "cut"
-    shutil.copytree(interrupted_recording, folder)
+def _torn_complete(cut):
+    folder = cut
     meta = json.loads((folder / session.META_FILE).read_text())
     meta["complete"] = True
     (folder / session.META_FILE).write_text(json.dumps(meta))
@@ -285,20 +272,19 @@ def _torn_complete(tmp_path, interrupted_recording):
     "logged samples whose frames never reached camera.db3",
     "left out with a warning naming the file and frames",
 )
-def _frames_missing(tmp_path, interrupted_recording):
-    folder = tmp_path / "cut"
-    shutil.copytree(interrupted_recording, folder)
+def _frames_missing(cut):
+    folder = cut
     log = folder / session.LOG_FILE
     lines = log.read_text().splitlines(keepends=True)
     extra = lines[-1].split(",")
-    extra[0], extra[1], extra[2] = "6", "99.0", "999"  # a sample logged, its frame never written
+    extra[0], extra[1], extra[2] = "12", "99.0", "999"  # a sample logged, its frame never written
     log.write_text("".join(lines) + ",".join(extra))
     rec = session.load_recording(folder)
     with pytest.warns(
         session.RecordingWarning, match=r"camera\.db3: 1 logged samples have no frame"
     ):
         dataset, _ = session.extract_dataset(rec, lambda f: vision.measure(f, rec.calibration))
-    assert len(dataset.X) == 6
+    assert len(dataset.X) == 12
 
 
 @case(
@@ -311,7 +297,12 @@ def _fsync_each(tmp_path, monkeypatch):
 
     synced = []
     real = os.fsync
-    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real(fd)))
+
+    def fsync(fd):
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
     times, commands = babbling.planar_babbling(4, 2.0, 100.0)
 
     def stop(k, _capture):
@@ -327,7 +318,8 @@ def _fsync_each(tmp_path, monkeypatch):
             {"name": "t"},
             on_sample=stop,
         )
-    assert len(synced) >= 3
+    log_syncs = [name for name in synced if name.endswith(session.LOG_FILE)]
+    assert len(log_syncs) == 3, synced  # one per sample taken (recording.json is synced apart)
     assert len((tmp_path / "s" / session.LOG_FILE).read_text().splitlines()) == 1 + 3
 
 
@@ -724,6 +716,13 @@ _X = np.random.default_rng(1).uniform(0, 1, (40, 4))
 _SOM = SOM(4, 4, seed=0).fit(_X, epochs=2)
 for _name, _call, _error, _match in (
     ("SOM(0, 5)", lambda: SOM(0, 5), ValueError, "at least 2 nodes"),
+    ("sigma given as text", lambda: SOM(4, 4, sigma="1"), TypeError, "sigma must be a number"),
+    (
+        "a controller's settle time as text",
+        lambda: MapController(_SOM, None, [1.0, 1.0], settle_s="5"),
+        TypeError,
+        "settle_s must be a number",
+    ),
     ("SOM(1, 1)", lambda: SOM(1, 1), ValueError, "at least 2 nodes"),
     ("SOM(2.5, 3)", lambda: SOM(2.5, 3), TypeError, "rows must be an integer"),
     ("SOM(4, 4, seed=-1)", lambda: SOM(4, 4, seed=-1), ValueError, "seed"),

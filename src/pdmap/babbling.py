@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pdmap import checks
+
 
 def piecewise_linear(
     knot_times_s: ArrayLike, knot_pressures_kpa: ArrayLike, dt_s: float
@@ -15,8 +17,7 @@ def piecewise_linear(
     returns times ``(n,)`` and pressures ``(n, n_channels)`` from the first
     knot to the last.
     """
-    if not (np.isfinite(dt_s) and dt_s > 0):
-        raise ValueError(f"dt_s must be a positive time step, got {dt_s}")
+    checks.positive("dt_s", dt_s)
     knots_t = np.asarray(knot_times_s, dtype=float)
     knots_p = np.asarray(knot_pressures_kpa, dtype=float)
     if knots_p.ndim == 1:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pdmap import live
+from pdmap import checks, live
 from pdmap.rig import Rig
 from pdmap.robot import SimulatedSegment
 from pdmap.som import SOM
@@ -95,29 +95,17 @@ class Controller:
         span = np.asarray(span, dtype=float)
         if span.shape != (2,) or np.any(~np.isfinite(span)) or np.any(span <= 0):
             raise ValueError(f"span must be the positive ranges of (λ, κ), got {span}")
-        for name, value in (
-            ("tolerance_pct", tolerance_pct),
-            ("settle_s", settle_s),
-            ("max_step_kpa", max_step_kpa),
-        ):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be positive, got {value}")
-        for name, value, least in (
-            ("max_corrections", max_corrections, 0),
-            ("frames_per_step", frames_per_step, 1),
-        ):
-            if isinstance(value, bool) or not isinstance(value, int) or value < least:
-                raise ValueError(f"{name} must be an integer of at least {least}, got {value!r}")
-        if not (0 < gain <= 1):
+        self.tolerance_pct = checks.positive("tolerance_pct", tolerance_pct)
+        self.settle_s = checks.positive("settle_s", settle_s)
+        self.max_step_kpa = checks.positive("max_step_kpa", max_step_kpa)
+        self.damping = checks.positive("damping", damping)
+        self.max_corrections = checks.integer("max_corrections", max_corrections, 0)
+        self.frames_per_step = checks.integer("frames_per_step", frames_per_step, 1)
+        self.gain = checks.positive("gain", gain)
+        if self.gain > 1:
             raise ValueError(f"gain must lie in (0, 1], got {gain}")
-        self.frames_per_step, self.gain = frames_per_step, float(gain)
         self.rig, self.span = rig, span
-        self.tolerance_pct, self.max_corrections = float(tolerance_pct), max_corrections
-        self.settle_s, self.max_step_kpa, self.damping = (
-            float(settle_s),
-            float(max_step_kpa),
-            float(damping),
-        )
+        self.last_sample: live.Sample | None = None  # the newest camera sample, for logging
         self.measure = live.frame_measurer(rig, noise_seed)
 
     # what a controller knows about the robot

@@ -23,6 +23,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pdmap import checks
 from pdmap.robot import Fabrication, SimulatedSegment
 from pdmap.som import SOM
 
@@ -46,13 +47,11 @@ def changed_segment(
     pneumatic work p_1 A_1 l_1), ``stiffness_factor`` the elastomer's Young's
     modulus, ``tip_mass_g`` replaces the mass at the tip.
     """
-    for name, value in (
-        ("chamber1_area_factor", chamber1_area_factor),
-        ("stiffness_factor", stiffness_factor),
+    checks.positive("chamber1_area_factor", chamber1_area_factor)
+    checks.positive("stiffness_factor", stiffness_factor)
+    if tip_mass_g is not None and not (
+        checks.number("tip_mass_g", tip_mass_g) >= 0 and np.isfinite(tip_mass_g)
     ):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be positive, got {value}")
-    if tip_mass_g is not None and not (np.isfinite(tip_mass_g) and tip_mass_g >= 0):
         raise ValueError(f"tip_mass_g must be non-negative, got {tip_mass_g}")
     params = replace(
         segment.params,
@@ -92,19 +91,16 @@ def dynamic_som_update(
     vectors can be farther apart than 1/ε). The width η ‖x − w^s‖ is capped
     at ``max_reach`` (lattice units, the side is 1): without the cap a single
     sample far from the map (a large change, an outlier of the vision step)
-    gives h ≈ 1 on every node and pulls the whole map onto itself. A sample the map already represents (‖x − w^s‖ → 0) changes
-    nothing; a sample far from it (the robot changed) moves the winner and a
+    gives h ≈ 1 on every node and pulls the whole map onto itself.
+    A sample the map already represents (‖x − w^s‖ → 0) changes nothing; a sample far from it (the robot changed) moves the winner and a
     wide neighbourhood. There is no schedule to restart.
     """
     data = som._validate_training(X, first=False)
-    if isinstance(epochs, bool) or not isinstance(epochs, int | np.integer) or epochs < 1:
-        raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
-    if not (0 < learning_rate <= 1 and np.isfinite(learning_rate)):
+    checks.integer("epochs", epochs, 1)
+    if checks.positive("learning_rate", learning_rate) > 1:
         raise ValueError(f"learning_rate must lie in (0, 1], got {learning_rate}")
-    if not (elasticity > 0 and np.isfinite(elasticity)):
-        raise ValueError(f"elasticity must be positive, got {elasticity}")
-    if not (max_reach > 0 and np.isfinite(max_reach)):
-        raise ValueError(f"max_reach must be positive, got {max_reach}")
+    checks.positive("elasticity", elasticity)
+    checks.positive("max_reach", max_reach)
     scaled = som._to_scaled(data)
     dim = scaled.shape[1]
     w = som.weights_.reshape(-1, dim).copy()
@@ -143,9 +139,8 @@ class DriftDetector:
     """
 
     def __init__(self, som: SOM, window: int = 25, margin: float = 1.5) -> None:
-        if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
-            raise ValueError(f"window must be a positive integer, got {window!r}")
-        if not (margin >= 1 and np.isfinite(margin)):
+        checks.integer("window", window, 1)
+        if not (np.isfinite(checks.number("margin", margin)) and margin >= 1):
             raise ValueError(f"margin must be at least 1, got {margin}")
         self.som, self.window, self.margin = som, int(window), float(margin)
         self.threshold: float | None = None

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import local_linear, som_io, som_kernels, units
+from pdmap import checks, local_linear, som_io, som_kernels, units
 
 #: Training residuals kept with the map to tell when a query lies outside it.
 SUPPORT_ROWS = 10_000
@@ -55,6 +55,20 @@ def time_constant_for(n_steps: int, final_gap: float = FINAL_GAP) -> float:
 def schedule(start: float, final: float, eta: float, n_steps: int) -> NDArray[np.float64]:
     """The values of equation 8, v_{t+1} = v_t - (v_t - ṽ)/η, for t = 0 .. n_steps - 1."""
     return final + (start - final) * (1.0 - 1.0 / eta) ** np.arange(n_steps)
+
+
+def _gain(name: str, value: object) -> float:
+    """A learning gain of equation 7: in (0, 1], or the update would overshoot the sample."""
+    gain = checks.positive(name, value)
+    if gain > 1:
+        raise ValueError(f"{name} must be at most 1 (equation 7 would overshoot), got {value}")
+    return gain
+
+
+def _check_eta(eta: object) -> None:
+    """η of equation 8: None (chosen per fit) or at least 1, or the schedule would overshoot."""
+    if eta is not None and not (checks.positive("eta", eta) >= 1):
+        raise ValueError(f"eta must be at least 1 (equation 8 would overshoot), got {eta}")
 
 
 class SOM:
@@ -111,13 +125,11 @@ class SOM:
         eta: float | None = None,
         init: str | ArrayLike = "pca",
     ) -> None:
-        for name, value in (("rows", rows), ("cols", cols), ("seed", seed)):
-            if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise TypeError(f"{name} must be an integer, got {value!r}")
+        checks.integer("rows", rows, least=None)
+        checks.integer("cols", cols, least=None)
         if rows < 1 or cols < 1 or rows * cols < 2:
             raise ValueError(f"a map needs at least 2 nodes, got {rows} x {cols}")
-        if seed < 0:
-            raise ValueError(f"seed must be non-negative, got {seed}")
+        checks.integer("seed", seed, 0)
         if isinstance(init, str) and init not in ("pca", "random"):
             raise ValueError(f"init must be 'pca', 'random' or an array, got {init!r}")
         if not isinstance(init, str):
@@ -127,25 +139,10 @@ class SOM:
         self.rows, self.cols, self.seed = int(rows), int(cols), int(seed)
         if sigma is None:
             sigma = max(rows, cols) / 2.0 if isinstance(init, str) and init == "random" else 1.0
-        for name, value in (
-            ("sigma", sigma),
-            ("sigma_final", sigma_final),
-            ("gamma", gamma),
-            ("gamma_final", gamma_final),
-        ):
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-                raise TypeError(f"{name} must be a number, got {value!r}")
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value}")
-        for name, value in (("gamma", gamma), ("gamma_final", gamma_final)):
-            if value > 1:
-                raise ValueError(
-                    f"{name} must be at most 1 (equation 7 would overshoot), got {value}"
-                )
-        if eta is not None and not (np.isfinite(eta) and eta >= 1):
-            raise ValueError(f"eta must be at least 1 (equation 8 would overshoot), got {eta}")
-        self.sigma, self.sigma_final = float(sigma), float(sigma_final)
-        self.gamma, self.gamma_final = float(gamma), float(gamma_final)
+        self.sigma = checks.positive("sigma", sigma)
+        self.sigma_final = checks.positive("sigma_final", sigma_final)
+        self.gamma, self.gamma_final = _gain("gamma", gamma), _gain("gamma_final", gamma_final)
+        _check_eta(eta)
         self.eta, self.init = eta, init
         self._rng = np.random.default_rng(self.seed)
         self.weights_: NDArray | None = None  # (rows, cols, d), scaled units
@@ -216,15 +213,9 @@ class SOM:
         self._require_fitted()
         scaled = self._to_scaled(self._validate_training(X, first=False))
         self._check_training_options(mode, epochs)
-        for name, value in (("sigma", sigma), ("gamma", gamma)):
-            if value is not None and not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value}")
-        if gamma is not None and gamma > 1:
-            raise ValueError(f"gamma must be at most 1, got {gamma}")
-        if eta is not None and not (np.isfinite(eta) and eta >= 1):
-            raise ValueError(f"eta must be at least 1, got {eta}")
-        self.sigma_ = self.sigma_ if sigma is None else float(sigma)
-        self.gamma_ = self.gamma_ if gamma is None else float(gamma)
+        _check_eta(eta)
+        self.sigma_ = self.sigma_ if sigma is None else checks.positive("sigma", sigma)
+        self.gamma_ = self.gamma_ if gamma is None else _gain("gamma", gamma)
         self._train(
             scaled, mode, epochs, shuffle, progress, eta if eta is not None else self.eta, on_epoch
         )
@@ -237,8 +228,7 @@ class SOM:
     def _check_training_options(mode: str, epochs: int) -> None:
         if mode not in ("online", "batch"):
             raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
-        if isinstance(epochs, bool) or not isinstance(epochs, int | np.integer) or epochs < 1:
-            raise ValueError(f"epochs must be a positive integer, got {epochs!r}")
+        checks.integer("epochs", epochs, 1)
 
     def _residuals(self, scaled: NDArray) -> NDArray:
         """Scaled residuals x - w^i of training samples to their winners (the map's support)."""
@@ -392,14 +382,8 @@ class SOM:
             )
         if on_outside not in ON_OUTSIDE:
             raise ValueError(f"on_outside must be one of {ON_OUTSIDE}, got {on_outside!r}")
-        if (
-            isinstance(neighbours, bool)
-            or not isinstance(neighbours, int | np.integer)
-            or neighbours < 1
-        ):
-            raise ValueError(f"neighbours must be a positive integer, got {neighbours!r}")
-        if not (np.isfinite(ridge) and ridge > 0):
-            raise ValueError(f"ridge must be positive and finite, got {ridge}")
+        checks.integer("neighbours", neighbours, 1)
+        checks.positive("ridge", ridge)
         data = self._validate_partial(X)
         scaled = (data - self.offset_) / self.scale_
         flat = self._flat()
