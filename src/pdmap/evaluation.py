@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import RBFInterpolator
 from scipy.spatial import cKDTree
 
-from pdmap import babbling, kinematics
+from pdmap import babbling, kinematics, local_linear
 from pdmap.dynamics import Dynamics, SegmentSimulation
 from pdmap.robot import SegmentParameters, SimulatedSegment
 from pdmap.som import SOM
@@ -260,11 +260,9 @@ def _fill_by(query, data, offset, span, fit, scaled_data: bool = False) -> NDArr
     scaled_query = (np.asarray(query, dtype=float) - offset) / span
     scaled = data if scaled_data else (data - offset) / span
     out = scaled_query.copy()
-    missing_rows = np.isnan(scaled_query)
-    for pattern in np.unique(missing_rows, axis=0):
+    for pattern, index in local_linear.patterns_of(scaled_query):
         if not pattern.any():
             continue
-        index = np.flatnonzero((missing_rows == pattern).all(axis=1))
         known, unknown = np.flatnonzero(~pattern), np.flatnonzero(pattern)
         out[np.ix_(index, unknown)] = fit(known, unknown, scaled)(
             scaled_query[np.ix_(index, known)]
@@ -319,18 +317,13 @@ class Score:
     def row(self) -> dict[str, float]:
         """Flat columns: <set>_<stat>_<coordinate>."""
         out: dict[str, float] = {}
-        for name, names in (
-            ("train_p", ("p1", "p23")),
-            ("heldout_p", ("p1", "p23")),
-            ("forward_q", ("lambda", "kappa")),
-            ("reached_q", ("lambda", "kappa")),
+        pressures, shapes = ("p1", "p23"), ("lambda", "kappa")
+        for name, stats, names in (
+            ("train_p", self.train_pressure, pressures),
+            ("heldout_p", self.heldout_pressure, pressures),
+            ("forward_q", self.heldout_forward, shapes),
+            ("reached_q", self.reached, shapes),
         ):
-            stats = {
-                "train_p": self.train_pressure,
-                "heldout_p": self.heldout_pressure,
-                "forward_q": self.heldout_forward,
-                "reached_q": self.reached,
-            }[name]
             for stat in ("rms", "max"):
                 for i, coordinate in enumerate(names):
                     out[f"{name}_{stat}_{coordinate}"] = (

@@ -41,7 +41,7 @@ class Sample:
 def frame_measurer(rig: Rig, noise_seed: int | None = 0) -> Callable[[Frameset], Measurement]:
     """How a rig's frames are measured: with seeded camera noise on a simulated rig
     (its frames are noise-free), as they come on the lab rig."""
-    if getattr(rig, "segment", None) is not None and noise_seed is not None:
+    if rig.noise_free_frames and noise_seed is not None:
         return session.noisy_measure(rig.calibration, noise_seed)
     return lambda frames: vision.measure(frames, rig.calibration)
 

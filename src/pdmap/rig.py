@@ -48,6 +48,8 @@ class Rig:
 
     max_pressure_kpa: float
     calibration: Calibration
+    #: True where frames come without sensor noise (rendered): measurers then add seeded noise.
+    noise_free_frames: bool = False
 
     def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -74,6 +76,8 @@ class Rig:
 
 class SimulatedRig(Rig):
     """The simulated segment, driven through the valve model and filmed by a virtual D435."""
+
+    noise_free_frames = True
 
     def __init__(
         self,
