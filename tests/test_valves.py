@@ -217,3 +217,56 @@ def test_a_detach_mid_recording_stops_safely_and_keeps_the_samples(tmp_path):
     # reached (a VPPE whose setpoint cable is cut exhausts by itself, Festo manual)
     still_attached = [ch for i, ch in enumerate(board.channels) if i != 1]
     assert all(ch.voltage == 0.0 and not ch.is_open for ch in still_attached)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"failsafe_ms": -100}, ValueError, "failsafe_ms"),
+        ({"failsafe_ms": 10**9}, ValueError, "failsafe_ms must lie in 50-30000"),
+        ({"failsafe_ms": 1000.0}, TypeError, "failsafe_ms must be an integer"),
+        ({"max_pressure_kpa": 500.0}, ValueError, "exceeds the valve's full scale"),
+        ({"max_pressure_kpa": float("nan")}, ValueError, "max_pressure_kpa must be positive"),
+        ({"input_gain": 0.0}, ValueError, "input_gain"),
+        ({"vent_settle_s": -1.0}, ValueError, "vent_settle_s"),
+    ],
+)
+def test_a_valve_bank_built_in_code_gets_the_checks_of_the_configuration_file(kwargs, error, match):
+    board = Board()
+    args = {"max_pressure_kpa": 120.0, **kwargs}
+    with pytest.raises(error, match=match):
+        ValveBank(OUTPUTS, 200.0, api=phidget_api(board), **args)
+    assert not board.channels  # refused before any channel opened
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"failsafe_ms": -100}, "failsafe_ms must lie in 500-30000"),
+        ({"max_pressure_kpa": 500.0}, "exceeds the VPPE-3-1-1/8-2-010-E1's full scale of 200"),
+        ({"outputs": tuple(OUTPUTS[:2])}, "need 3 output channels"),
+    ],
+)
+def test_a_lab_config_built_in_code_is_checked(kwargs, match):
+    args = {
+        "valve_part_number": "VPPE-3-1-1/8-2-010-E1",
+        "outputs": tuple(OUTPUTS),
+        "max_pressure_kpa": 120.0,
+        "calibration": Calibration(base_px=(320.0, 60.0)),
+        **kwargs,
+    }
+    with pytest.raises(ValueError, match=match):
+        LabConfig(**args)
+
+
+def test_the_lab_rig_is_vented_only_once_every_channel_confirmed():
+    board = Board()
+    rig = lab_rig(board)
+    rig.command([90.0, 40.0, 40.0])
+    board.channels[2].attached = False  # refuses 0 V
+    rig.vent()
+    assert not rig.vented
+    board.channels[2].attached = True
+    rig.vent()  # a retry through the rig reaches the valve
+    assert rig.vented
+    assert board.channels[2].voltage == 0.0

@@ -16,8 +16,6 @@ from __future__ import annotations
 import atexit
 import json
 import math
-import signal
-import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -26,11 +24,11 @@ from typing import Any, Self
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pdmap import kinematics, render
+from pdmap import checks, kinematics, render
 from pdmap.camera import Frameset, LiveCamera, VirtualCamera
 from pdmap.dynamics import Dynamics, SegmentSimulation
 from pdmap.robot import SimulatedSegment
-from pdmap.valves import Channel, ValveBank, clamp_pressure, full_scale_kpa
+from pdmap.valves import FAILSAFE_RANGE_MS, Channel, ValveBank, clamp_pressure, full_scale_kpa
 from pdmap.vision import Calibration, Segmentation
 
 
@@ -156,7 +154,23 @@ class LabConfig:
     full_scale_kpa: float = field(init=False)
 
     def __post_init__(self) -> None:
+        """The checks of the configuration file, for a configuration built in code too."""
         object.__setattr__(self, "full_scale_kpa", full_scale_kpa(self.valve_part_number))
+        checks.positive("max_pressure_kpa", self.max_pressure_kpa)
+        if self.max_pressure_kpa > self.full_scale_kpa:
+            raise ValueError(
+                f"max_pressure_kpa = {self.max_pressure_kpa} exceeds the "
+                f"{self.valve_part_number}'s full scale of {self.full_scale_kpa} kPa"
+            )
+        low, high = FAILSAFE_RANGE_MS
+        if not low <= checks.integer("failsafe_ms", self.failsafe_ms, least=None) <= high:
+            raise ValueError(f"failsafe_ms must lie in {low}-{high} ms, got {self.failsafe_ms}")
+        checks.positive("input_gain", self.input_gain)
+        if len(self.outputs) != 3 or len(self.inputs) not in (0, 3):
+            raise ValueError(
+                f"need 3 output channels and 3 or no input channels, got "
+                f"{len(self.outputs)} and {len(self.inputs)}"
+            )
 
 
 #: Every key the lab configuration may hold, by section ("" is the top level).
@@ -184,9 +198,6 @@ LAB_CONFIG_KEYS = {
         "marker_channels",
     },
 }
-#: The usual limits of a VoltageOutput's failsafe timer [ms]; the board's own
-#: (getMinFailsafeTime / getMaxFailsafeTime) are checked again when the valves open.
-FAILSAFE_RANGE_MS = (500, 30000)
 
 
 def load_lab_config(path: str | Path) -> LabConfig:
@@ -350,6 +361,12 @@ def load_lab_config(path: str | Path) -> LabConfig:
     if not isinstance(part_number, str):
         raise fail("valves.part_number", f"must be a string, got {part_number!r}")
     try:
+        full_scale = full_scale_kpa(part_number)
+    except ValueError as error:
+        raise fail("valves.part_number", str(error)) from None
+    if max_p > full_scale:
+        raise fail("robot.max_pressure_kpa", f"{max_p} kPa exceeds the valve's {full_scale} kPa")
+    try:
         config = LabConfig(
             valve_part_number=part_number,
             outputs=outputs,
@@ -361,17 +378,8 @@ def load_lab_config(path: str | Path) -> LabConfig:
             failsafe_ms=failsafe_ms,
         )
     except ValueError as error:
-        raise fail("valves.part_number", str(error)) from None
-    if config.max_pressure_kpa > config.full_scale_kpa:
-        raise fail(
-            "robot.max_pressure_kpa",
-            f"{config.max_pressure_kpa} kPa exceeds the valve's {config.full_scale_kpa} kPa",
-        )
+        raise fail("(file)", str(error)) from None
     return config
-
-
-def _exit_on_sigterm(signum: int, _frame: object) -> None:
-    raise SystemExit(128 + signum)
 
 
 class LabRig(Rig):
@@ -399,13 +407,10 @@ class LabRig(Rig):
             failsafe_ms=config.failsafe_ms,
             api=valve_api,
         )
-        self._vented = False
-        # vent at interpreter exit, and turn SIGTERM into SystemExit so that every
-        # `with`/`finally` block runs (a hard kill is left to the hardware failsafe)
+        # vent at interpreter exit too; SIGINT and SIGTERM vent before they raise (the
+        # valve bank guards them), so every `with`/`finally` block runs on vented valves
+        # (a hard kill is left to the hardware failsafe)
         atexit.register(self.vent)
-        self._previous_sigterm = None
-        if threading.current_thread() is threading.main_thread():
-            self._previous_sigterm = signal.signal(signal.SIGTERM, _exit_on_sigterm)
         try:
             self._camera = camera or LiveCamera(config.camera_serial, record_to=record_to)
         except BaseException:
@@ -429,18 +434,24 @@ class LabRig(Rig):
         return Capture(frames, self._valves.actual_pressures())
 
     def vent(self) -> None:
-        if self._vented:
-            return
-        self._vented = True
-        atexit.unregister(self.vent)
-        if self._previous_sigterm is not None:
-            signal.signal(signal.SIGTERM, self._previous_sigterm)
+        """Vent every valve, then close the camera; retries what is not yet confirmed.
+
+        The rig counts as vented (:attr:`vented`) only once every channel accepted
+        0 V; until then it stays registered to vent again at interpreter exit.
+        """
         try:
             self._valves.vent()
         finally:
             camera = getattr(self, "_camera", None)
             if camera is not None:
                 camera.close()
+        if self._valves.vented:
+            atexit.unregister(self.vent)
+
+    @property
+    def vented(self) -> bool:
+        """Every valve channel confirmed at 0 V."""
+        return self._valves.vented
 
     def describe(self) -> dict[str, Any]:
         c = self.config

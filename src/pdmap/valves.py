@@ -21,11 +21,12 @@ import re
 import signal
 import threading
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from pdmap import checks
 
 log = logging.getLogger(__name__)
 
@@ -92,34 +93,78 @@ def _phidget_classes():
 FAILSAFE_EVENT = 4108
 
 
-class _DeferredSignals:
-    """SIGINT and SIGTERM that arrived while venting, re-delivered once it is done."""
+#: The usual limits of a VoltageOutput's failsafe timer [ms]; the board's own
+#: (getMinFailsafeTime / getMaxFailsafeTime) are checked again when the valves open.
+FAILSAFE_RANGE_MS = (500, 30000)
+#: The shortest period of the software watchdog that stands in on boards without failsafe [ms].
+WATCHDOG_MIN_MS = 50
+_GUARDED = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self) -> None:
+
+class _SignalGuard:
+    """SIGINT and SIGTERM handlers kept from the moment the valves open until all are at 0 V.
+
+    A signal that arrives while no vent is under way vents the valves first
+    and only then raises (``KeyboardInterrupt``, ``SystemExit(128 + signum)``,
+    or the handler installed before), so no exception a signal causes can
+    leave a chamber pressurised. While a vent is under way (``holding``) a
+    signal is only recorded, and delivered once the vent is over. The
+    handler's first instruction records the signal: a burst that lands before
+    ``holding`` is set runs a complete vent of its own before it raises.
+    Signals the process ignored before (``SIG_IGN``) stay ignored.
+    """
+
+    def __init__(self, vent) -> None:
+        self._vent = vent
+        self.holding = False
         self.caught: list[int] = []
+        self._previous: dict[int, object] = {}
+        if threading.current_thread() is threading.main_thread():
+            for signum in _GUARDED:
+                if signal.getsignal(signum) is not signal.SIG_IGN:
+                    self._previous[signum] = signal.signal(signum, self._handle)
 
-    def handler(self, signum: int, _frame: object) -> None:
+    def _handle(self, signum: int, _frame: object) -> None:
         self.caught.append(signum)
+        if not self.holding:
+            self._vent()  # vents, then delivers what was caught
+
+    def release(self) -> None:
+        """Put the previous handlers back (main thread; handlers others replaced stay)."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+        # Blocked while the handlers change, so that no signal finds one restored and the
+        # other not; what arrives meanwhile is delivered, to the restored handlers, after.
+        mask = getattr(signal, "pthread_sigmask", None)  # POSIX
+        blocked = mask(signal.SIG_BLOCK, _GUARDED) if mask else None
+        try:
+            for signum in _GUARDED:
+                self._restore(signum)
+        finally:
+            if mask:
+                mask(signal.SIG_SETMASK, blocked)
+
+    def _restore(self, signum: int) -> None:
+        if signum in self._previous and signal.getsignal(signum) == self._handle:
+            signal.signal(signum, self._previous[signum])
 
     def deliver(self) -> None:
-        for signum in self.caught:
-            signal.raise_signal(signum)
-        self.caught.clear()
-
-
-@contextmanager
-def _signals_deferred():
-    """Hold SIGINT and SIGTERM back inside the block (main thread only; elsewhere a no-op)."""
-    deferred = _DeferredSignals()
-    if threading.current_thread() is not threading.main_thread():
-        yield deferred
-        return
-    previous = {s: signal.signal(s, deferred.handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield deferred
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+        """Raise what the caught signals would have raised (one exception for a burst)."""
+        if not self.caught:
+            return
+        caught, self.caught = self.caught, []
+        if threading.current_thread() is not threading.main_thread():
+            for signum in dict.fromkeys(caught):  # the main thread's handler delivers them
+                signal.raise_signal(signum)
+            return
+        signum = signal.SIGTERM if signal.SIGTERM in caught else caught[0]
+        previous = self._previous.get(signum, signal.getsignal(signum))
+        if callable(previous) and previous not in (self._handle, signal.default_int_handler):
+            previous(signum, None)
+        elif signum == signal.SIGINT and previous is not signal.SIG_IGN:
+            raise KeyboardInterrupt
+        elif previous is not signal.SIG_IGN:
+            raise SystemExit(128 + signum)
 
 
 class ValveBank:
@@ -143,9 +188,26 @@ class ValveBank:
     ) -> None:
         if inputs and len(inputs) != len(outputs):
             raise ValueError("give one actual-value input per output, or none")
-        self.full_scale, self.max_pressure_kpa = full_scale, max_pressure_kpa
-        self.input_gain = input_gain  # valve volts per volt read (2.0 behind a 2:1 divider)
-        self.failsafe_ms, self.vent_settle_s = failsafe_ms, vent_settle_s
+        self.full_scale = checks.positive("full_scale", full_scale)
+        self.max_pressure_kpa = checks.positive("max_pressure_kpa", max_pressure_kpa)
+        if self.max_pressure_kpa > self.full_scale:
+            raise ValueError(
+                f"max_pressure_kpa = {max_pressure_kpa} exceeds the valve's full scale "
+                f"({full_scale} kPa): the setpoints would be clipped without a word"
+            )
+        # valve volts per volt read (2.0 behind a 2:1 divider)
+        self.input_gain = checks.positive("input_gain", input_gain)
+        # the board's own failsafe limits are checked when its channels open; a board
+        # without failsafe gets the software watchdog, which can be faster
+        self.failsafe_ms = checks.integer("failsafe_ms", failsafe_ms, WATCHDOG_MIN_MS)
+        if self.failsafe_ms > FAILSAFE_RANGE_MS[1]:
+            raise ValueError(
+                f"failsafe_ms must lie in {WATCHDOG_MIN_MS}-{FAILSAFE_RANGE_MS[1]} ms, "
+                f"got {failsafe_ms}"
+            )
+        self.vent_settle_s = checks.number("vent_settle_s", vent_settle_s)
+        if not 0.0 <= self.vent_settle_s <= 10.0:
+            raise ValueError(f"vent_settle_s must lie in 0-10 s, got {vent_settle_s}")
         self._api = api or _phidget_classes()
         output_cls, input_cls, self._exception, self._codes = self._api
         self._outputs, self._inputs = [], []
@@ -157,6 +219,7 @@ class ValveBank:
         self._venting = False  # vent() has started: no new setpoints
         self._vented: set[int] = set()  # outputs confirmed at 0 V
         self._shut: set[int] = set()  # vented outputs that were disabled and closed
+        self._guard = _SignalGuard(self.vent)  # from here on, a signal vents first
         try:
             for spec in outputs:
                 self._outputs.append(self._open(output_cls(), spec, attach_timeout_ms))
@@ -267,13 +330,37 @@ class ValveBank:
         only once its 0 V setpoint was accepted, an interrupt (Ctrl-C, any
         ``BaseException``) raised while one channel is set does not stop the
         others from being set, and it is raised again only after every
-        channel was tried; SIGINT and SIGTERM are held back while venting
-        (main thread) and delivered afterwards. A later ``vent()`` retries every
-        channel not yet at 0 V. The software watchdog keeps running until all are.
+        channel was tried. SIGINT and SIGTERM are guarded from the moment the
+        bank opens (:class:`_SignalGuard`): one arriving during a vent is held
+        back and delivered after it, one arriving at any other moment vents
+        first. A later ``vent()`` retries every channel not yet at 0 V; the
+        software watchdog keeps running until all are.
         """
-        with _signals_deferred() as deferred, self._lock:
+        # Each step below is a single load or store, so a signal between any two of them
+        # either finds `holding` set (recorded, delivered at the end) or runs a whole
+        # vent of its own before it raises.
+        guard = self._guard
+        outer = guard.holding
+        guard.holding = True  # signals are only recorded from here
+        try:
+            pending = self._vent_channels()
+        finally:
+            guard.holding = outer
+        if outer:  # a vent inside a vent: the outer one delivers
+            if pending is not None:
+                raise pending
+            return
+        if self._closed:
+            guard.release()
+        if pending is not None:
+            raise pending
+        guard.deliver()
+
+    def _vent_channels(self) -> BaseException | None:
+        """One pass of venting; returns the first interrupt it held back, if any."""
+        pending: BaseException | None = None
+        with self._lock:
             self._venting = True  # refuse new setpoints from here on
-            pending: BaseException | None = None
             for i, ch in enumerate(self._outputs):
                 if i in self._vented:
                     continue
@@ -300,9 +387,7 @@ class ValveBank:
                     "valve channels %s not confirmed at 0 V: call vent() again",
                     sorted(set(range(len(self._outputs))) - self._vented),
                 )
-        if pending is not None:
-            raise pending
-        deferred.deliver()
+        return pending
 
     def _close_outputs(self, indices: list[int]) -> None:
         """Disable and close vented outputs (Festo's order: 0 V, wait, disable, close)."""

@@ -1,0 +1,167 @@
+"""Signals at exit: no burst of SIGINT and SIGTERM, wherever it lands, leaves a valve pressurised.
+
+Two ways of placing the signals: deterministically, at every function call of the
+rig's exit path in turn (``sys.setprofile`` counts the calls), and free-running, from a
+second thread at random moments while the rig works and exits. Every ``setVoltage``
+the fake board accepted is journaled; each trial ends with every output's last
+setpoint at 0 V, the channel closed and the rig reporting itself vented.
+"""
+
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from fake_devices import Board, FakeCamera, phidget_api
+from test_valves import lab_config
+
+from pdmap.rig import LabRig
+
+BURSTS = {
+    "SIGINT": (signal.SIGINT,),
+    "SIGINT x3": (signal.SIGINT,) * 3,
+    "SIGTERM x2": (signal.SIGTERM,) * 2,
+    "SIGINT, SIGTERM, SIGINT": (signal.SIGINT, signal.SIGTERM, signal.SIGINT),
+}
+
+
+def _terminate(signum, _frame):
+    raise SystemExit(128 + signum)
+
+
+@pytest.fixture
+def user_handlers():
+    """Ctrl-C raising KeyboardInterrupt, SIGTERM raising SystemExit (never killing pytest).
+
+    A shell's background jobs (CI) start with SIGINT ignored; a user's terminal
+    has Python's own handler, which is the case that matters here.
+    """
+    previous = {
+        signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+        signal.SIGTERM: signal.signal(signal.SIGTERM, _terminate),
+    }
+    yield
+    for signum, handler in previous.items():
+        signal.signal(signum, handler)
+
+
+def _pressurised_rig():
+    board = Board()
+    rig = LabRig(lab_config(), valve_api=phidget_api(board), camera=FakeCamera())
+    rig._valves.vent_settle_s = 0.0
+    rig.command([90.0, 40.0, 40.0])
+    return board, rig
+
+
+def _last_setpoints(board):
+    """The last voltage each output accepted, from the journal of calls."""
+    last = {}
+    for serial, channel, method, args in board.calls:
+        if method == "setVoltage":
+            last[serial, channel] = args[0]
+    return last
+
+
+def _assert_safe(board, rig):
+    outputs = [ch for ch in board.channels if hasattr(ch, "enabled")]
+    assert len(outputs) == 3
+    assert all(v == 0.0 for v in _last_setpoints(board).values()), _last_setpoints(board)
+    assert all(not ch.is_open for ch in outputs)
+    assert rig.vented
+
+
+def _exit_with_burst_at(call_index, burst):
+    """Leave a pressurised rig's `with` block; send ``burst`` at its ``call_index``-th call.
+
+    Returns the board, the rig, how many calls the exit path made and what escaped
+    (``"not sent"`` if the path ended before its ``call_index``-th call).
+    """
+    board, rig = _pressurised_rig()
+    calls, sent = [0], []
+
+    def profile(_frame, event, _arg):
+        if event in ("call", "c_call"):
+            if calls[0] == call_index:
+                sent.append(call_index)
+                for signum in burst:
+                    signal.raise_signal(signum)
+            calls[0] += 1
+
+    escaped = None
+    try:
+        try:
+            sys.setprofile(profile)
+            rig.__exit__(None, None, None)
+        finally:
+            sys.setprofile(None)
+    except (KeyboardInterrupt, SystemExit) as error:
+        escaped = type(error)
+    if not sent:
+        escaped = "not sent"
+    return board, rig, calls[0], escaped
+
+
+@pytest.mark.usefixtures("user_handlers")
+@pytest.mark.parametrize("burst", list(BURSTS), ids=list(BURSTS))
+def test_a_burst_at_every_call_of_the_exit_path_leaves_every_valve_at_zero(burst):
+    # a quiet exit counts the calls (the first exit of a process makes a few more: caches)
+    _, _, n_calls, escaped = _exit_with_burst_at(-1, ())
+    assert escaped == "not sent"
+    assert n_calls > 50
+    raised = []
+    for k in range(n_calls):
+        board, rig, _, escaped = _exit_with_burst_at(k, BURSTS[burst])
+        _assert_safe(board, rig)
+        raised.append(escaped)
+    # the signals are not swallowed: each placement stops the program as a signal of the
+    # burst asks (SIGTERM wins within a vent; after it, the first to arrive)
+    asks = {signal.SIGINT: KeyboardInterrupt, signal.SIGTERM: SystemExit}
+    expected = {asks[signum] for signum in BURSTS[burst]}
+    assert set(raised) - {"not sent"} == expected
+    assert raised.count("not sent") < 10
+    assert signal.getsignal(signal.SIGTERM) is _terminate  # the user's handlers are back
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def _storm(seed, stop):
+    """Bursts of 1-4 signals at random moments until ``stop`` is set."""
+    rng = np.random.default_rng(seed)
+    time.sleep(rng.uniform(0.0, 0.03))
+    for _ in range(rng.integers(1, 4)):
+        if stop.is_set():
+            return
+        for signum in rng.choice([signal.SIGINT, signal.SIGTERM], size=rng.integers(1, 5)):
+            signal.pthread_kill(threading.main_thread().ident, int(signum))
+            time.sleep(rng.uniform(0.0, 5e-4))
+        time.sleep(rng.uniform(0.0, 0.01))
+
+
+@pytest.mark.usefixtures("user_handlers")
+def test_free_running_signal_storms_never_leave_pressure():
+    stopped_by = []
+    for seed in range(60):
+        board, rig = _pressurised_rig()
+        stop = threading.Event()
+        storm = threading.Thread(target=_storm, args=(seed, stop))
+        outcome = None
+        while True:  # a signal may land anywhere, even in this bookkeeping: catch it all
+            try:
+                if outcome is None:
+                    outcome = "ran"
+                    storm.start()
+                    with rig:
+                        for _ in range(4):
+                            rig.command([90.0, 40.0, 40.0])
+                            rig.advance(0.01)
+                stop.set()
+                storm.join()
+                time.sleep(0.005)  # let the last signals reach their handler
+                break
+            except (KeyboardInterrupt, SystemExit) as error:
+                outcome = type(error).__name__
+        _assert_safe(board, rig)
+        stopped_by.append(outcome)
+    # the storms did interrupt most runs, by both kinds of signal
+    assert {"KeyboardInterrupt", "SystemExit"} <= set(stopped_by)
