@@ -88,21 +88,6 @@ def test_only_simulated_frames_get_camera_noise(small_recording):
     np.testing.assert_array_equal(frames.color_bgr, clean)
 
 
-def test_dataset_round_trip_and_its_errors(tmp_path):
-    X = np.array([[10.0, 20.0, 125.5, 0.00123], [0.0, 99.5, 134.25, -0.0071]])
-    path = session.write_dataset(tmp_path / "d.csv", session.Dataset(X, np.array([3, 7])))
-    assert path.read_text().splitlines()[0] == "p1_kpa,p23_kpa,lambda_mm,kappa_per_mm"
-    back = session.load_dataset(path)
-    np.testing.assert_allclose(back.X, X)
-    np.testing.assert_array_equal(back.frame_numbers, [3, 7])
-    path.write_text("p1_kpa,p23_kpa,lambda_mm,kappa_per_mm\n1,2,3,4\n1,2,nan,4\n")
-    with pytest.raises(RecordingError, match=r"d\.csv, row 3: values must be finite"):
-        session.load_dataset(path)
-    path.write_text("p1,p23,lambda,kappa\n1,2,3,4\n")
-    with pytest.raises(RecordingError, match="row 1: header"):
-        session.load_dataset(path)
-
-
 def test_the_shipped_recording_is_complete_and_intact():
     # replaying it into the committed dataset is checked by the notebook 02 test
     rec = session.load_recording(paths.RAW / "babbling_planar")  # verifies the checksums

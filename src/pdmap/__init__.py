@@ -10,7 +10,9 @@ from pdmap.libusb import ensure_libusb
 
 LIBUSB = ensure_libusb()  # before any driver import: see pdmap.libusb
 
+from pdmap.history import with_history
+from pdmap.schema import PLANAR, SPATIAL, Schema
 from pdmap.som import SOM
 
 __version__ = version("pdmap")
-__all__ = ["SOM", "__version__"]
+__all__ = ["PLANAR", "SOM", "SPATIAL", "Schema", "__version__", "with_history"]

@@ -22,8 +22,18 @@ def temporary_beside(path: Path, suffix: str = ".tmp") -> Path:
     """A new, empty, hidden file in ``path``'s folder (created with the folder if needed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(handle)
+    try:
+        os.fchmod(handle, 0o666 & ~_umask())  # mkstemp's 0600 would outlive the rename
+    finally:
+        os.close(handle)
     return Path(name)
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it, and setting it back at once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextmanager

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from pdmap import checks, live
 from pdmap.rig import Rig
 from pdmap.robot import SimulatedSegment
+from pdmap.schema import PLANAR
 from pdmap.som import SOM
 
 #: How a reach ended.
@@ -122,7 +123,7 @@ class Controller:
 
     def _apply(self, pressures: NDArray, target: NDArray) -> Step | None:
         """Apply, settle, then average ``frames_per_step`` measurements 0.1 s apart."""
-        command = [pressures[0], pressures[1], pressures[1]]
+        command = PLANAR.chamber_command(pressures)[0]  # p2 = p3 = p23
         taken = [live.sample(self.rig, command, self.settle_s, self.measure)]
         taken += [
             live.sample(self.rig, command, 0.1, self.measure)

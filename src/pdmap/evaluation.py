@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 from pdmap import babbling, kinematics, local_linear
 from pdmap.dynamics import Dynamics, SegmentSimulation
 from pdmap.robot import SegmentParameters, SimulatedSegment
+from pdmap.schema import PLANAR
 from pdmap.som import SOM
 
 #: The paper's result (section 3.3): maximum coordinate error of the 60x60 map, % of range.
@@ -146,11 +147,12 @@ def simulate_babbling(
     _, commands = babbling.planar_babbling(n_samples, sample_rate_hz, max_pressure_kpa)
     sim = SegmentSimulation(robot.segment, robot.dynamics)
     dt = 1.0 / sample_rate_hz
-    rows = []
+    pressures, shapes = [], []
     for command in commands:
         p_valve, _, q = sim.step(command, dt)
-        rows.append((p_valve[0], p_valve[1], *kinematics.planar_state(q)))
-    return np.array(rows)
+        pressures.append(p_valve)
+        shapes.append(kinematics.planar_state(q))
+    return PLANAR.vector(np.array(pressures), np.array(shapes))
 
 
 def measured(robot: UnseenRobot, clean: NDArray, seed: int) -> NDArray[np.float64]:

@@ -31,8 +31,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 import pdmap
-from pdmap import session, units
+from pdmap import session
 from pdmap.camera import play_recording, recorded_frame_counts
+from pdmap.errors import UnitsWarning
+from pdmap.schema import PLANAR
 from pdmap.session import DATASET_COLUMNS, Dataset, RecordingError
 
 #: Units a source column may be in, and the factor to pdmap's unit.
@@ -104,7 +106,7 @@ def import_csv(
     of names to average (``"p23_kpa": ["p2", "p3"]``). ``units_of`` gives the
     source unit of a pdmap column where it is not pdmap's (``{"p1_kpa": "bar",
     "kappa_per_mm": "1/m"}``; see :data:`UNIT_FACTORS`). Values are converted,
-    checked for plausibility (:func:`pdmap.units.check_planar`) and returned;
+    checked for plausibility (:meth:`pdmap.schema.Schema.check`) and returned;
     errors name the file, the row and the column.
     """
     path = Path(path)
@@ -127,8 +129,8 @@ def import_csv(
         sources = [columns[name]] if isinstance(columns[name], str) else list(columns[name])
         values = np.mean([_column(path, header, rows, s) for s in sources], axis=0)
         out[:, j] = values * factors[name]
-    units.check_planar(out, str(path))
-    return Dataset(out, np.full(len(out), -1, dtype=np.int64))
+    PLANAR.check(out, str(path))
+    return Dataset(out)
 
 
 def _default_unit(column: str) -> str:
@@ -196,7 +198,7 @@ def import_session(
         warnings.warn(
             f"{pressure_log}: pressures span {pressures.min():.3g}-{pressures.max():.3g} kPa after "
             f"converting from {pressure_unit}: is the unit right?",
-            units.UnitsWarning,
+            UnitsWarning,
             stacklevel=2,
         )
     frames = [(f.frame_number, f.timestamp_ms / 1e3) for f in play_recording(recording)]

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from pdmap import session, vision
 from pdmap.camera import Frameset
 from pdmap.rig import Capture, Rig
+from pdmap.schema import PLANAR
 from pdmap.vision import Measurement
 
 
@@ -60,7 +61,8 @@ def sample(
 def babble(
     rig: Rig, times_s: ArrayLike, commands_kpa: ArrayLike, noise_seed: int = 0
 ) -> NDArray[np.float64]:
-    """Run a babbling schedule and return its training vectors [p1, p23, λ, κ] ``(n, 4)``:
+    """Run a babbling schedule and return its training vectors [p1, p23, λ, κ] ``(n, 4)``
+    (:data:`pdmap.schema.PLANAR`, p23 the mean of p2 and p3, as a recording's dataset):
     pressures at the valves, deformations measured by vision (unmeasured frames dropped)."""
     times = np.asarray(times_s, dtype=float)
     commands = np.asarray(commands_kpa, dtype=float)
@@ -70,9 +72,12 @@ def babble(
         )
     steps = np.diff(times, append=times[-1] + (times[-1] - times[0]) / (len(times) - 1))
     measure = frame_measurer(rig, noise_seed)
-    rows = []
+    pressures, shapes = [], []
     for command, step in zip(commands, steps, strict=True):
         taken = sample(rig, command, float(step), measure)
         if taken.found:
-            rows.append((taken.pressures_kpa[0], taken.pressures_kpa[1], *taken.q))
-    return np.array(rows)
+            pressures.append(taken.pressures_kpa)
+            shapes.append(taken.q)
+    if not pressures:
+        return np.empty((0, len(PLANAR)))
+    return PLANAR.vector(np.array(pressures), np.array(shapes))

@@ -11,16 +11,14 @@ A recording is a folder ``data/raw/<name>/``:
   sha256 of each file.
 
 An interrupted recording keeps every sample already taken and stays marked
-incomplete; :func:`load_recording` reads it as it is. A dataset is a CSV
-with the header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm`` and a
-sidecar ``<name>.frames.csv`` giving the frame each row came from.
+incomplete; :func:`load_recording` reads it as it is. :func:`extract_dataset`
+measures its frames into a dataset (:mod:`pdmap.datasets`).
 """
 
 from __future__ import annotations
 
 import csv
 import hashlib
-import io
 import json
 import math
 import os
@@ -38,9 +36,13 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
 import pdmap
-from pdmap import atomic, paths, render, units, vision
+from pdmap import atomic, paths, render, vision
 from pdmap.camera import Frameset, play_recording, recorded_frame_counts
+from pdmap.datasets import Dataset, frames_sidecar, load_dataset, run_ids_at_gaps, write_dataset
+from pdmap.errors import RecordingError, RecordingWarning
 from pdmap.rig import Capture, Rig
+from pdmap.schema import PLANAR
+from pdmap.tabular import numeric_rows
 from pdmap.vision import Calibration, Measurement
 
 FORMAT_VERSION = 1
@@ -58,11 +60,15 @@ LOG_COLUMNS = (
     "true_lambda_mm",
     "true_kappa_per_mm",
 )
-DATASET_COLUMNS = units.PLANAR_COLUMNS
-
-
-class RecordingError(ValueError):
-    """A recording or dataset file is missing, malformed or inconsistent."""
+DATASET_COLUMNS = PLANAR.names
+__all__ = [  # the datasets' names, kept here for scripts written against earlier releases
+    "Dataset",
+    "RecordingError",
+    "RecordingWarning",
+    "frames_sidecar",
+    "load_dataset",
+    "write_dataset",
+]
 
 
 def sha256(path: Path) -> str:
@@ -280,60 +286,11 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
     return Recording(folder, meta, log)
 
 
-class RecordingWarning(UserWarning):
-    """Something was recovered from an interrupted recording (and what was dropped)."""
-
-
-def _numeric_rows(
-    path: Path, columns: tuple[str, ...], torn_tail_ok: bool = False, logged: bool = False
-) -> Iterator[tuple[int, list[float]]]:
-    """(line number, values) of a CSV with exactly this header and only numbers.
-
-    A last line without its line ending was being written when the recording
-    stopped (a power cut, a killed process). With ``torn_tail_ok`` (an
-    incomplete recording) it is dropped with a :class:`RecordingWarning` naming
-    the file and the row; otherwise, and anywhere else in the file, a bad row
-    is an error. ``logged`` files (written row by row by :func:`record`) must end
-    every row with a line ending; a hand-made dataset may omit the last one.
-    """
-    with path.open(newline="") as handle:
-        text = handle.read()
-    lines = text.splitlines(keepends=True)
-    torn = bool(lines) and not lines[-1].endswith(("\n", "\r"))
-    if torn and torn_tail_ok and len(lines) > 1:
-        warnings.warn(
-            f"{path}, row {len(lines)}: torn last row {lines[-1]!r} (the recording was "
-            "interrupted while writing it): dropped, every whole row kept",
-            RecordingWarning,
-            stacklevel=3,
-        )
-        lines = lines[:-1]
-    elif torn and logged and len(lines) > 1:
-        raise RecordingError(
-            f"{path}, row {len(lines)}: the last row has no line ending: it was cut while "
-            "being written, in a recording that says it is complete"
-        )
-    reader = csv.reader(lines)
-    header = next(reader, None)
-    if header is None or tuple(header) != columns:
-        raise RecordingError(f"{path}, row 1: header {header} is not {list(columns)}")
-    for line, row in enumerate(reader, start=2):
-        if len(row) != len(columns):
-            raise RecordingError(
-                f"{path}, row {line}: {len(row)} fields, expected "
-                f"{len(columns)} (truncated or malformed)"
-            )
-        try:
-            yield line, [float(v) for v in row]
-        except ValueError as error:
-            raise RecordingError(f"{path}, row {line}: {error}") from None
-
-
 def _read_log(
     path: Path, full_scale_kpa: float, complete: bool = True
 ) -> dict[str, NDArray[np.float64]]:
     rows: list[list[float]] = []
-    for line, values in _numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete, logged=True):
+    for line, values in numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete, logged=True):
         for name, value in zip(LOG_COLUMNS, values, strict=True):
             if math.isnan(value) and not name.startswith(
                 ("p1_actual", "p2_actual", "p3_actual", "true_")
@@ -358,27 +315,20 @@ def _read_log(
 
 
 # -- datasets --------------------------------------------------------------------------------
-@dataclass
-class Dataset:
-    """Training vectors x^k = [p1, p23, λ, κ] (eq. 4) and the frame each came from."""
-
-    X: NDArray[np.float64]
-    frame_numbers: NDArray[np.int64]
-
-
 def extract_dataset(
     recording: Recording,
     measure: Callable[[Frameset], Measurement],
     progress: bool = False,
     on_frame: Callable[[int, Frameset, Measurement], None] | None = None,
 ) -> tuple[Dataset, list[tuple[int, str]]]:
-    """Measure every recorded frame and pair it with its pressures (p23 = mean of p2, p3).
+    """Measure every recorded frame and pair it with its pressures, in the planar schema
+    (:data:`pdmap.schema.PLANAR`: p23 is the mean of p2 and p3).
 
-    Returns the dataset and the frames that were flagged (frame number, reason),
+    Returns the dataset, with each row's time and a run id that changes at every
+    frame left out, and the frames that were flagged (frame number, reason),
     which are left out, never silently measured.
     """
-    pressures = recording.pressures_kpa
-    rows, frames, flagged = [], [], []
+    rows, shapes, frames, flagged = [], [], [], []
     seen = 0
     bar = tqdm(recording.framesets(), total=len(recording), desc="replay", disable=not progress)
     for frameset in bar:
@@ -392,8 +342,8 @@ def extract_dataset(
         if not m.found:
             flagged.append((frameset.frame_number, m.reason))
             continue
-        p = pressures[i]
-        rows.append([p[0], 0.5 * (p[1] + p[2]), m.lambda_mm, m.kappa_per_mm])
+        rows.append(i)
+        shapes.append((m.lambda_mm, m.kappa_per_mm))
         frames.append(frameset.frame_number)
     if recording.complete and seen != len(recording):
         raise RecordingError(
@@ -409,7 +359,20 @@ def extract_dataset(
             RecordingWarning,
             stacklevel=2,
         )
-    return Dataset(np.array(rows).reshape(-1, 4), np.array(frames, dtype=np.int64)), flagged
+    if not rows:
+        raise RecordingError(
+            f"{recording.folder}: no frame could be measured ({len(flagged)} flagged, first: "
+            f"{flagged[0][1] if flagged else 'none delivered'}): no dataset to write"
+        )
+    X = PLANAR.vector(recording.pressures_kpa[rows], np.array(shapes))
+    dataset = Dataset(
+        X,
+        np.array(frames, dtype=np.int64),
+        recording.log["time_s"][rows],
+        run_ids_at_gaps(rows),
+        PLANAR,
+    )
+    return dataset, flagged
 
 
 def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
@@ -419,57 +382,9 @@ def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
     return f"{recording}.csv" if noise_seed == 0 else f"{recording}_noise{noise_seed}.csv"
 
 
-def frames_sidecar(path: Path) -> Path:
-    return path.with_name(path.stem + ".frames.csv")
-
-
-def write_dataset(path: str | Path, dataset: Dataset) -> Path:
-    """Write the dataset CSV (header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm``) and its
-    frames sidecar, each to a temporary file renamed over the target (two runs writing the
-    same dataset at once, or an interrupted one, never leave a mixed or half file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    body = io.StringIO()
-    writer = csv.writer(body, lineterminator="\r\n")
-    writer.writerow(DATASET_COLUMNS)
-    for row in dataset.X:
-        writer.writerow([f"{row[0]:.4f}", f"{row[1]:.4f}", f"{row[2]:.4f}", f"{row[3]:.8f}"])
-    frames = io.StringIO()
-    writer = csv.writer(frames, lineterminator="\r\n")
-    writer.writerow(("row", "frame_number"))
-    writer.writerows(enumerate(dataset.frame_numbers.tolist()))
-    _write_text_atomically(path, body.getvalue())
-    _write_text_atomically(frames_sidecar(path), frames.getvalue())
-    return path
-
-
 def _write_text_atomically(path: Path, text: str) -> None:
     with atomic.replacing(path, "w", newline="") as stream:
         stream.write(text)
-
-
-def load_dataset(path: str | Path) -> Dataset:
-    """Read a dataset CSV; errors name the file, the row and the problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise RecordingError(f"{path}: dataset not found")
-    rows = []
-    for line, values in _numeric_rows(path, DATASET_COLUMNS):
-        if not all(map(math.isfinite, values)):
-            raise RecordingError(f"{path}, row {line}: values must be finite, got {values}")
-        rows.append(values)
-    if not rows:
-        raise RecordingError(f"{path}: no samples")
-    sidecar = frames_sidecar(path)
-    frames = (
-        np.loadtxt(sidecar, delimiter=",", skiprows=1, dtype=np.int64, ndmin=2)[:, 1]
-        if sidecar.is_file()
-        else np.full(len(rows), -1, dtype=np.int64)
-    )
-    if len(frames) != len(rows):
-        raise RecordingError(f"{sidecar}: {len(frames)} rows, but {path} has {len(rows)}")
-    units.check_planar(np.array(rows), str(path))
-    return Dataset(np.array(rows), frames)
 
 
 def noisy_measure(

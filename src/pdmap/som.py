@@ -24,16 +24,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import checks, local_linear, som_io, som_kernels, units
+from pdmap import checks, local_linear, som_io, som_kernels
+from pdmap.errors import OutsideMapWarning
+from pdmap.schema import Schema
 
 #: Training residuals kept with the map to tell when a query lies outside it.
 SUPPORT_ROWS = 10_000
 COMPLETION_METHODS = ("local", "bmu")
 ON_OUTSIDE = ("warn", "nan", "raise", "ignore")
-
-
-class OutsideMapWarning(UserWarning):
-    """Rows given to :meth:`SOM.complete` lie farther from the map than any training sample."""
 
 
 #: Default share of the initial σ - σ̃ (and γ - γ̃) gap left at the last update.
@@ -176,8 +174,8 @@ class SOM:
         self._check_training_options(mode, epochs)
         if feature_names is not None and len(feature_names) != data.shape[1]:
             raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
-        if feature_names is not None and tuple(feature_names) == units.PLANAR_COLUMNS:
-            units.check_planar(data, "training data")
+        if feature_names is not None:  # the units checks of these columns (pdmap.schema)
+            Schema.from_names(feature_names).check(data, "training data")
         lo, hi = data.min(axis=0), data.max(axis=0)
         offset, scale = lo, np.where(hi > lo, hi - lo, 1.0)
         scaled = np.ascontiguousarray((data - offset) / scale)

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
+from pdmap.errors import ValveError
 
 log = logging.getLogger(__name__)
 
@@ -74,10 +75,6 @@ class Channel:
     serial: int
     channel: int
     hub_port: int = -1
-
-
-class ValveError(RuntimeError):
-    """The valves cannot be driven safely (detached, failsafe tripped, not open)."""
 
 
 def _phidget_classes():

@@ -1,0 +1,73 @@
+"""Memory for a static map: history columns of past samples appended to each training vector.
+
+A pressure-deformation map as the paper defines it (equation 4) is static:
+one shape per pressure vector. A hysteretic or creeping segment's shape also
+depends on where its pressures came from; appending the values of earlier
+samples lets the same SOM tell the up branch from the down branch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap import checks
+
+
+def series_starts(series: ArrayLike) -> NDArray[np.int64]:
+    """For each row, the index of the first row of its series ``(n,)``.
+
+    A series is a block of consecutive rows with the same id; an id that comes
+    back after another one is an error (two runs under one id would be joined).
+    """
+    ids = np.asarray(series)
+    if ids.ndim != 1:
+        raise ValueError(f"series must be one id per row, got shape {ids.shape}")
+    n = len(ids)
+    new = np.ones(n, dtype=bool)
+    new[1:] = ids[1:] != ids[:-1]
+    firsts = np.flatnonzero(new)
+    if len(np.unique(ids[firsts])) != len(firsts):
+        values, counts = np.unique(ids[firsts], return_counts=True)
+        raise ValueError(
+            f"series id {values[counts > 1][0]!r} comes back after another id: "
+            "give each run its own id (pdmap.datasets run ids change at every gap)"
+        )
+    return firsts[np.cumsum(new) - 1]
+
+
+def with_history(
+    X: ArrayLike,
+    lags: Sequence[int],
+    columns: Sequence[int],
+    series: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """X with history columns: for each lag l and each listed column c, row t - l's value of c.
+
+    Columns are appended lag by lag, in the order of ``lags`` and, within a lag,
+    of ``columns``: ``with_history(X, [1, 3], [0, 1])`` appends x_{t-1,0},
+    x_{t-1,1}, x_{t-3,0}, x_{t-3,1}. ``series`` (one id per row, e.g. a
+    dataset's ``run_id``) keeps runs apart: row t - l is taken from t's own
+    series, and rows before a series' start take the series' first value (the
+    robot at rest before the run). Without ``series`` the rows are one run.
+
+    Returns an array ``(n, d + len(lags) * len(columns))``.
+    """
+    data = np.asarray(X, dtype=float)
+    if data.ndim != 2:
+        raise ValueError(f"X must be a 2-D array (samples x columns), got shape {data.shape}")
+    n, d = data.shape
+    lags = [checks.integer("lag", lag, 1) for lag in lags]
+    columns = [checks.integer("column", c, 0) for c in columns]
+    if not lags or not columns:
+        raise ValueError("give at least one lag and one column")
+    if max(columns) >= d:
+        raise ValueError(f"column {max(columns)} does not exist: X has {d} columns")
+    starts = np.zeros(n, dtype=np.int64) if series is None else series_starts(series)
+    if len(starts) != n:
+        raise ValueError(f"series has {len(starts)} ids for {n} rows")
+    rows = np.arange(n)
+    history = [data[np.maximum(rows - lag, starts)][:, columns] for lag in lags]
+    return np.hstack([data, *history])
