@@ -749,7 +749,7 @@ for _name, _call, _error, _match in (
     ("a row with no known value", lambda: _SOM.complete([[np.nan] * 4]), ValueError, "row 0"),
     ("partial_fit(sigma=0)", lambda: _SOM.partial_fit(_X, sigma=0), ValueError, "sigma"),
     ("partial_fit(eta=0.2)", lambda: _SOM.partial_fit(_X, eta=0.2), ValueError, "eta"),
-    ("umatrix(neighbourhood=6)", lambda: _SOM.umatrix(6), ValueError, "4 or 8"),
+    ("umatrix(neighbourhood=6)", lambda: _SOM.umatrix(6), ValueError, "'edges', 'all', 4, 8"),
     (
         "an unknown recalibration method",
         lambda: recalibration.recalibrate(_SOM, _X, "retrain"),

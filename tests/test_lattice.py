@@ -10,10 +10,11 @@ from pdmap.session import load_dataset, load_recording
 def hand_map(weights):
     """A map with hand-set weights (already in scaled units)."""
     weights = np.asarray(weights, dtype=float)
-    som = SOM(weights.shape[0], weights.shape[1])
-    som.weights_ = weights
-    som.offset_, som.scale_ = np.zeros(weights.shape[-1]), np.ones(weights.shape[-1])
-    return som
+    dim = weights.shape[-1]
+    params = {"shape": weights.shape[:-1]}
+    return SOM.from_state(
+        {"params": params, "weights_": weights, "offset_": np.zeros(dim), "scale_": np.ones(dim)}
+    )
 
 
 def test_umatrix_by_hand_with_4_and_8_neighbours():
@@ -25,7 +26,8 @@ def test_umatrix_by_hand_with_4_and_8_neighbours():
         som.umatrix(neighbourhood=8), [[8 / 3, 11 / 5, 2], [2, 11 / 5, 8 / 3]]
     )
     np.testing.assert_allclose(som.umatrix(8, normalise=True).max(), 1.0)
-    with pytest.raises(ValueError, match="4 or 8"):
+    np.testing.assert_array_equal(som.umatrix("all"), som.umatrix(8))
+    with pytest.raises(ValueError, match="'edges', 'all', 4, 8"):
         som.umatrix(neighbourhood=6)
 
 

@@ -114,3 +114,30 @@ def test_the_drift_alarm_stays_quiet_on_the_same_robot_and_fires_on_a_changed_on
     assert alarms[: detector.window - 1].sum() == 0  # a full window first
     with pytest.raises(RuntimeError, match="calibrate"):
         recalibration.DriftDetector(som).update(clean[:3])
+
+
+def test_scratch_recalibration_keeps_every_setting_and_refuses_misspelt_options():
+    from pdmap.recalibration import recalibrate
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 1, (80, 2))
+    som = SOM(4, 5, seed=0, sigma=2.0, gamma=0.2, eta=50.0, init="random").fit(X, epochs=2)
+    fresh = recalibrate(som, X + 0.1, "scratch", seed=3, epochs=2)
+    expected = {**som.get_params(), "seed": 3}
+    assert fresh.get_params() == expected
+    with pytest.raises(ValueError, match="takes no option 'sigmaa'; it takes"):
+        recalibrate(som, X, "restart", sigmaa=3.0)
+
+
+def test_the_drift_detector_refuses_a_threshold_of_a_map_since_retrained():
+    from pdmap.recalibration import DriftDetector
+
+    rng = np.random.default_rng(1)
+    X = rng.uniform(0, 1, (100, 2))
+    som = SOM(4, 4, seed=0).fit(X, epochs=2)
+    detector = DriftDetector(som, window=10)
+    detector.calibrate(rng.uniform(0, 1, (40, 2)))
+    assert not detector.update(X[:5]).any()
+    som.fit(X * 2, epochs=2)
+    with pytest.raises(RuntimeError, match="retrained since the detector was calibrated"):
+        detector.update(X[:5])

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from pdmap import SOM
+from pdmap.grid import Lattice
 from pdmap.som import FINAL_GAP, schedule, time_constant_for, training_curve
+from pdmap.som_init import initial_weights
 from pdmap.som_kernels import batch_epoch, online_epoch
 
 
@@ -70,16 +72,16 @@ def test_online_mode_matches_minisom_update_for_update():
     # the same initial weights and sample order for both
     start = SOM(7, 5, seed=0).fit(X, epochs=1)
     scaled = (X - start.offset_) / start.scale_
-    initial = start._initial_weights(scaled)
+    initial = initial_weights("pca", start.lattice, scaled, start.offset_, start.scale_, None)
     som.fit(X, epochs=epochs, shuffle=False)
     eta = time_constant_for(epochs * n)
-    sig = schedule(som.sigma, som.sigma_final, eta, epochs * n)
+    sig = schedule(som.initial_sigma(), som.sigma_final, eta, epochs * n)
     gam = schedule(som.gamma, som.gamma_final, eta, epochs * n)
     ref = minisom.MiniSom(
         7,
         5,
         4,
-        sigma=som.sigma,
+        sigma=som.initial_sigma(),
         learning_rate=som.gamma,
         neighborhood_function="gaussian",
         decay_function=lambda _, t, __: gam[t],
@@ -104,9 +106,7 @@ def test_pca_initialisation_spans_the_two_main_directions():
     rng = np.random.default_rng(0)
     t = rng.uniform(-1, 1, (300, 2))
     X = np.column_stack([t[:, 0], 0.3 * t[:, 1], np.zeros(300) + 1e-3 * rng.standard_normal(300)])
-    som = SOM(10, 5, seed=0)
-    som.offset_, som.scale_ = np.zeros(3), np.ones(3)
-    w = som._initial_weights(X)
+    w = initial_weights("pca", Lattice((10, 5)), X, np.zeros(3), np.ones(3), None)
     # the long side of the lattice runs along the first component, over the data's extent
     assert np.ptp(w[:, 0, 0]) == pytest.approx(np.ptp(X[:, 0]), rel=1e-3)
     second = np.linalg.eigh(np.cov(X, rowvar=False))[1][:, -2]  # the second principal direction
@@ -127,11 +127,12 @@ def test_initial_weights_can_be_given_in_physical_units():
 
 def test_random_initialisation_uses_seeded_samples():
     X = planar_dataset(100)
-    a, b = SOM(4, 4, seed=2, init="random"), SOM(4, 4, seed=2, init="random")
-    for s in (a, b):
-        s.offset_, s.scale_ = np.zeros(4), np.ones(4)
-    wa = a._initial_weights(X)
-    assert np.array_equal(wa, b._initial_weights(X))
+    a, b = SOM(4, 4, seed=2, init="random").fit(X, epochs=1), SOM(4, 4, seed=2, init="random")
+    scale = (np.zeros(4), np.ones(4))
+    wa = initial_weights("random", a.lattice, X, *scale, np.random.default_rng(2))
+    assert np.array_equal(
+        wa, initial_weights("random", b.lattice, X, *scale, np.random.default_rng(2))
+    )
     assert all(any(np.array_equal(node, x) for x in X) for node in wa.reshape(-1, 4))
 
 
@@ -254,7 +255,7 @@ def test_loading_an_unknown_version_or_a_damaged_file_fails_clearly(trained, tmp
     with np.load(path) as archive:
         arrays = dict(archive)
     arrays["metadata"] = np.frombuffer(
-        arrays["metadata"].tobytes().replace(b'"format_version": 2', b'"format_version": 99'),
+        arrays["metadata"].tobytes().replace(b'"format_version": 3', b'"format_version": 99'),
         dtype=np.uint8,
     )
     np.savez(tmp_path / "future.npz", **arrays)
@@ -315,3 +316,97 @@ def test_the_fused_four_feature_path_equals_the_general_one():
     five = SOM(6, 7, seed=3, init=start5).fit(X5, epochs=3)
     np.testing.assert_allclose(four.weights_, five.weights_[..., :4], rtol=1e-12, atol=1e-15)
     np.testing.assert_array_equal(four.bmu(X), five.bmu(X5))
+
+
+# -- scikit-learn conventions and transactions ------------------------------------------------
+def test_parameters_round_trip_and_a_clone_is_unfitted():
+    som = SOM(5, 6, seed=3, sigma=2.0, gamma=0.2)
+    params = som.get_params()
+    assert params["rows"] == 5
+    assert params["sigma"] == 2.0
+    assert params["shape"] is None
+    twin = som.clone()
+    assert twin.get_params() == params
+    assert twin.weights_ is None
+    assert som.set_params(gamma=0.4, seed=1) is som
+    assert (som.gamma, som.seed) == (0.4, 1)
+    with pytest.raises(ValueError, match="unknown SOM parameter 'gama'; valid"):
+        som.set_params(gama=0.1)
+    with pytest.raises(ValueError, match="gamma must be at most 1"):
+        som.set_params(gamma=2.0)
+    assert som.gamma == 0.4  # a refused change leaves the parameters as they were
+    with pytest.raises(ValueError, match="either rows and cols, or shape"):
+        SOM(3, 3, shape=(3, 3))
+
+
+def test_fit_twice_gives_the_same_map():
+    X = planar_dataset(120)
+    som = SOM(6, 6, seed=2)
+    first = som.fit(X, epochs=3).weights_.copy()
+    np.testing.assert_array_equal(som.fit(X, epochs=3).weights_, first)
+
+
+def test_an_interrupted_fit_or_partial_fit_leaves_the_trained_map_as_it_was(trained):
+    som, X = trained
+    before = som.state()
+
+    def interrupt(epoch, _som):
+        if epoch == 2:
+            raise KeyboardInterrupt
+
+    for train in (
+        lambda: som.fit(X[:50], epochs=5, on_epoch=interrupt),
+        lambda: som.partial_fit(X[:50], epochs=5, on_epoch=interrupt),
+    ):
+        with pytest.raises(KeyboardInterrupt):
+            train()
+        assert som.weights_ is before["weights_"]
+        assert som.support_ is before["support_"]
+        assert som.n_updates_ == before["n_updates_"]
+
+
+def test_save_never_renames_a_dotted_name(trained, tmp_path):
+    som, _ = trained
+    first, second = som.save(tmp_path / "model.v1.1"), som.save(tmp_path / "model.v1.2")
+    assert (first.name, second.name) == ("model.v1.1.npz", "model.v1.2.npz")
+    assert som.save(tmp_path / "m.npz").name == "m.npz"
+
+
+def test_a_map_saved_in_format_1_loads_and_adapts(trained, tmp_path):
+    som, X = trained
+    path = som.save(tmp_path / "new")
+    with np.load(path) as archive:
+        arrays = dict(archive)
+    import json
+
+    meta = json.loads(arrays["metadata"].tobytes())
+    old = {"format_version": 1, **meta["params"], "dim": meta["dim"]}
+    old.update(
+        {k: meta[k] for k in ("sigma_current", "gamma_current", "n_updates", "feature_names")}
+    )
+    del old["shape"]
+    arrays["metadata"] = np.frombuffer(json.dumps(old).encode(), dtype=np.uint8)
+    del arrays["support"]  # format 1 had none
+    np.savez(tmp_path / "v1.npz", **arrays)
+    loaded = SOM.load(tmp_path / "v1.npz")
+    np.testing.assert_array_equal(loaded.weights_, som.weights_)
+    assert loaded.support_ is None
+    from pdmap.recalibration import dynamic_som_update
+
+    dynamic_som_update(loaded, X[:20], epochs=1)  # crashed on a map without support
+    assert loaded.support_.shape == (20, 4)
+
+
+def test_a_map_file_with_nan_weights_or_a_missing_key_is_named(trained, tmp_path):
+    som, _ = trained
+    path = som.save(tmp_path / "good")
+    with np.load(path) as archive:
+        arrays = dict(archive)
+    arrays["weights"] = arrays["weights"].copy()
+    arrays["weights"][0, 0, 0] = np.nan
+    np.savez(tmp_path / "nan.npz", **arrays)
+    with pytest.raises(ValueError, match=r"nan\.npz: inconsistent map file .*not finite"):
+        SOM.load(tmp_path / "nan.npz")
+    np.save(tmp_path / "weights.npy", arrays["weights"])
+    with pytest.raises(ValueError, match=r"weights\.npy: not a readable pdmap SOM file"):
+        SOM.load(tmp_path / "weights.npy")

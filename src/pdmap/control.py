@@ -198,20 +198,36 @@ class MapController(Controller):
 
     def __init__(self, som: SOM, rig: Rig, span: ArrayLike, **options) -> None:
         super().__init__(rig, span, **options)
-        if som.codebook.shape[-1] != 4:
-            raise ValueError("the map must hold [p1, p23, λ, κ] vectors")
+        names = som.feature_names or list(PLANAR.names)
+        if len(names) != som.codebook.shape[-1] or sorted(names) != sorted(PLANAR.names):
+            raise ValueError(
+                f"the map must hold the planar columns {list(PLANAR.names)} (any order, "
+                f"named by fit(feature_names=...)), it holds {names}"
+            )
         self.som = som
+        self._p = [names.index(n) for n in PLANAR.pressures]  # where the map keeps each
+        self._q = [names.index(n) for n in PLANAR.shape]
+
+    def _row(self, pressures: ArrayLike | None, shape: ArrayLike | None) -> NDArray:
+        """One row in the map's column order, NaN where not given."""
+        row = np.full(len(self._p) + len(self._q), np.nan)
+        if pressures is not None:
+            row[self._p] = pressures
+        if shape is not None:
+            row[self._q] = shape
+        return row[None, :]
 
     def feedforward(self, target: NDArray) -> NDArray[np.float64]:
-        return self.som.complete([[np.nan, np.nan, *target]], on_outside="ignore")[0, :2]
+        return self.som.complete(self._row(None, target), on_outside="ignore")[0, self._p]
 
     def correction(
         self, pressures: NDArray, measured: NDArray, target: NDArray
     ) -> NDArray[np.float64]:
-        jac = self.som.jacobian([[pressures[0], pressures[1], np.nan, np.nan]])[
-            0
-        ]  # ∂(λ, κ)/∂(p1, p23)
-        p_scale, q_scale = self.som.scale_[:2], self.som.scale_[2:]
+        # ∂(λ, κ)/∂(p1, p23), rows and columns in the map's order of the unknown / known
+        jac = self.som.jacobian(self._row(pressures, None))[0]
+        unknown, known = sorted(self._q), sorted(self._p)
+        jac = jac[np.ix_([unknown.index(i) for i in self._q], [known.index(i) for i in self._p])]
+        p_scale, q_scale = self.som.scale_[self._p], self.som.scale_[self._q]
         j_scaled = jac * p_scale[None, :] / q_scale[:, None]
         e_scaled = (target - measured) / q_scale
         step = np.linalg.solve(

@@ -1,7 +1,7 @@
 """What a trained map says about the robot (the paper's section 3.3 and Figure 2).
 
 Functions of a fitted :class:`pdmap.SOM` whose columns are the planar
-training vectors x = [p1, p23, λ, κ] (``pdmap.session.DATASET_COLUMNS``):
+training vectors x = [p1, p23, λ, κ] (:data:`pdmap.schema.PLANAR`, addressed by name):
 
 * deformation clusters L, C, R (Figure 2H) and pressure clusters Π¹, Π², Π³
   (Figure 2I), by thresholds on each node's weights (:func:`deformation_labels`,
@@ -24,20 +24,26 @@ import heapq
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pdmap.schema import PLANAR
 from pdmap.som import SOM
 
 #: Label values of :func:`deformation_labels` and their names, in figure order.
 DEFORMATION_NAMES = ("L", "C", "R")
 #: Label values of :func:`pressure_labels`: Π¹ mostly p1, Π² mostly p23, Π³ combined.
 PRESSURE_NAMES = ("Π¹", "Π²", "Π³")
-P1, P23, LAMBDA, KAPPA = range(4)
 
 
-def _planar_codebook(som: SOM) -> NDArray[np.float64]:
-    codebook = som.codebook
-    if codebook.shape[-1] != 4:
-        raise ValueError(f"expected a map of [p1, p23, λ, κ] (4 columns), got {codebook.shape[-1]}")
-    return codebook
+def planar_weight(som: SOM, name: str) -> NDArray[np.float64]:
+    """One planar column of the map's codebook by name (``"kappa_per_mm"``), ``shape``, in
+    physical units. The map's feature names say where the column is; an unnamed map
+    must hold the four planar columns, in their order."""
+    names = list(som.feature_names or PLANAR.names)
+    if name not in names or len(names) != som.codebook.shape[-1]:
+        raise ValueError(
+            f"the map's columns {names} hold no {name!r}; the clusters of Figure 2 need "
+            f"the planar columns {list(PLANAR.names)}"
+        )
+    return som.codebook[..., names.index(name)]
 
 
 def deformation_labels(som: SOM, bend_fraction: float = 1 / 3) -> NDArray[np.int64]:
@@ -51,7 +57,7 @@ def deformation_labels(som: SOM, bend_fraction: float = 1 / 3) -> NDArray[np.int
     """
     if not 0.0 < bend_fraction < 1.0:
         raise ValueError(f"bend_fraction must lie in (0, 1), got {bend_fraction}")
-    kappa = _planar_codebook(som)[..., KAPPA]
+    kappa = planar_weight(som, "kappa_per_mm")
     right, left = max(kappa.max(), 0.0), min(kappa.min(), 0.0)
     labels = np.ones(kappa.shape, dtype=np.int64)
     labels[(kappa > bend_fraction * right) & (kappa > 0)] = 2
@@ -70,9 +76,8 @@ def pressure_labels(som: SOM, dominance: float = 2 / 3) -> NDArray[np.int64]:
     """
     if not 0.5 < dominance < 1.0:
         raise ValueError(f"dominance must lie in (0.5, 1), got {dominance}")
-    codebook = _planar_codebook(som)
-    p1 = np.clip(codebook[..., P1], 0.0, None)
-    p23 = np.clip(codebook[..., P23], 0.0, None)
+    p1 = np.clip(planar_weight(som, "p1_kpa"), 0.0, None)
+    p23 = np.clip(planar_weight(som, "p23_kpa"), 0.0, None)
     total = p1 + p23
     at_rest = total <= 0.02 * max(total.max(), 1e-12)
     share = np.divide(p1, total, out=np.full_like(total, 0.5), where=total > 0)
@@ -84,7 +89,7 @@ def pressure_labels(som: SOM, dominance: float = 2 / 3) -> NDArray[np.int64]:
 
 def grown_clusters(som: SOM, columns: ArrayLike, n_clusters: int = 3) -> NDArray[np.int64]:
     """Clusters without thresholds: Ward agglomeration of the nodes' weights on ``columns``
-    (scaled units), merging only clusters that touch on the lattice (4-neighbours).
+    (scaled units), merging only clusters that touch on the lattice (edge neighbours).
 
     Every node starts as its own cluster; the pair of adjacent clusters a, b
     whose merge least increases the within-cluster sum of squares,
@@ -94,22 +99,16 @@ def grown_clusters(som: SOM, columns: ArrayLike, n_clusters: int = 3) -> NDArray
     first of ``columns``.
     """
     columns = list(np.atleast_1d(columns))
-    w = som._require_fitted()[..., columns].reshape(som.rows * som.cols, -1)
+    lattice = som.lattice
+    w = som.check_fitted()[..., columns].reshape(lattice.n_nodes, -1)
     n_nodes = len(w)
     if not 1 <= n_clusters <= n_nodes:
         raise ValueError(f"n_clusters must lie in 1 .. {n_nodes}, got {n_clusters}")
     parent = np.arange(n_nodes)
     size = np.ones(n_nodes)
     centre = w.copy()
-    neighbours: list[set[int]] = [set() for _ in range(n_nodes)]
-    for node in range(n_nodes):
-        r, c = divmod(node, som.cols)
-        if r + 1 < som.rows:
-            neighbours[node].add(node + som.cols)
-            neighbours[node + som.cols].add(node)
-        if c + 1 < som.cols:
-            neighbours[node].add(node + 1)
-            neighbours[node + 1].add(node)
+    # (the heap orders entries fully, by cost and then by node: no set order matters)
+    neighbours = [set(lattice.neighbours(node)) for node in range(n_nodes)]
 
     def cost(a: int, b: int) -> float:
         return size[a] * size[b] / (size[a] + size[b]) * float(np.sum((centre[a] - centre[b]) ** 2))
@@ -137,14 +136,14 @@ def grown_clusters(som: SOM, columns: ArrayLike, n_clusters: int = 3) -> NDArray
     ranked = roots[np.argsort(centre[roots, 0], kind="stable")]
     rank_of = np.empty(n_nodes, dtype=np.int64)
     rank_of[ranked] = np.arange(len(ranked))
-    return rank_of[parent].reshape(som.rows, som.cols)
+    return rank_of[parent].reshape(lattice.shape)
 
 
 def name_pressure_clusters(som: SOM, labels: NDArray) -> NDArray[np.int64]:
     """Relabel three clusters as Π¹, Π², Π³ (0, 1, 2): Π¹ has the highest mean share
     p1 / (p1 + p23) of its nodes, Π² the lowest, Π³ the one between."""
-    codebook = _planar_codebook(som)
-    p1, p23 = np.clip(codebook[..., P1], 0, None), np.clip(codebook[..., P23], 0, None)
+    p1 = np.clip(planar_weight(som, "p1_kpa"), 0, None)
+    p23 = np.clip(planar_weight(som, "p23_kpa"), 0, None)
     share = np.divide(p1, p1 + p23, out=np.full_like(p1, 0.5), where=(p1 + p23) > 0)
     found = np.unique(labels)
     if len(found) != 3:
@@ -205,7 +204,8 @@ def samples_per_shared_node(som: SOM, X: ArrayLike) -> int:
     wins samples of the other side (footnote 2: small maps merge L and R)."""
     X = np.asarray(X, dtype=float)
     winners = som.bmu(X)
-    left = set(winners[X[:, KAPPA] < 0])
-    right = set(winners[X[:, KAPPA] > 0])
+    kappa = PLANAR.take(X, "kappa_per_mm")
+    left = set(winners[kappa < 0])
+    right = set(winners[kappa > 0])
     shared = left & right
     return int(np.isin(winners, list(shared)).sum())

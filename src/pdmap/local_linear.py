@@ -30,6 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from pdmap.som_kernels import nearest_nodes
+
 #: Nodes in each local fit (a 7x7 patch's worth), capped at a quarter of the map.
 DEFAULT_NEIGHBOURS = 49
 #: α of the ridge on the local Jacobian, relative to the neighbourhood's radius squared.
@@ -50,7 +52,10 @@ def nearest_node(codebook: NDArray, rows: NDArray) -> NDArray[np.float64]:
         if not missing.any():
             continue
         known = ~missing
-        _, winner = cKDTree(codebook[:, known]).query(rows[np.ix_(index, known)])
+        _, winner = nearest_nodes(  # ties to the lowest index, as in training and SOM.bmu
+            np.ascontiguousarray(codebook[:, known]),
+            np.ascontiguousarray(rows[np.ix_(index, known)]),
+        )
         out[np.ix_(index, missing)] = codebook[np.ix_(np.atleast_1d(winner), missing)]
     return out
 

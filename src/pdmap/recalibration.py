@@ -83,7 +83,7 @@ def dynamic_som_update(
         w^j ← w^j + ε ‖x − w^j‖ h^{sj} (x − w^j),
         h^{sj} = exp(−‖r^s − r^j‖² / (η² ‖x − w^s‖²)),
 
-    with lattice positions r in the unit square, ε = ``learning_rate`` and
+    with lattice positions r in the unit square (the unit cube on a 3-D lattice), ε = ``learning_rate`` and
     η = ``elasticity`` (defaults: the paper's ε = 0.1, η = 1). Both are
     constant: plasticity comes from the error itself. The factor
     ε ‖x − w^j‖ h^{sj} is capped at 1, so that no update overshoots the sample
@@ -95,19 +95,15 @@ def dynamic_som_update(
     A sample the map already represents (‖x − w^s‖ → 0) changes nothing; a sample far from it (the robot changed) moves the winner and a
     wide neighbourhood. There is no schedule to restart.
     """
-    data = som._validate_training(X, first=False)
+    scaled = som.to_scaled(X)
     checks.integer("epochs", epochs, 1)
     if checks.positive("learning_rate", learning_rate) > 1:
         raise ValueError(f"learning_rate must lie in (0, 1], got {learning_rate}")
     checks.positive("elasticity", elasticity)
     checks.positive("max_reach", max_reach)
-    scaled = som._to_scaled(data)
     dim = scaled.shape[1]
     w = som.weights_.reshape(-1, dim).copy()
-    rr, cc = np.meshgrid(np.arange(som.rows), np.arange(som.cols), indexing="ij")
-    positions = np.column_stack(
-        [rr.ravel() / max(som.rows - 1, 1), cc.ravel() / max(som.cols - 1, 1)]
-    )
+    positions = som.lattice.unit_positions()
     rng = np.random.default_rng(seed)
     for _ in range(int(epochs)):
         for k in rng.permutation(len(scaled)):
@@ -121,9 +117,7 @@ def dynamic_som_update(
             width = min(elasticity * dist[s], max_reach)
             h = np.exp(-lattice_sq / width**2)
             w += np.minimum(learning_rate * dist * h, 1.0)[:, None] * diff
-    som.weights_ = w.reshape(som.rows, som.cols, dim)
-    som.support_ = som._subsample(np.vstack([som._residuals(scaled), som.support_]))
-    return som
+    return som.set_weights(w.reshape(som.weights_.shape), scaled)
 
 
 class DriftDetector:
@@ -144,13 +138,14 @@ class DriftDetector:
             raise ValueError(f"margin must be at least 1, got {margin}")
         self.som, self.window, self.margin = som, int(window), float(margin)
         self.threshold: float | None = None
+        self._calibrated_weights: NDArray | None = None  # the map the threshold belongs to
         self._recent: deque[float] = deque(maxlen=self.window)
 
     def errors(self, X: ArrayLike) -> NDArray[np.float64]:
         """Quantization error of each sample, ``(n,)``."""
-        data = self.som._to_scaled(self.som._validate_rows(X, allow_nan=False))
-        flat = self.som._flat()
-        return np.linalg.norm(data - flat[self.som.bmu(X)], axis=1)
+        data = self.som.to_scaled(X)
+        nodes = self.som.weights_.reshape(-1, data.shape[1])
+        return np.linalg.norm(data - nodes[self.som.bmu(X)], axis=1)
 
     def windowed(self, errors: ArrayLike) -> NDArray[np.float64]:
         """The signal over a sequence: median of the last ``window`` errors (fewer at the start)."""
@@ -168,6 +163,7 @@ class DriftDetector:
             )
         signal = self.windowed(self.errors(X_unchanged))[self.window - 1 :]
         self.threshold = self.margin * float(signal.max())
+        self._calibrated_weights = self.som.weights_
         return self.threshold
 
     def reset(self) -> None:
@@ -183,6 +179,11 @@ class DriftDetector:
             raise RuntimeError(
                 "calibrate the detector on a validation run of the unchanged robot first"
             )
+        if self.som.weights_ is not self._calibrated_weights:  # fit, partial_fit, set_weights
+            raise RuntimeError(
+                "the map was retrained since the detector was calibrated: its threshold "
+                "belongs to the old map; calibrate again"
+            )
         alarms = []
         for error in self.errors(np.atleast_2d(X)):
             self._recent.append(float(error))
@@ -193,6 +194,12 @@ class DriftDetector:
 
 #: The recalibration methods of :func:`recalibrate`.
 METHODS = ("restart", "dynamic", "scratch")
+#: The options each method takes.
+OPTIONS = {
+    "restart": ("sigma", "gamma", "epochs"),
+    "dynamic": ("epochs", "learning_rate", "elasticity", "max_reach"),
+    "scratch": ("epochs",),
+}
 
 
 def recalibrate(som: SOM, X_new: ArrayLike, method: str, seed: int = 0, **options: float) -> SOM:
@@ -203,18 +210,23 @@ def recalibrate(som: SOM, X_new: ArrayLike, method: str, seed: int = 0, **option
       passes (default 50): :meth:`SOM.partial_fit`;
     * ``"dynamic"``: :func:`dynamic_som_update` with ``learning_rate``,
       ``elasticity`` and ``epochs``;
-    * ``"scratch"``: a new map of the same size and settings trained on the
-      new samples alone (the reference).
+    * ``"scratch"``: a new map with the same parameters (:meth:`SOM.clone`, ``seed``
+      replaced) trained on the new samples alone (the reference).
+
+    An option the method does not take is an error naming the ones it does.
     """
     import copy
 
     if method not in METHODS:
         raise ValueError(f"unknown recalibration method {method!r}; available: {METHODS}")
-    som._require_fitted()
-    if method == "scratch":
-        fresh = SOM(
-            som.rows, som.cols, seed=seed, sigma_final=som.sigma_final, gamma_final=som.gamma_final
+    unknown = sorted(set(options) - set(OPTIONS[method]))
+    if unknown:
+        raise ValueError(
+            f"recalibrate({method!r}) takes no option {unknown[0]!r}; it takes {OPTIONS[method]}"
         )
+    som.check_fitted()
+    if method == "scratch":
+        fresh = som.clone().set_params(seed=seed)
         return fresh.fit(X_new, epochs=int(options.get("epochs", 100)))
     adapted = copy.deepcopy(som)
     if method == "restart":

@@ -1,7 +1,8 @@
 """The self-organizing map of section 2.2 of the paper (equations 5-8).
 
-A ``rows x cols`` lattice of nodes; node j sits at lattice position
-r^j = (row, column) and carries a weight vector w^j of the data's dimension.
+A lattice of nodes (``rows x cols`` as in the paper, or any dimension); node j
+sits at lattice position r^j (:class:`pdmap.grid.Lattice`) and carries a
+weight vector w^j of the data's dimension.
 Training data are in physical units; the map scales each column to [0, 1]
 with the training data's range (saved with the map) and works in those units.
 
@@ -15,18 +16,23 @@ by default, a local linear model over the nearest nodes
 
 from __future__ import annotations
 
+import copy
+import inspect
 import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
-from pdmap import checks, local_linear, som_io, som_kernels
+from pdmap import checks, local_linear, som_io, som_kernels, som_quality
 from pdmap.errors import OutsideMapWarning
+from pdmap.grid import Lattice
 from pdmap.schema import Schema
+from pdmap.som_init import INITS, initial_weights
 
 #: Training residuals kept with the map to tell when a query lies outside it.
 SUPPORT_ROWS = 10_000
@@ -69,15 +75,45 @@ def _check_eta(eta: object) -> None:
         raise ValueError(f"eta must be at least 1 (equation 8 would overshoot), got {eta}")
 
 
+#: The constructor's parameters, in order: what get_params, set_params and clone handle.
+PARAMETERS = (
+    "rows",
+    "cols",
+    "seed",
+    "shape",
+    "sigma",
+    "sigma_final",
+    "gamma",
+    "gamma_final",
+    "eta",
+    "init",
+)
+#: Fitted attributes: the map's state, saved with it (pdmap.som_io) and replaced as a whole.
+FITTED = (
+    "weights_",
+    "offset_",
+    "scale_",
+    "sigma_",
+    "gamma_",
+    "n_updates_",
+    "support_",
+    "feature_names",
+    "rng_",
+)
+
+
 class SOM:
     """A self-organizing map (Kohonen), trained as in Navarro-Alarcon et al. (2019).
 
     Parameters, named after the paper:
 
+    rows, cols, shape
+        The lattice: ``SOM(rows, cols)`` for the paper's 2-D one, or
+        ``shape=(r, c, d)`` for a lattice of any dimension (:class:`pdmap.grid.Lattice`).
     sigma
         σ_0, the initial neighbourhood width in lattice units (eq. 6).
-        Default 1 node when the map starts ordered (``init="pca"`` or an
-        array), half the longer side of the lattice for ``init="random"``.
+        Default (None) 1 node when the map starts ordered (``init="pca"`` or
+        an array), half the longest side of the lattice for ``init="random"``.
         The paper does not give its value. A PCA start is already ordered,
         so the coarse phase with a wide σ is not needed (Kohonen 2013,
         *Essentials of the self-organizing map*, section 6); a wide σ held for
@@ -89,7 +125,9 @@ class SOM:
         the last updates place every node on the data near it.
     gamma, gamma_final
         γ_0 and γ̃, the initial and approached learning gains (eq. 7-8);
-        defaults 0.3 and 0.01 (a PCA start is ordered: a gain of 0.5 only shakes it; 0.3 kept held-out errors lower on every unseen robot of notebook 05).
+        defaults 0.3 and 0.01 (a PCA start is ordered: a gain of 0.5 only
+        shakes it; 0.3 kept held-out errors lower on every unseen robot of
+        notebook 05).
     eta
         η, the time constant of eq. 8 **in updates** (online: one update per
         sample presented; batch: one per epoch). Default ``None``: chosen at
@@ -97,25 +135,33 @@ class SOM:
         start to σ̃, γ̃ by the last update (:func:`time_constant_for`).
     init
         ``"pca"`` (default): the lattice spans the data's extent along its
-        first two principal components; ``"random"``: weights are
-        training samples drawn with ``seed``; or an array ``(rows, cols, d)``
-        of initial weights in physical units (e.g. a map of a similar robot).
+        leading principal components, one per lattice axis; ``"random"``:
+        weights are training samples drawn with ``seed``; or an array
+        ``(*shape, d)`` of initial weights in physical units (e.g. a map of a
+        similar robot).
     seed
-        Seeds the sample order of every epoch and the random initialisation.
+        Seeds the sample order of every epoch and the random initialisation;
+        it is resolved in ``fit``, so fitting twice gives the same map.
 
-    Attributes (set by ``fit``): ``weights_`` (rows, cols, d) in scaled units,
-    ``offset_`` and ``scale_`` (physical = offset + scale · scaled),
-    ``sigma_``/``gamma_`` (current values of eq. 8), ``n_updates_``,
-    ``support_`` (scaled residuals of training samples to their winners, used
-    by :meth:`outside`) and ``feature_names``.
+    As in scikit-learn, the constructor stores the parameters (and checks them,
+    so a mistake shows at once; ``fit`` checks them again after
+    :meth:`set_params`), :meth:`get_params`, :meth:`set_params` and
+    :meth:`clone` handle them, and fitted state ends in ``_``:
+    ``weights_`` ``(*shape, d)`` in scaled units, ``offset_`` and ``scale_``
+    (physical = offset + scale · scaled), ``sigma_``/``gamma_`` (current
+    values of eq. 8), ``n_updates_``, ``support_`` (scaled residuals of
+    training samples to their winners, used by :meth:`outside`) and
+    ``feature_names``. Training is transactional: a ``fit`` or ``partial_fit``
+    that fails or is interrupted leaves the map as it was.
     """
 
     def __init__(
         self,
-        rows: int,
-        cols: int,
+        rows: int | None = None,
+        cols: int | None = None,
         seed: int = 0,
         *,
+        shape: tuple[int, ...] | None = None,
         sigma: float | None = None,
         sigma_final: float = 1.0 / 3.0,
         gamma: float = 0.3,
@@ -123,35 +169,105 @@ class SOM:
         eta: float | None = None,
         init: str | ArrayLike = "pca",
     ) -> None:
-        checks.integer("rows", rows, least=None)
-        checks.integer("cols", cols, least=None)
-        if rows < 1 or cols < 1 or rows * cols < 2:
-            raise ValueError(f"a map needs at least 2 nodes, got {rows} x {cols}")
-        checks.integer("seed", seed, 0)
-        if isinstance(init, str) and init not in ("pca", "random"):
-            raise ValueError(f"init must be 'pca', 'random' or an array, got {init!r}")
-        if not isinstance(init, str):
-            init = np.array(init, dtype=float)
-            if init.ndim != 3 or init.shape[:2] != (int(rows), int(cols)):
-                raise ValueError(f"initial weights must be ({rows}, {cols}, d), got {init.shape}")
-        self.rows, self.cols, self.seed = int(rows), int(cols), int(seed)
-        if sigma is None:
-            sigma = max(rows, cols) / 2.0 if isinstance(init, str) and init == "random" else 1.0
-        self.sigma = checks.positive("sigma", sigma)
-        self.sigma_final = checks.positive("sigma_final", sigma_final)
-        self.gamma, self.gamma_final = _gain("gamma", gamma), _gain("gamma_final", gamma_final)
-        _check_eta(eta)
-        self.eta, self.init = eta, init
-        self._rng = np.random.default_rng(self.seed)
-        self.weights_: NDArray | None = None  # (rows, cols, d), scaled units
-        self.offset_: NDArray | None = None  # physical = offset + scale * scaled
-        self.scale_: NDArray | None = None
-        self.sigma_, self.gamma_ = self.sigma, self.gamma  # current values of eq. 8
+        self.rows, self.cols, self.seed, self.shape = rows, cols, seed, shape
+        self.sigma, self.sigma_final = sigma, sigma_final
+        self.gamma, self.gamma_final, self.eta = gamma, gamma_final, eta
+        self.init = init if isinstance(init, str) else np.array(init, dtype=float)
+        self._check_parameters()
+        for name in FITTED:
+            setattr(self, name, None)
         self.n_updates_ = 0
-        self.support_: NDArray | None = None
-        self.feature_names: list[str] | None = None
 
-    # -- training ---------------------------------------------------------------------
+    # -- parameters (scikit-learn conventions) ----------------------------------------------
+    def get_params(self, deep: bool = True) -> dict[str, Any]:  # noqa: ARG002 (sklearn's signature)
+        """The constructor's parameters, by name."""
+        return {name: getattr(self, name) for name in PARAMETERS}
+
+    def set_params(self, **params: Any) -> SOM:
+        """Change parameters (checked at once); a fitted map keeps its weights until the next fit."""
+        unknown = sorted(set(params) - set(PARAMETERS))
+        if unknown:
+            raise ValueError(f"unknown SOM parameter {unknown[0]!r}; valid: {list(PARAMETERS)}")
+        previous = self.get_params()
+        for name, value in params.items():
+            setattr(
+                self,
+                name,
+                value if name != "init" or isinstance(value, str) else np.array(value, dtype=float),
+            )
+        try:
+            self._check_parameters()
+        except (TypeError, ValueError):
+            for name, value in previous.items():
+                setattr(self, name, value)
+            raise
+        return self
+
+    def clone(self) -> SOM:
+        """A new, unfitted map with the same parameters."""
+        params = self.get_params()
+        if not isinstance(params["init"], str):
+            params["init"] = params["init"].copy()
+        return type(self)(**params)
+
+    def __repr__(self) -> str:
+        changed = {
+            k: v
+            for k, v in self.get_params().items()
+            if k not in ("rows", "cols", "shape")
+            and not (
+                isinstance(v, str | float | int | type(None)) and v == _DEFAULTS.get(k, object())
+            )
+        }
+        extra = "".join(
+            f", {k}={v!r}"
+            for k, v in changed.items()
+            if isinstance(v, str | float | int | type(None))
+        )
+        return f"SOM(shape={self.lattice.shape}{extra})"
+
+    @property
+    def lattice(self) -> Lattice:
+        """The lattice the parameters describe."""
+        if self.shape is not None:
+            if self.rows is not None or self.cols is not None:
+                raise ValueError("give either rows and cols, or shape, not both")
+            return Lattice(self.shape)
+        if self.rows is None or self.cols is None:
+            raise ValueError("give the lattice as SOM(rows, cols) or SOM(shape=(...))")
+        checks.integer("rows", self.rows, least=None)
+        checks.integer("cols", self.cols, least=None)
+        if self.rows < 1 or self.cols < 1:
+            raise ValueError(f"a map needs at least 2 nodes, got {self.rows} x {self.cols}")
+        return Lattice((self.rows, self.cols))
+
+    def initial_sigma(self) -> float:
+        """σ_0 that ``fit`` starts from (the default resolved, see ``sigma``)."""
+        if self.sigma is not None:
+            return float(self.sigma)
+        random = isinstance(self.init, str) and self.init == "random"
+        return max(self.lattice.shape) / 2.0 if random else 1.0
+
+    def _check_parameters(self) -> None:
+        lattice = self.lattice
+        checks.integer("seed", self.seed, 0)
+        if isinstance(self.init, str) and self.init not in INITS:
+            raise ValueError(f"init must be 'pca', 'random' or an array, got {self.init!r}")
+        if not isinstance(self.init, str) and (
+            self.init.ndim != lattice.ndim + 1 or self.init.shape[:-1] != lattice.shape
+        ):
+            raise ValueError(
+                f"initial weights must be ({', '.join(map(str, lattice.shape))}, d), "
+                f"got {self.init.shape}"
+            )
+        if self.sigma is not None:
+            checks.positive("sigma", self.sigma)
+        checks.positive("sigma_final", self.sigma_final)
+        _gain("gamma", self.gamma)
+        _gain("gamma_final", self.gamma_final)
+        _check_eta(self.eta)
+
+    # -- training -----------------------------------------------------------------------
     def fit(
         self,
         X: ArrayLike,
@@ -167,26 +283,33 @@ class SOM:
 
         ``mode="online"`` is the paper's sequential rule, ``"batch"`` Kohonen's
         batch map. ``shuffle`` presents each epoch's samples in a seeded random
-        order (online only; ``False`` keeps the data order). ``on_epoch(e, som)``
-        is called after each epoch (e = 1, 2, ...), e.g. to trace errors.
+        order (online only; ``False`` keeps the data order). ``feature_names``
+        name the columns, whose units are then checked (:mod:`pdmap.schema`).
+        ``on_epoch(e, som)`` is called after each epoch (e = 1, 2, ...) with the
+        map being trained, e.g. to trace errors.
         """
-        data = self._validate_training(X, first=True)
-        self._check_training_options(mode, epochs)
+        self._check_parameters()
+        data = _rows(X, allow_nan=False)
+        if len(data) < 2:
+            raise ValueError(f"training needs at least 2 samples, got {len(data)}")
+        _check_training_options(mode, epochs)
         if feature_names is not None and len(feature_names) != data.shape[1]:
             raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
         if feature_names is not None:  # the units checks of these columns (pdmap.schema)
             Schema.from_names(feature_names).check(data, "training data")
         lo, hi = data.min(axis=0), data.max(axis=0)
-        offset, scale = lo, np.where(hi > lo, hi - lo, 1.0)
-        scaled = np.ascontiguousarray((data - offset) / scale)
-        weights = self._initial_weights(scaled, offset, scale)
-        # nothing above changed the map: a fit that fails on its input leaves a trained map as it was
-        self.offset_, self.scale_, self.weights_ = offset, scale, weights
-        self.feature_names = list(feature_names) if feature_names is not None else None
-        self.sigma_, self.gamma_, self.n_updates_ = self.sigma, self.gamma, 0
-        self._train(scaled, mode, epochs, shuffle, progress, self.eta, on_epoch)
-        self.support_ = self._residuals(scaled)
-        return self
+        new = self.clone()
+        new.offset_, new.scale_ = lo, np.where(hi > lo, hi - lo, 1.0)
+        scaled = new._to_scaled(data)
+        new.rng_ = np.random.default_rng(self.seed)
+        new.weights_ = initial_weights(
+            self.init, self.lattice, scaled, new.offset_, new.scale_, new.rng_
+        )
+        new.feature_names = list(feature_names) if feature_names is not None else None
+        new.sigma_, new.gamma_, new.n_updates_ = self.initial_sigma(), float(self.gamma), 0
+        new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
+        new.support_ = new._residuals(scaled)
+        return self._adopt(new)
 
     def partial_fit(
         self,
@@ -206,27 +329,60 @@ class SOM:
         By default σ and γ carry on from where the last training left them;
         pass ``sigma``/``gamma`` to restart equation 8 from new values (the
         paper's "reinitializing the parameters in Equation 8"). The column
-        scaling stays that of the first ``fit``.
+        scaling stays that of the first ``fit``; the samples' units are checked
+        against the map's feature names.
         """
-        self._require_fitted()
-        scaled = self._to_scaled(self._validate_training(X, first=False))
-        self._check_training_options(mode, epochs)
+        scaled = self.to_scaled(X)
+        if len(scaled) < 2:
+            raise ValueError(f"training needs at least 2 samples, got {len(scaled)}")
+        _check_training_options(mode, epochs)
         _check_eta(eta)
-        self.sigma_ = self.sigma_ if sigma is None else checks.positive("sigma", sigma)
-        self.gamma_ = self.gamma_ if gamma is None else _gain("gamma", gamma)
-        self._train(
-            scaled, mode, epochs, shuffle, progress, eta if eta is not None else self.eta, on_epoch
+        new = self._copy()
+        new.sigma_ = new.sigma_ if sigma is None else checks.positive("sigma", sigma)
+        new.gamma_ = new.gamma_ if gamma is None else _gain("gamma", gamma)
+        new._train(
+            scaled,
+            mode,
+            int(epochs),
+            shuffle,
+            progress,
+            eta if eta is not None else self.eta,
+            on_epoch,
         )
-        fresh = self._residuals(scaled)
-        old = self.support_ if self.support_ is not None else fresh[:0]
-        self.support_ = self._subsample(np.vstack([fresh, old]))
-        return self
+        new.extend_support(new._residuals(scaled))
+        return self._adopt(new)
 
-    @staticmethod
-    def _check_training_options(mode: str, epochs: int) -> None:
-        if mode not in ("online", "batch"):
-            raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
-        checks.integer("epochs", epochs, 1)
+    def set_weights(self, weights: ArrayLike, samples_scaled: ArrayLike) -> SOM:
+        """Install weights adapted outside ``fit`` (a dynamic SOM), ``(*shape, d)`` in scaled
+        units, and add the residuals of the samples they were adapted to to the support."""
+        self.check_fitted()
+        w = np.array(weights, dtype=float)
+        if w.shape != self.weights_.shape or not np.all(np.isfinite(w)):
+            raise ValueError(
+                f"weights must be finite, of shape {self.weights_.shape}, got {w.shape}"
+            )
+        new = self._copy()
+        new.weights_ = w
+        new.extend_support(new._residuals(np.asarray(samples_scaled, dtype=float)))
+        return self._adopt(new)
+
+    def extend_support(self, residuals: NDArray) -> None:
+        """Add scaled residuals of samples to their winners to what :meth:`outside` compares with."""
+        old = self.support_ if self.support_ is not None else residuals[:0]
+        self.support_ = self._subsample(np.vstack([residuals, old]))
+
+    def _copy(self) -> SOM:
+        """A fitted copy to train on, so that this map changes only when training succeeded."""
+        self.check_fitted()
+        new = self.clone()
+        for name in FITTED:
+            setattr(new, name, copy.deepcopy(getattr(self, name)))
+        return new
+
+    def _adopt(self, trained: SOM) -> SOM:
+        for name in FITTED:
+            setattr(self, name, getattr(trained, name))
+        return self
 
     def _residuals(self, scaled: NDArray) -> NDArray:
         """Scaled residuals x - w^i of training samples to their winners (the map's support)."""
@@ -249,35 +405,32 @@ class SOM:
         progress: bool,
         eta: float | None,
         on_epoch: Callable[[int, SOM], None] | None = None,
-    ) -> SOM:
-        if int(epochs) < 1:
-            raise ValueError(f"epochs must be at least 1, got {epochs}")
-        epochs = int(epochs)
+    ) -> None:
         bar = tqdm(range(epochs), desc=f"SOM {mode}", disable=not progress, leave=False)
+        shape = self.weights_.shape
         if mode == "online":
             n_steps = epochs * len(scaled)
             eta = eta if eta is not None else time_constant_for(n_steps)
-            dim = self.weights_.shape[-1]
+            dim = shape[-1]
             weights_t = np.ascontiguousarray(self.weights_.reshape(-1, dim).T)
+            lattice = self.lattice
             for epoch in bar:
-                order = self._rng.permutation(len(scaled)) if shuffle else np.arange(len(scaled))
-                self.sigma_, self.gamma_ = som_kernels.online_epoch(
-                    weights_t,
-                    self.cols,
-                    scaled,
-                    order,
-                    self.sigma_,
-                    self.gamma_,
-                    self.sigma_final,
-                    self.gamma_final,
-                    eta,
-                )
+                order = self.rng_.permutation(len(scaled)) if shuffle else np.arange(len(scaled))
+                schedule_now = (self.sigma_, self.gamma_, self.sigma_final, self.gamma_final, eta)
+                if lattice.ndim == 2:
+                    self.sigma_, self.gamma_ = som_kernels.online_epoch(
+                        weights_t, lattice.shape[1], scaled, order, *schedule_now
+                    )
+                else:
+                    self.sigma_, self.gamma_ = som_kernels.online_epoch_nd(
+                        weights_t, np.array(lattice.shape), scaled, order, *schedule_now
+                    )
                 self.n_updates_ += len(scaled)
                 if on_epoch is not None:
-                    self.weights_ = weights_t.T.reshape(self.rows, self.cols, dim).copy()
+                    self.weights_ = weights_t.T.reshape(shape).copy()
                     on_epoch(epoch + 1, self)
-            self.weights_ = weights_t.T.reshape(self.rows, self.cols, dim).copy()
-        elif mode == "batch":
+            self.weights_ = weights_t.T.reshape(shape).copy()
+        else:
             eta = eta if eta is not None else time_constant_for(epochs)
             for epoch in bar:
                 self.weights_ = som_kernels.batch_epoch(self.weights_, scaled, self.sigma_)
@@ -285,65 +438,29 @@ class SOM:
                 self.n_updates_ += 1
                 if on_epoch is not None:
                     on_epoch(epoch + 1, self)
-        else:
-            raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
-        return self
-
-    def _initial_weights(
-        self, scaled: NDArray, offset: NDArray | None = None, scale: NDArray | None = None
-    ) -> NDArray:
-        """Initial weights in scaled units (``offset``/``scale``: the column scaling, default the map's)."""
-        offset = self.offset_ if offset is None else offset
-        scale = self.scale_ if scale is None else scale
-        n, dim = scaled.shape
-        if not isinstance(self.init, str):
-            if self.init.shape[-1] != dim:
-                raise ValueError(f"initial weights have {self.init.shape[-1]} columns, data {dim}")
-            return (self.init - offset) / scale
-        if self.init == "random":
-            picks = self._rng.choice(
-                n, size=self.rows * self.cols, replace=n < self.rows * self.cols
-            )
-            return scaled[picks].reshape(self.rows, self.cols, dim).copy()
-        mean = scaled.mean(axis=0)
-        values, vectors = np.linalg.eigh(np.cov(scaled, rowvar=False))
-        order = np.argsort(values)[::-1]
-        values, vectors = np.clip(values[order], 0, None), vectors[:, order]
-        # a sign convention, so that the same data always give the same map
-        vectors *= np.where(vectors[np.abs(vectors).argmax(axis=0), range(dim)] < 0, -1.0, 1.0)
-        long_axis, short_axis = (0, 1) if self.rows >= self.cols else (1, 0)
-        # the plane spans the data's extent along its two main directions (not ±2 sd, which
-        # overshoots and leaves nodes that never win a sample outside the data for good)
-        projections = (
-            (scaled - mean) @ vectors[:, :2] if dim > 1 else (scaled - mean) @ vectors[:, :1]
-        )
-        lo, hi = projections.min(axis=0), projections.max(axis=0)
-        sides = [self.rows, self.cols]
-        plane = np.broadcast_to(mean, (self.rows, self.cols, dim)).copy()
-        for pc, axis in ((0, long_axis), (1, short_axis)):
-            if pc >= projections.shape[1]:
-                continue
-            along = np.linspace(lo[pc], hi[pc], sides[axis])
-            shape = [1, 1, 1]
-            shape[axis] = sides[axis]
-            plane = plane + along.reshape(shape) * vectors[:, pc].reshape(1, 1, dim)
-        return plane
 
     # -- using the map --------------------------------------------------------------------
     @property
     def codebook(self) -> NDArray[np.float64]:
-        """The weights in physical units, ``(rows, cols, d)``."""
-        self._require_fitted()
+        """The weights in physical units, ``(*shape, d)``."""
+        self.check_fitted()
         return self.offset_ + self.scale_ * self.weights_
 
     def lattice_position(self, node: ArrayLike) -> NDArray[np.int64]:
-        """(row, column) of flat node indices."""
-        return np.stack(np.unravel_index(np.asarray(node), (self.rows, self.cols)), axis=-1)
+        """Lattice positions (row, column, ...) of flat node indices, ``(..., ndim)``."""
+        return self.lattice.position(node)
+
+    def to_scaled(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Complete rows in physical units as the map's scaled units (checked: finite, width)."""
+        return self._to_scaled(self._validate_rows(X, allow_nan=False))
 
     def bmu(self, X: ArrayLike) -> NDArray[np.int64]:
         """Flat index of each row's best-matching unit (equation 5); NaN-free rows only."""
-        data = self._to_scaled(self._validate_rows(X, allow_nan=False))
-        return som_kernels.nearest_nodes(self._flat(), data)[1]
+        return som_kernels.nearest_nodes(self._flat(), self.to_scaled(X))[1]
+
+    def sample_errors(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Distance from each row to its best-matching unit, scaled units, ``(n,)``."""
+        return som_kernels.nearest_nodes(self._flat(), self.to_scaled(X))[0]
 
     def complete(
         self,
@@ -366,7 +483,7 @@ class SOM:
         (:func:`pdmap.local_linear.local_linear`): it interpolates between
         nodes instead of snapping to one. ``method="bmu"``: the paper's
         nearest node, the unknown columns read off the best-matching unit
-        found on the known columns.
+        found on the known columns (ties to the lowest index, as :meth:`bmu`).
 
         Rows whose known part lies outside what the map learned
         (:meth:`outside`) are handled by ``on_outside``: ``"warn"`` (default)
@@ -380,8 +497,7 @@ class SOM:
             )
         if on_outside not in ON_OUTSIDE:
             raise ValueError(f"on_outside must be one of {ON_OUTSIDE}, got {on_outside!r}")
-        checks.integer("neighbours", neighbours, 1)
-        checks.positive("ridge", ridge)
+        _check_local_options(neighbours, ridge)
         data = self._validate_partial(X)
         scaled = (data - self.offset_) / self.scale_
         flat = self._flat()
@@ -423,6 +539,7 @@ class SOM:
         with [p1, p23, NaN, NaN] rows, ∂(λ, κ)/∂(p1, p23), the "local
         Jacobian-like transformation" a controller needs.
         """
+        _check_local_options(neighbours, ridge)
         data = self._validate_partial(X)
         missing = np.isnan(data)
         if not missing.any() or np.any(missing != missing[0]):
@@ -460,62 +577,57 @@ class SOM:
             flags[index] = gap > reach * (1.0 + 1e-9) + 1e-12
         return flags
 
-    def umatrix(self, neighbourhood: int = 4, normalise: bool = False) -> NDArray[np.float64]:
-        """U-matrix (Ultsch & Siemon 1990), ``(rows, cols)``: each node's mean weight distance,
-        in scaled units, to its lattice neighbours.
+    def umatrix(
+        self, neighbourhood: str | int = "edges", normalise: bool = False
+    ) -> NDArray[np.float64]:
+        """U-matrix, ``shape``: each node's mean weight distance, in scaled units, to its
+        lattice neighbours (:func:`pdmap.som_quality.umatrix`).
 
-        ``neighbourhood=4``: the edge neighbours (up, down, left, right), pdmap's
-        default and the one its figures use. ``neighbourhood=8`` adds the four
-        diagonal ones, as MiniSom's ``distance_map`` and somoclu do; with
-        ``normalise=True`` the result is divided by its maximum, as MiniSom's is
-        (MiniSom sums the distances where pdmap averages them; after the
-        normalisation the two differ only on the border, where a node has
-        fewer neighbours).
+        ``neighbourhood="edges"`` (or 4): the edge neighbours, pdmap's default and the
+        one its figures use; ``"all"`` (or 8) adds the diagonal ones, as MiniSom's
+        ``distance_map`` and somoclu do, with ``normalise=True`` as MiniSom's is.
         """
-        if neighbourhood not in (4, 8):
-            raise ValueError(f"neighbourhood must be 4 or 8, got {neighbourhood!r}")
-        w = self._require_fitted()
-        total = np.zeros((self.rows, self.cols))
-        count = np.zeros((self.rows, self.cols))
-        steps = [(1, 0), (0, 1)] + ([(1, 1), (1, -1)] if neighbourhood == 8 else [])
-        for dr, dc in steps:
-            # pairs (r, c) and (r + dr, c + dc) that both lie on the lattice
-            here = np.s_[: self.rows - dr, max(0, -dc) : self.cols - max(0, dc)]
-            there = np.s_[dr:, max(0, dc) : self.cols - max(0, -dc) or None]
-            dist = np.linalg.norm(w[here] - w[there], axis=-1)
-            total[here] += dist
-            total[there] += dist
-            count[here] += 1
-            count[there] += 1
-        u = total / np.maximum(count, 1)
-        if normalise:
-            top = u.max()
-            u = u / top if top > 0 else u
-        return u
+        return som_quality.umatrix(self.check_fitted(), neighbourhood, normalise)
 
     def component_planes(self) -> NDArray[np.float64]:
-        """One lattice image per input column, physical units, ``(d, rows, cols)``."""
+        """One lattice image per input column, physical units, ``(d, *shape)``."""
         return np.moveaxis(self.codebook, -1, 0)
 
     def hits(self, X: ArrayLike) -> NDArray[np.int64]:
-        """How many rows of X each node wins, ``(rows, cols)``."""
-        counts = np.bincount(self.bmu(X), minlength=self.rows * self.cols)
-        return counts.reshape(self.rows, self.cols)
+        """How many rows of X each node wins, ``shape``."""
+        lattice = self.lattice
+        return np.bincount(self.bmu(X), minlength=lattice.n_nodes).reshape(lattice.shape)
 
     def quantization_error(self, X: ArrayLike) -> float:
         """Mean distance from each row to its best-matching unit, in scaled units."""
-        data = self._to_scaled(self._validate_rows(X, allow_nan=False))
-        return float(som_kernels.nearest_nodes(self._flat(), data)[0].mean())
+        return float(self.sample_errors(X).mean())
 
     def topographic_error(self, X: ArrayLike) -> float:
-        """Share of rows whose first and second best-matching units are not
-        lattice neighbours (8-neighbourhood)."""
-        data = self._to_scaled(self._validate_rows(X, allow_nan=False))
-        _, nearest = som_kernels.nearest_nodes(self._flat(), data, k=2)
-        first, second = self.lattice_position(nearest[:, 0]), self.lattice_position(nearest[:, 1])
-        return float(np.mean(np.abs(first - second).max(axis=1) > 1))
+        """Share of rows whose first and second best-matching units are not lattice
+        neighbours (diagonals included: the 8-neighbourhood on a 2-D lattice)."""
+        _, nearest = som_kernels.nearest_nodes(self._flat(), self.to_scaled(X), k=2)
+        return som_quality.topographic_error(self.lattice, nearest[:, 0], nearest[:, 1])
 
     # -- persistence ----------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        """Everything the map is: its parameters and its fitted state (what :meth:`save` writes)."""
+        self.check_fitted()
+        return {"params": self.get_params(), **{name: getattr(self, name) for name in FITTED}}
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> SOM:
+        """The map a :meth:`state` describes (parameters checked, weights' shape too)."""
+        som = cls(**state["params"])
+        weights = np.asarray(state["weights_"], dtype=float)
+        if weights.shape[:-1] != som.lattice.shape:
+            raise ValueError(f"weights {weights.shape} do not fit the lattice {som.lattice.shape}")
+        for name in FITTED:
+            setattr(som, name, state.get(name))
+        som.weights_ = weights
+        if som.rng_ is None:
+            som.rng_ = np.random.default_rng(som.seed)
+        return som
+
     def save(self, path: str | Path) -> Path:
         """Write the map to an ``.npz`` (no pickle) with its metadata as JSON inside,
         atomically (:func:`pdmap.som_io.save`)."""
@@ -528,22 +640,17 @@ class SOM:
         return som_io.load(path, cls)
 
     # -- helpers --------------------------------------------------------------------------
-    def _require_fitted(self) -> NDArray:
+    def check_fitted(self) -> NDArray:
+        """The weights, or a ``RuntimeError`` saying the map is not trained yet."""
         if self.weights_ is None:
             raise RuntimeError("the map is not trained yet: call fit(X) first")
         return self.weights_
 
     def _flat(self) -> NDArray:
-        return self._require_fitted().reshape(-1, self.weights_.shape[-1])
+        return self.check_fitted().reshape(-1, self.weights_.shape[-1])
 
     def _to_scaled(self, data: NDArray) -> NDArray:
         return np.ascontiguousarray((data - self.offset_) / self.scale_)
-
-    def _validate_training(self, X: ArrayLike, first: bool) -> NDArray:
-        data = self._validate_rows(X, allow_nan=False, check_width=not first)
-        if len(data) < 2:
-            raise ValueError(f"training needs at least 2 samples, got {len(data)}")
-        return data
 
     def _validate_partial(self, X: ArrayLike) -> NDArray:
         data = self._validate_rows(X, allow_nan=True)
@@ -552,19 +659,47 @@ class SOM:
             raise ValueError(f"row {row} has no known value to match on")
         return data
 
-    def _validate_rows(self, X: ArrayLike, allow_nan: bool, check_width: bool = True) -> NDArray:
-        data = np.asarray(X, dtype=float)
-        if data.ndim != 2:
-            raise ValueError(f"expected a 2-D array (samples x features), got shape {data.shape}")
-        if check_width:
-            width = self._require_fitted().shape[-1]
-            if data.shape[1] != width:
-                raise ValueError(f"expected {width} columns, got {data.shape[1]}")
-        bad = np.isinf(data) if allow_nan else ~np.isfinite(data)
-        if bad.any():
-            row, col = np.argwhere(bad)[0]
-            raise ValueError(f"row {row}, column {col}: value {data[row, col]} is not finite")
+    def _validate_rows(self, X: ArrayLike, allow_nan: bool) -> NDArray:
+        data = _rows(X, allow_nan)
+        width = self.check_fitted().shape[-1]
+        if data.shape[1] != width:
+            raise ValueError(f"expected {width} columns, got {data.shape[1]}")
         return data
+
+
+_DEFAULTS = {
+    name: p.default
+    for name, p in inspect.signature(SOM.__init__).parameters.items()
+    if p.default is not inspect.Parameter.empty
+}
+
+
+def _rows(X: ArrayLike, allow_nan: bool) -> NDArray:
+    """X as a 2-D float array of finite values (NaN allowed where ``allow_nan``)."""
+    try:
+        data = np.asarray(X, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise TypeError(
+            f"expected numbers (samples x features), got {type(X).__name__}: {error}"
+        ) from None
+    if data.ndim != 2:
+        raise ValueError(f"expected a 2-D array (samples x features), got shape {data.shape}")
+    bad = np.isinf(data) if allow_nan else ~np.isfinite(data)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise ValueError(f"row {row}, column {col}: value {data[row, col]} is not finite")
+    return data
+
+
+def _check_training_options(mode: str, epochs: int) -> None:
+    if mode not in ("online", "batch"):
+        raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
+    checks.integer("epochs", epochs, 1)
+
+
+def _check_local_options(neighbours: int, ridge: float) -> None:
+    checks.integer("neighbours", neighbours, 1)
+    checks.positive("ridge", ridge)
 
 
 def training_curve(

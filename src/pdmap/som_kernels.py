@@ -1,6 +1,6 @@
 """Compiled and vectorised inner loops of :class:`pdmap.som.SOM`.
 
-Weights are ``(rows, cols, d)`` float64 arrays in the map's scaled units.
+Weights are ``(*lattice shape, d)`` float64 arrays in the map's scaled units.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+
+from pdmap.grid import Lattice
 
 #: The Gaussian neighbourhood is evaluated out to this many σ; beyond it
 #: h < exp(-40.5) ≈ 2.6e-18, below float64 rounding of any weight update.
@@ -142,6 +144,75 @@ def online_epoch(
     return sigma, gamma
 
 
+@njit(cache=True, fastmath=_FAST)
+def online_epoch_nd(
+    weights_t: NDArray,
+    shape: NDArray,
+    data: NDArray,
+    order: NDArray,
+    sigma: float,
+    gamma: float,
+    sigma_final: float,
+    gamma_final: float,
+    eta: float,
+) -> tuple[float, float]:
+    """:func:`online_epoch` on a lattice of any dimension ``shape`` (row-major nodes).
+
+    The same equations 5-8: h^ij is the product of one Gaussian per axis
+    (γ carried by the first), evaluated over the box of NEIGHBOURHOOD_CUTOFF_SIGMAS
+    around the winner, whose last axis is contiguous in memory.
+    """
+    ndim = shape.size
+    n_nodes, dim = weights_t.shape[1], weights_t.shape[0]
+    strides = np.ones(ndim, dtype=np.int64)
+    for a in range(ndim - 2, -1, -1):
+        strides[a] = strides[a + 1] * shape[a + 1]
+    dist = np.empty(n_nodes)
+    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK)
+    h = np.empty((ndim, shape.max()))
+    lo = np.empty(ndim, dtype=np.int64)
+    hi = np.empty(ndim, dtype=np.int64)
+    at = np.empty(ndim, dtype=np.int64)
+    last = ndim - 1
+    for k in order:
+        x = data[k]
+        _squared_distances(weights_t, x, dist)
+        rest = _first_minimum(dist, block_min)
+        two_sigma_sq = 2.0 * sigma * sigma
+        reach = int(NEIGHBOURHOOD_CUTOFF_SIGMAS * sigma) + 1
+        for a in range(ndim - 1, -1, -1):
+            centre = rest % shape[a]
+            rest //= shape[a]
+            lo[a], hi[a] = max(0, centre - reach), min(shape[a], centre + reach + 1)
+            for i in range(lo[a], hi[a]):
+                h[a, i] = math.exp(-((i - centre) ** 2) / two_sigma_sq)
+        for i in range(lo[0], hi[0]):
+            h[0, i] *= gamma
+        at[:] = lo
+        while True:
+            outer, base = 1.0, 0
+            for a in range(last):
+                outer *= h[a, at[a]]
+                base += at[a] * strides[a]
+            for j in range(lo[last], hi[last]):
+                g = outer * h[last, j] if last > 0 else h[last, j]
+                node = base + j
+                for f in range(dim):
+                    weights_t[f, node] -= g * (weights_t[f, node] - x[f])
+            a = last - 1
+            while a >= 0:
+                at[a] += 1
+                if at[a] < hi[a]:
+                    break
+                at[a] = lo[a]
+                a -= 1
+            if a < 0:
+                break
+        sigma = sigma - (sigma - sigma_final) / eta
+        gamma = gamma - (gamma - gamma_final) / eta
+    return sigma, gamma
+
+
 def nearest_nodes(
     codebook: NDArray, data: NDArray, k: int = 1, chunk: int = 200_000
 ) -> tuple[NDArray, NDArray]:
@@ -165,30 +236,32 @@ def nearest_nodes(
     return np.concatenate(dists), np.concatenate(idx)
 
 
-def gaussian_matrix(n: int, sigma: float) -> NDArray:
-    """H_ab = exp(-(a - b)² / 2σ²) along one lattice axis."""
-    a = np.arange(n, dtype=float)
-    return np.exp(-((a[:, None] - a[None, :]) ** 2) / (2.0 * sigma * sigma))
-
-
 def batch_epoch(weights: NDArray, data: NDArray, sigma: float) -> NDArray:
     """One epoch of Kohonen's batch map: w^j = Σ_k h^{i(k) j} x^k / Σ_k h^{i(k) j}.
 
-    Winners by a KD-tree, per-node sums of the samples each node wins (Voronoi
-    sums), then the same separable Gaussian of equation 6 applied to sums and
-    counts. Nodes that no sample reaches keep their weights.
+    ``weights`` is ``(*lattice shape, d)``. Winners by a KD-tree, per-node sums
+    of the samples each node wins (Voronoi sums), then the same separable
+    Gaussian of equation 6 applied to sums and counts, one lattice axis after
+    another. Nodes that no sample reaches keep their weights.
     """
-    rows, cols, dim = weights.shape
+    shape, dim = weights.shape[:-1], weights.shape[-1]
+    lattice = Lattice(shape)
+    n_nodes = lattice.n_nodes
     _, winners = nearest_nodes(weights.reshape(-1, dim), data)
-    counts = np.bincount(winners, minlength=rows * cols).reshape(rows, cols).astype(float)
+    counts = np.bincount(winners, minlength=n_nodes).reshape(shape).astype(float)
     sums = np.stack(
-        [np.bincount(winners, weights=data[:, f], minlength=rows * cols) for f in range(dim)],
+        [np.bincount(winners, weights=data[:, f], minlength=n_nodes) for f in range(dim)],
         axis=-1,
-    ).reshape(rows, cols, dim)
-    h_row, h_col = gaussian_matrix(rows, sigma), gaussian_matrix(cols, sigma)
-    # separable smoothing: rows first, then columns, for every feature at once
-    numerator = np.matmul(h_col, (h_row @ sums.reshape(rows, -1)).reshape(rows, cols, dim))
-    denominator = h_row @ counts @ h_col.T
+    ).reshape(*shape, dim)
+    if len(shape) == 2:
+        # the 2-D products as pdmap has always computed them (committed results are
+        # byte-identical); Lattice.smooth gives the same sums in another order
+        rows, cols = shape
+        h_row, h_col = lattice.gaussian(0, sigma), lattice.gaussian(1, sigma)
+        numerator = np.matmul(h_col, (h_row @ sums.reshape(rows, -1)).reshape(rows, cols, dim))
+        denominator = h_row @ counts @ h_col.T
+    else:
+        numerator, denominator = lattice.smooth(sums, sigma), lattice.smooth(counts, sigma)
     reached = denominator > 1e-300
     out = weights.copy()
     out[reached] = numerator[reached] / denominator[reached][:, None]
