@@ -22,7 +22,7 @@ $(STAMP): environment.txt pyproject.toml
 	touch $@
 
 reproduce: $(STAMP)
-	@$(BIN)/python -m pdmap.notebooks --timeout $(TIMEOUT)
+	@$(BIN)/python -m pdmap._repo.notebooks --timeout $(TIMEOUT)
 	@echo "figures in results/figures/, tables in results/tables/, executed notebooks in results/notebooks/"
 
 test: $(STAMP)

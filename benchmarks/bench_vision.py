@@ -14,8 +14,11 @@ import time
 
 import numpy as np
 
-from pdmap import kinematics, paths, render, vision
-from pdmap.camera import Frameset, play_recording
+from pdmap import vision
+from pdmap._repo import paths
+from pdmap.hardware import render
+from pdmap.hardware.camera import Frameset, play_recording
+from pdmap.physics import kinematics
 
 CAMERA_FPS = 30.0
 

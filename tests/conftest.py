@@ -7,9 +7,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest
 
-from pdmap import babbling, session
-from pdmap.rig import SimulatedRig
-from pdmap.robot import SimulatedSegment
+from pdmap.acquisition import babbling, session
+from pdmap.hardware.rig import SimulatedRig
+from pdmap.physics.robot import SimulatedSegment
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,7 @@ from Phidget22.ErrorCode import ErrorCode
 from Phidget22.ErrorEventCode import ErrorEventCode
 from Phidget22.PhidgetException import PhidgetException
 
-from pdmap.camera import CameraIntrinsics, Frameset
+from pdmap.hardware.camera import CameraIntrinsics, Frameset
 
 
 class Board:
@@ -177,14 +177,15 @@ class RenderingCamera(FakeCamera):
 
     def __init__(self, board, segment, full_scale_kpa=200.0):
         super().__init__()
-        from pdmap import render
+        from pdmap.hardware import render
 
         self.board, self.segment, self.full_scale_kpa = board, segment, full_scale_kpa
         self.scene = render.Scene()
         self.intrinsics = self.scene.intrinsics
 
     def grab(self, timeout_ms=5000):  # noqa: ARG002 (the real signature)
-        from pdmap import kinematics, render
+        from pdmap.hardware import render
+        from pdmap.physics import kinematics
 
         outputs = [ch for ch in self.board.channels if hasattr(ch, "enabled")][:3]
         pressures = [ch.voltage / 10.0 * self.full_scale_kpa for ch in outputs]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdmap.babbling import piecewise_linear, planar_babbling
+from pdmap.acquisition.babbling import piecewise_linear, planar_babbling
 
 
 def test_planar_babbling_has_the_paper_size_and_covers_the_protocol():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pdmap import vision
-from pdmap.camera import (
+from pdmap.hardware.camera import (
     CameraIntrinsics,
     LiveCamera,
     VirtualCamera,

@@ -6,13 +6,15 @@ import numpy as np
 import pytest
 from fake_devices import Board, RenderingCamera, phidget_api
 
-from pdmap import SOM, evaluation, paths
+from pdmap import SOM
+from pdmap._repo import paths
+from pdmap.acquisition.session import load_dataset
+from pdmap.analysis import evaluation
 from pdmap.control import STATUSES, MapController, ModelController
-from pdmap.dynamics import Dynamics
-from pdmap.rig import LabConfig, LabRig, SimulatedRig
-from pdmap.robot import SimulatedSegment
-from pdmap.session import load_dataset
-from pdmap.valves import Channel
+from pdmap.hardware.rig import LabConfig, LabRig, SimulatedRig
+from pdmap.hardware.valves import Channel
+from pdmap.physics.dynamics import Dynamics
+from pdmap.physics.robot import SimulatedSegment
 from pdmap.vision import Calibration
 
 

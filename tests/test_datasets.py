@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from pdmap import datasets
-from pdmap.datasets import Dataset, load_dataset, run_ids_at_gaps, write_dataset
+from pdmap.acquisition import datasets
+from pdmap.acquisition.datasets import Dataset, load_dataset, run_ids_at_gaps, write_dataset
+from pdmap.acquisition.schema import PLANAR, SPATIAL
 from pdmap.errors import RecordingError, UnitsWarning
-from pdmap.schema import PLANAR, SPATIAL
 
 X = np.array([[10.0, 20.0, 125.5, 0.00123], [0.0, 99.5, 134.25, -0.0071], [5.0, 5.0, 130.0, 0.0]])
 

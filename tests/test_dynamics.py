@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pdmap.dynamics import Dynamics, PlayOperator, SegmentSimulation, Valve
-from pdmap.robot import SimulatedSegment
+from pdmap.physics.dynamics import Dynamics, PlayOperator, SegmentSimulation, Valve
+from pdmap.physics.robot import SimulatedSegment
 
 
 def triangle(peak_kpa, n_steps):

@@ -47,12 +47,12 @@ from pdmap import (
     units,
     vision,
 )
-from pdmap.camera import Frameset
 from pdmap.control import MapController
-from pdmap.rig import LAB_CONFIG_KEYS, SimulatedRig, load_lab_config
-from pdmap.robot import SimulatedSegment
+from pdmap.hardware.camera import Frameset
+from pdmap.hardware.rig import LAB_CONFIG_KEYS, SimulatedRig, load_lab_config
+from pdmap.hardware.valves import Channel, ValveBank, ValveError
+from pdmap.physics.robot import SimulatedSegment
 from pdmap.som import OutsideMapWarning
-from pdmap.valves import Channel, ValveBank, ValveError
 
 CASES: list[tuple[str, str, str, object]] = []  # (class, fault, outcome, check)
 
@@ -897,7 +897,7 @@ case("8 concurrency", "two runs writing the same table", "the table reads back w
 def _rrd_twice(tmp_path):
     from rerun.chunk import RrdReader
 
-    from pdmap.rerun_log import LatticeLog
+    from pdmap.drawing.rerun_log import LatticeLog
 
     u = np.random.default_rng(0).uniform(size=(6, 6))
     layers = {"clusters": (np.zeros((6, 6), int), ("L",), ("#000000",))}

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from pdmap import SOM, SPATIAL
-from pdmap.grid import Lattice
-from pdmap.recalibration import dynamic_som_update
-from pdmap.som_kernels import batch_epoch, online_epoch, online_epoch_nd
+from pdmap.analysis.recalibration import dynamic_som_update
+from pdmap.som.grid import Lattice
+from pdmap.som.kernels import batch_epoch, online_epoch, online_epoch_nd
 
 
 def test_positions_neighbours_and_adjacency_of_a_2x2x2_lattice():

@@ -8,7 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from pdmap import importers, paths, session, units, vision
+from pdmap import units, vision
+from pdmap._repo import paths
+from pdmap.acquisition import importers, session
 
 
 def test_the_template_is_a_valid_dataset():
@@ -105,7 +107,7 @@ def test_the_command_line_imports_and_refuses_clearly(small_recording, tmp_path)
     command = [
         sys.executable,
         "-m",
-        "pdmap.importers",
+        "pdmap.acquisition.importers",
         str(small_recording / session.CAMERA_FILE),
         str(log),
         str(tmp_path / "cli"),

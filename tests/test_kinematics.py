@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdmap import kinematics as kin
+from pdmap.physics import kinematics as kin
 
 R = 8.5
 

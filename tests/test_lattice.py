@@ -3,8 +3,11 @@
 import numpy as np
 import pytest
 
-from pdmap import SOM, babbling, lattice, paths
-from pdmap.session import load_dataset, load_recording
+from pdmap import SOM
+from pdmap._repo import paths
+from pdmap.acquisition import babbling
+from pdmap.acquisition.session import load_dataset, load_recording
+from pdmap.analysis import clusters as lattice
 
 
 def hand_map(weights):

@@ -12,7 +12,7 @@ PROBE = textwrap.dedent(
     """
     import ctypes, pathlib, libusb_package
     bundled = str(pathlib.Path(libusb_package.get_library_path()).resolve())
-    ctypes.CDLL(bundled, mode=ctypes.RTLD_GLOBAL)      # what pdmap.libusb does as a fallback
+    ctypes.CDLL(bundled, mode=ctypes.RTLD_GLOBAL)      # what pdmap.hardware.libusb does as a fallback
     import pyrealsense2 as rs
     from Phidget22.Devices.VoltageOutput import VoltageOutput
     device = rs.software_device()

@@ -8,7 +8,9 @@ import papermill as pm
 import pytest
 from rerun.chunk import RrdReader
 
-from pdmap import SOM, notebooks, paths, session
+from pdmap import SOM
+from pdmap._repo import notebooks, paths
+from pdmap.acquisition import session
 
 NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 

@@ -5,8 +5,9 @@ import warnings
 import numpy as np
 import pytest
 
-from pdmap import SOM, evaluation, local_linear
-from pdmap.som import OutsideMapWarning
+from pdmap import SOM
+from pdmap.analysis import evaluation
+from pdmap.som import OutsideMapWarning, local_linear
 
 
 def smooth_map(n=600, seed=0):

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from pdmap import SOM, evaluation, recalibration
-from pdmap.robot import SegmentParameters, SimulatedSegment
+from pdmap import SOM
+from pdmap.analysis import evaluation, recalibration
+from pdmap.physics.robot import SegmentParameters, SimulatedSegment
 
 
 def test_a_changed_segment_changes_exactly_what_it_says():
@@ -117,7 +118,7 @@ def test_the_drift_alarm_stays_quiet_on_the_same_robot_and_fires_on_a_changed_on
 
 
 def test_scratch_recalibration_keeps_every_setting_and_refuses_misspelt_options():
-    from pdmap.recalibration import recalibrate
+    from pdmap.analysis.recalibration import recalibrate
 
     rng = np.random.default_rng(0)
     X = rng.uniform(0, 1, (80, 2))
@@ -130,7 +131,7 @@ def test_scratch_recalibration_keeps_every_setting_and_refuses_misspelt_options(
 
 
 def test_the_drift_detector_refuses_a_threshold_of_a_map_since_retrained():
-    from pdmap.recalibration import DriftDetector
+    from pdmap.analysis.recalibration import DriftDetector
 
     rng = np.random.default_rng(1)
     X = rng.uniform(0, 1, (100, 2))

@@ -11,7 +11,8 @@ import numpy as np
 import papermill as pm
 import pytest
 
-from pdmap import figures, paths
+from pdmap._repo import paths
+from pdmap.drawing import figures
 
 NOTEBOOKS = sorted((paths.ROOT / "notebooks").glob("*.ipynb"))
 

@@ -4,7 +4,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
-from pdmap.rerun_log import SessionLog
+from pdmap.drawing.rerun_log import SessionLog
 
 
 def read(path):

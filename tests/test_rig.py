@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from pdmap.dynamics import Dynamics
-from pdmap.rig import SimulatedRig, load_lab_config
-from pdmap.robot import SimulatedSegment
+from pdmap.hardware.rig import SimulatedRig, load_lab_config
+from pdmap.physics.dynamics import Dynamics
+from pdmap.physics.robot import SimulatedSegment
 
 GOOD = {
     "valves": {

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdmap.robot import SegmentParameters, SimulatedSegment, arc_shape_functions
+from pdmap.physics.robot import SegmentParameters, SimulatedSegment, arc_shape_functions
 
 WEIGHTLESS = SegmentParameters(mount="none")
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import pdmap
+from pdmap.acquisition.history import with_history
+from pdmap.acquisition.schema import PLANAR, SPATIAL, Schema, unit_of
 from pdmap.errors import UnitsWarning
-from pdmap.history import with_history
-from pdmap.schema import PLANAR, SPATIAL, Schema, unit_of
 
 
 def test_the_planar_vector_takes_p23_as_the_mean_of_chambers_2_and_3():

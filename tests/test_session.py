@@ -6,10 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from pdmap import babbling, paths, session
-from pdmap.rig import SimulatedRig
-from pdmap.robot import SimulatedSegment
-from pdmap.session import RecordingError
+from pdmap._repo import paths
+from pdmap.acquisition import babbling, session
+from pdmap.acquisition.session import RecordingError
+from pdmap.hardware.rig import SimulatedRig
+from pdmap.physics.robot import SimulatedSegment
 
 
 def test_a_recording_reads_back_complete_with_its_provenance(small_recording):

@@ -17,7 +17,7 @@ import pytest
 from fake_devices import Board, FakeCamera, phidget_api
 from test_valves import lab_config
 
-from pdmap.rig import LabRig
+from pdmap.hardware.rig import LabRig
 
 BURSTS = {
     "SIGINT": (signal.SIGINT,),

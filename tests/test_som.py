@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from pdmap import SOM
-from pdmap.grid import Lattice
 from pdmap.som import FINAL_GAP, schedule, time_constant_for, training_curve
-from pdmap.som_init import initial_weights
-from pdmap.som_kernels import batch_epoch, online_epoch
+from pdmap.som.grid import Lattice
+from pdmap.som.init import initial_weights
+from pdmap.som.kernels import batch_epoch, online_epoch
 
 
 def planar_dataset(n=400, seed=0):
@@ -391,7 +391,7 @@ def test_a_map_saved_in_format_1_loads_and_adapts(trained, tmp_path):
     loaded = SOM.load(tmp_path / "v1.npz")
     np.testing.assert_array_equal(loaded.weights_, som.weights_)
     assert loaded.support_ is None
-    from pdmap.recalibration import dynamic_som_update
+    from pdmap.analysis.recalibration import dynamic_som_update
 
     dynamic_som_update(loaded, X[:20], epochs=1)  # crashed on a map without support
     assert loaded.support_.shape == (20, 4)

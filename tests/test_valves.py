@@ -10,9 +10,9 @@ import pytest
 from fake_devices import Board, FakeCamera, phidget_api
 from Phidget22.PhidgetException import PhidgetException
 
-from pdmap import session
-from pdmap.rig import LabConfig, LabRig
-from pdmap.valves import (
+from pdmap.acquisition import session
+from pdmap.hardware.rig import LabConfig, LabRig
+from pdmap.hardware.valves import (
     Channel,
     ValveBank,
     ValveError,

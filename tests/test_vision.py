@@ -4,9 +4,11 @@ import cv2
 import numpy as np
 import pytest
 
-from pdmap import kinematics, render, vision
-from pdmap.camera import Frameset
-from pdmap.robot import SimulatedSegment
+from pdmap import vision
+from pdmap.hardware import render
+from pdmap.hardware.camera import Frameset
+from pdmap.physics import kinematics
+from pdmap.physics.robot import SimulatedSegment
 
 SCENE = render.Scene()
 CALIBRATION = vision.Calibration(base_px=SCENE.base_pixel)

@@ -6,12 +6,12 @@ Braided Continuum Robots*, Front. Robot. AI 6:4 (2019).
 
 from importlib.metadata import version
 
-from pdmap.libusb import ensure_libusb
+from pdmap.hardware.libusb import ensure_libusb
 
-LIBUSB = ensure_libusb()  # before any driver import: see pdmap.libusb
+LIBUSB = ensure_libusb()  # before any driver import: see pdmap.hardware.libusb
 
-from pdmap.history import with_history
-from pdmap.schema import PLANAR, SPATIAL, Schema
+from pdmap.acquisition.history import with_history
+from pdmap.acquisition.schema import PLANAR, SPATIAL, Schema
 from pdmap.som import SOM
 
 __version__ = version("pdmap")

@@ -28,10 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pdmap import checks, live
-from pdmap.rig import Rig
-from pdmap.robot import SimulatedSegment
-from pdmap.schema import PLANAR
+from pdmap import checks
+from pdmap.acquisition.schema import PLANAR
+from pdmap.hardware import live
+from pdmap.hardware.rig import Rig
+from pdmap.physics.robot import SimulatedSegment
 from pdmap.som import SOM
 
 #: How a reach ended.

@@ -1,35 +1,7 @@
-"""The project's figure style and the one function that saves a figure."""
+"""Moved to :mod:`pdmap.drawing.figures`; this import path keeps working for one release."""
 
-from __future__ import annotations
+import sys
 
-from pathlib import Path
+from pdmap.drawing import figures as _moved
 
-import matplotlib as mpl
-import matplotlib.pyplot as plt
-
-from pdmap import atomic
-
-STYLE = "pdmap.paper"
-
-
-def use_style() -> None:
-    """Apply the package style (``src/pdmap/paper.mplstyle``) to every later figure."""
-    plt.style.use(STYLE)
-
-
-def save(fig: mpl.figure.Figure, path: str | Path) -> Path:
-    """Write ``fig`` as a PNG at ``path`` and close it.
-
-    The PNG carries no software or date metadata, so the same run writes the
-    same bytes; the parent folder is created. The file is written beside its
-    target and renamed over it, so two runs writing the same figure at once,
-    or an interrupted run, never leave a half-written PNG.
-    """
-    path = Path(path).with_suffix(".png")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with atomic.replacing(path, "wb") as stream:
-            fig.savefig(stream, format="png", metadata={"Software": None})
-    finally:
-        plt.close(fig)
-    return path
+sys.modules[__name__] = _moved

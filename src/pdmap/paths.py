@@ -1,36 +1,7 @@
-"""Where the repository's data and results live, independent of the working directory.
+"""Moved to :mod:`pdmap._repo.paths`; this import path keeps working for one release."""
 
-Notebooks run from ``notebooks/`` under papermill, from JupyterLab, or from a
-temporary folder in the tests; every path they use comes from here.
-"""
+import sys
 
-from __future__ import annotations
+from pdmap._repo import paths as _moved
 
-from pathlib import Path
-
-#: The repository root (the folder holding ``pyproject.toml``).
-ROOT = Path(__file__).resolve().parents[2]
-#: Recorded sessions and the datasets derived from them.
-DATA = ROOT / "data"
-RAW = DATA / "raw"
-PROCESSED = DATA / "processed"
-#: What ``make reproduce`` writes.
-RESULTS = ROOT / "results"
-
-
-def results_dir(override: str | Path = "") -> Path:
-    """The results folder: ``override`` if given (tests pass a temporary folder), else ``results/``.
-
-    The ``figures/``, ``tables/``, ``models/`` and ``rerun/`` sub-folders are created.
-    """
-    base = Path(override) if str(override) else RESULTS
-    for sub in ("figures", "tables", "models", "rerun"):
-        (base / sub).mkdir(parents=True, exist_ok=True)
-    return base
-
-
-def resolve(path: str | Path) -> Path:
-    """An absolute path as given; a relative one against the repository root, wherever the
-    notebook runs (``"data/processed/x.csv"`` means the repository's, not ``notebooks/data/...``)."""
-    path = Path(path).expanduser()
-    return path if path.is_absolute() else ROOT / path
+sys.modules[__name__] = _moved

@@ -3,7 +3,7 @@
 A dataset whose numbers are right for another unit is the commonest silent
 error: κ in 1/m is 1000 times too large, λ in m 1000 times too small,
 pressures in bar or MPa 100 or 1000 times too small. The checks live with the
-column schema (:meth:`pdmap.schema.Schema.check`), which knows every column's
+column schema (:meth:`pdmap.acquisition.schema.Schema.check`), which knows every column's
 unit; :func:`check_planar` is that check for the paper's four columns.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from numpy.typing import ArrayLike
 
-from pdmap.schema import PLANAR, UnitsWarning
+from pdmap.acquisition.schema import PLANAR, UnitsWarning
 
 #: The planar dataset's columns (the CSV header), units in the names.
 PLANAR_COLUMNS = PLANAR.names

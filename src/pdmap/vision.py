@@ -30,8 +30,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap.camera import Frameset
-from pdmap.kinematics import arc_offsets
+from pdmap.hardware.camera import Frameset
+from pdmap.physics.kinematics import arc_offsets
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """How good a trained map is, and what its lattice shows: U-matrix, hits, QE and TE.
 
 Functions of the weights in the map's scaled units and of its lattice
-(:class:`pdmap.grid.Lattice`), for lattices of any dimension.
+(:class:`pdmap.som.grid.Lattice`), for lattices of any dimension.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap.grid import Lattice
+from pdmap.som.grid import Lattice
 
 #: Which lattice neighbours a U-matrix averages over: the edge neighbours (4 on a
 #: 2-D lattice, 6 on a 3-D one) or every node at most one step away on each axis

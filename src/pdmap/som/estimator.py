@@ -1,78 +1,38 @@
 """The self-organizing map of section 2.2 of the paper (equations 5-8).
 
 A lattice of nodes (``rows x cols`` as in the paper, or any dimension); node j
-sits at lattice position r^j (:class:`pdmap.grid.Lattice`) and carries a
+sits at lattice position r^j (:class:`pdmap.som.grid.Lattice`) and carries a
 weight vector w^j of the data's dimension.
 Training data are in physical units; the map scales each column to [0, 1]
 with the training data's range (saved with the map) and works in those units.
 
 Online training is the paper's algorithm exactly (see
-:func:`pdmap.som_kernels.online_epoch`); batch training is Kohonen's batch
+:func:`pdmap.kernels.online_epoch`); batch training is Kohonen's batch
 map with the same Gaussian and the same schedule for σ. ``complete`` is
 partial-vector prediction: the paper's nearest node (``method="bmu"``) or,
 by default, a local linear model over the nearest nodes
-(:mod:`pdmap.local_linear`); rows outside what the map learned are flagged.
+(:mod:`pdmap.som.local_linear`); rows outside what the map learned are flagged.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
-import time
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from tqdm.auto import tqdm
 
-from pdmap import checks, local_linear, som_io, som_kernels, som_quality
-from pdmap.errors import OutsideMapWarning
-from pdmap.grid import Lattice
-from pdmap.schema import Schema
-from pdmap.som_init import INITS, initial_weights
+from pdmap import checks
+from pdmap.acquisition.schema import Schema
+from pdmap.som import files, kernels, local_linear, prediction, quality, training
+from pdmap.som.grid import Lattice
+from pdmap.som.init import INITS, initial_weights
 
 #: Training residuals kept with the map to tell when a query lies outside it.
 SUPPORT_ROWS = 10_000
-COMPLETION_METHODS = ("local", "bmu")
-ON_OUTSIDE = ("warn", "nan", "raise", "ignore")
-
-
-#: Default share of the initial σ - σ̃ (and γ - γ̃) gap left at the last update.
-FINAL_GAP = 0.01
-
-
-def time_constant_for(n_steps: int, final_gap: float = FINAL_GAP) -> float:
-    """η such that equation 8 shrinks the gap to ``final_gap`` over ``n_steps`` steps.
-
-    Equation 8 gives σ_t - σ̃ = (σ_0 - σ̃)(1 - 1/η)^t, so the value used at the
-    last step, t = n_steps - 1, is σ̃ + final_gap (σ_0 - σ̃) when
-    η = 1 / (1 - final_gap^(1/(n_steps - 1))).
-    """
-    if n_steps < 2:
-        return 1.0
-    return 1.0 / (1.0 - final_gap ** (1.0 / (n_steps - 1)))
-
-
-def schedule(start: float, final: float, eta: float, n_steps: int) -> NDArray[np.float64]:
-    """The values of equation 8, v_{t+1} = v_t - (v_t - ṽ)/η, for t = 0 .. n_steps - 1."""
-    return final + (start - final) * (1.0 - 1.0 / eta) ** np.arange(n_steps)
-
-
-def _gain(name: str, value: object) -> float:
-    """A learning gain of equation 7: in (0, 1], or the update would overshoot the sample."""
-    gain = checks.positive(name, value)
-    if gain > 1:
-        raise ValueError(f"{name} must be at most 1 (equation 7 would overshoot), got {value}")
-    return gain
-
-
-def _check_eta(eta: object) -> None:
-    """η of equation 8: None (chosen per fit) or at least 1, or the schedule would overshoot."""
-    if eta is not None and not (checks.positive("eta", eta) >= 1):
-        raise ValueError(f"eta must be at least 1 (equation 8 would overshoot), got {eta}")
 
 
 #: The constructor's parameters, in order: what get_params, set_params and clone handle.
@@ -88,7 +48,7 @@ PARAMETERS = (
     "eta",
     "init",
 )
-#: Fitted attributes: the map's state, saved with it (pdmap.som_io) and replaced as a whole.
+#: Fitted attributes: the map's state, saved with it (pdmap.som.files) and replaced as a whole.
 FITTED = (
     "weights_",
     "offset_",
@@ -109,7 +69,7 @@ class SOM:
 
     rows, cols, shape
         The lattice: ``SOM(rows, cols)`` for the paper's 2-D one, or
-        ``shape=(r, c, d)`` for a lattice of any dimension (:class:`pdmap.grid.Lattice`).
+        ``shape=(r, c, d)`` for a lattice of any dimension (:class:`pdmap.som.grid.Lattice`).
     sigma
         σ_0, the initial neighbourhood width in lattice units (eq. 6).
         Default (None) 1 node when the map starts ordered (``init="pca"`` or
@@ -263,9 +223,9 @@ class SOM:
         if self.sigma is not None:
             checks.positive("sigma", self.sigma)
         checks.positive("sigma_final", self.sigma_final)
-        _gain("gamma", self.gamma)
-        _gain("gamma_final", self.gamma_final)
-        _check_eta(self.eta)
+        training.check_gain("gamma", self.gamma)
+        training.check_gain("gamma_final", self.gamma_final)
+        training.check_eta(self.eta)
 
     # -- training -----------------------------------------------------------------------
     def fit(
@@ -284,7 +244,7 @@ class SOM:
         ``mode="online"`` is the paper's sequential rule, ``"batch"`` Kohonen's
         batch map. ``shuffle`` presents each epoch's samples in a seeded random
         order (online only; ``False`` keeps the data order). ``feature_names``
-        name the columns, whose units are then checked (:mod:`pdmap.schema`).
+        name the columns, whose units are then checked (:mod:`pdmap.acquisition.schema`).
         ``on_epoch(e, som)`` is called after each epoch (e = 1, 2, ...) with the
         map being trained, e.g. to trace errors.
         """
@@ -295,7 +255,7 @@ class SOM:
         _check_training_options(mode, epochs)
         if feature_names is not None and len(feature_names) != data.shape[1]:
             raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
-        if feature_names is not None:  # the units checks of these columns (pdmap.schema)
+        if feature_names is not None:  # their units checks (pdmap.acquisition.schema)
             Schema.from_names(feature_names).check(data, "training data")
         lo, hi = data.min(axis=0), data.max(axis=0)
         new = self.clone()
@@ -336,10 +296,10 @@ class SOM:
         if len(scaled) < 2:
             raise ValueError(f"training needs at least 2 samples, got {len(scaled)}")
         _check_training_options(mode, epochs)
-        _check_eta(eta)
+        training.check_eta(eta)
         new = self._copy()
         new.sigma_ = new.sigma_ if sigma is None else checks.positive("sigma", sigma)
-        new.gamma_ = new.gamma_ if gamma is None else _gain("gamma", gamma)
+        new.gamma_ = new.gamma_ if gamma is None else training.check_gain("gamma", gamma)
         new._train(
             scaled,
             mode,
@@ -387,7 +347,7 @@ class SOM:
     def _residuals(self, scaled: NDArray) -> NDArray:
         """Scaled residuals x - w^i of training samples to their winners (the map's support)."""
         flat = self._flat()
-        winners = som_kernels.nearest_nodes(flat, scaled)[1]
+        winners = kernels.nearest_nodes(flat, scaled)[1]
         return self._subsample(scaled - flat[winners])
 
     def _subsample(self, residuals: NDArray) -> NDArray:
@@ -396,48 +356,26 @@ class SOM:
         keep = np.random.default_rng(self.seed).choice(len(residuals), SUPPORT_ROWS, replace=False)
         return residuals[np.sort(keep)]
 
-    def _train(
-        self,
-        scaled: NDArray,
-        mode: str,
-        epochs: int,
-        shuffle: bool,
-        progress: bool,
-        eta: float | None,
-        on_epoch: Callable[[int, SOM], None] | None = None,
-    ) -> None:
-        bar = tqdm(range(epochs), desc=f"SOM {mode}", disable=not progress, leave=False)
-        shape = self.weights_.shape
-        if mode == "online":
-            n_steps = epochs * len(scaled)
-            eta = eta if eta is not None else time_constant_for(n_steps)
-            dim = shape[-1]
-            weights_t = np.ascontiguousarray(self.weights_.reshape(-1, dim).T)
-            lattice = self.lattice
-            for epoch in bar:
-                order = self.rng_.permutation(len(scaled)) if shuffle else np.arange(len(scaled))
-                schedule_now = (self.sigma_, self.gamma_, self.sigma_final, self.gamma_final, eta)
-                if lattice.ndim == 2:
-                    self.sigma_, self.gamma_ = som_kernels.online_epoch(
-                        weights_t, lattice.shape[1], scaled, order, *schedule_now
-                    )
-                else:
-                    self.sigma_, self.gamma_ = som_kernels.online_epoch_nd(
-                        weights_t, np.array(lattice.shape), scaled, order, *schedule_now
-                    )
-                self.n_updates_ += len(scaled)
-                if on_epoch is not None:
-                    self.weights_ = weights_t.T.reshape(shape).copy()
-                    on_epoch(epoch + 1, self)
-            self.weights_ = weights_t.T.reshape(shape).copy()
-        else:
-            eta = eta if eta is not None else time_constant_for(epochs)
-            for epoch in bar:
-                self.weights_ = som_kernels.batch_epoch(self.weights_, scaled, self.sigma_)
-                self.sigma_ -= (self.sigma_ - self.sigma_final) / eta
-                self.n_updates_ += 1
-                if on_epoch is not None:
-                    on_epoch(epoch + 1, self)
+    def _train(self, scaled, mode, epochs, shuffle, progress, eta, on_epoch=None) -> None:
+        """Train in place (on the copy ``fit`` and ``partial_fit`` make): :func:`training.train`."""
+
+        def after_epoch(epoch: int, weights: NDArray, sigma: float, gamma: float) -> None:
+            self.weights_, self.sigma_, self.gamma_ = weights, sigma, gamma
+            self.n_updates_ += len(scaled) if mode == "online" else 1
+            if on_epoch is not None:
+                on_epoch(epoch, self)
+
+        training.train(
+            self.weights_,
+            scaled,
+            mode,
+            epochs,
+            self.rng_ if shuffle else None,
+            (self.sigma_, self.gamma_, self.sigma_final, self.gamma_final),
+            eta,
+            after_epoch,
+            progress,
+        )
 
     # -- using the map --------------------------------------------------------------------
     @property
@@ -456,11 +394,11 @@ class SOM:
 
     def bmu(self, X: ArrayLike) -> NDArray[np.int64]:
         """Flat index of each row's best-matching unit (equation 5); NaN-free rows only."""
-        return som_kernels.nearest_nodes(self._flat(), self.to_scaled(X))[1]
+        return kernels.nearest_nodes(self._flat(), self.to_scaled(X))[1]
 
     def sample_errors(self, X: ArrayLike) -> NDArray[np.float64]:
         """Distance from each row to its best-matching unit, scaled units, ``(n,)``."""
-        return som_kernels.nearest_nodes(self._flat(), self.to_scaled(X))[0]
+        return kernels.nearest_nodes(self._flat(), self.to_scaled(X))[0]
 
     def complete(
         self,
@@ -480,7 +418,7 @@ class SOM:
 
         ``method="local"`` (default): a ridge-regularised local linear model
         over the ``neighbours`` nodes nearest on the known columns
-        (:func:`pdmap.local_linear.local_linear`): it interpolates between
+        (:func:`pdmap.som.local_linear.local_linear`): it interpolates between
         nodes instead of snapping to one. ``method="bmu"``: the paper's
         nearest node, the unknown columns read off the best-matching unit
         found on the known columns (ties to the lowest index, as :meth:`bmu`).
@@ -491,39 +429,12 @@ class SOM:
         ``"nan"`` leaves their unknown entries NaN, ``"raise"`` raises
         ``ValueError``, ``"ignore"`` predicts silently.
         """
-        if method not in COMPLETION_METHODS:
-            raise ValueError(
-                f"unknown completion method {method!r}; available: {COMPLETION_METHODS}"
-            )
-        if on_outside not in ON_OUTSIDE:
-            raise ValueError(f"on_outside must be one of {ON_OUTSIDE}, got {on_outside!r}")
-        _check_local_options(neighbours, ridge)
+        prediction.check_options(method, on_outside, neighbours, ridge)
         data = self._validate_partial(X)
-        scaled = (data - self.offset_) / self.scale_
-        flat = self._flat()
-        if method == "bmu":
-            filled = local_linear.nearest_node(flat, scaled)
-        else:
-            filled = local_linear.local_linear(flat, scaled, neighbours, ridge)
-        out = self.offset_ + self.scale_ * filled
-        out[~np.isnan(data)] = data[~np.isnan(data)]  # known entries exactly as given
-        outside = self.outside(data)
-        if outside.any() and on_outside != "ignore":
-            rows = np.flatnonzero(outside)
-            listed = ", ".join(map(str, rows[:10])) + (", ..." if len(rows) > 10 else "")
-            message = (
-                f"{len(rows)} of {len(data)} rows lie outside what the map learned "
-                f"(farther from it on their known columns than any training sample): rows {listed}"
-            )
-            if on_outside == "raise":
-                raise ValueError(message)
-            if on_outside == "nan":
-                out[np.ix_(rows, np.arange(out.shape[1]))] = np.where(
-                    np.isnan(data[rows]), np.nan, data[rows]
-                )
-            else:
-                warnings.warn(message, OutsideMapWarning, stacklevel=2)
-        return out
+        flat, support = self._flat(), self.support_
+        return prediction.complete(
+            flat, self.offset_, self.scale_, support, data, method, neighbours, ridge, on_outside
+        )
 
     def jacobian(
         self,
@@ -535,19 +446,13 @@ class SOM:
 
         Every row must have the same pattern of NaN (the unknown columns U);
         the derivative is the slope of the local linear model that
-        :meth:`complete` evaluates (:func:`pdmap.local_linear.local_affine`):
+        :meth:`complete` evaluates (:func:`pdmap.som.local_linear.local_affine`):
         with [p1, p23, NaN, NaN] rows, ∂(λ, κ)/∂(p1, p23), the "local
         Jacobian-like transformation" a controller needs.
         """
-        _check_local_options(neighbours, ridge)
+        prediction.check_options("local", "warn", neighbours, ridge)
         data = self._validate_partial(X)
-        missing = np.isnan(data)
-        if not missing.any() or np.any(missing != missing[0]):
-            raise ValueError("every row needs the same unknown (NaN) columns, at least one")
-        known = ~missing[0]
-        scaled = (data[:, known] - self.offset_[known]) / self.scale_[known]
-        _, slope = local_linear.local_affine(self._flat(), scaled, known, neighbours, ridge)
-        return slope * self.scale_[~known][None, :, None] / self.scale_[known][None, None, :]
+        return prediction.jacobian(self._flat(), self.offset_, self.scale_, data, neighbours, ridge)
 
     def outside(self, X: ArrayLike) -> NDArray[np.bool_]:
         """Whether each row's known part lies outside what the map learned, ``(n,)``.
@@ -560,34 +465,19 @@ class SOM:
         no training support and flag nothing.
         """
         data = self._validate_partial(X)
-        flags = np.zeros(len(data), dtype=bool)
-        if self.support_ is None or not len(self.support_):
-            return flags
-        scaled = (data - self.offset_) / self.scale_
-        flat = self._flat()
-        for missing, index in local_linear.patterns_of(scaled):
-            if not missing.any():  # nothing to predict: a complete row is never flagged
-                continue
-            known = ~missing
-            reach = np.linalg.norm(self.support_[:, known], axis=1).max()
-            gap = som_kernels.nearest_nodes(
-                np.ascontiguousarray(flat[:, known]),
-                np.ascontiguousarray(scaled[np.ix_(index, known)]),
-            )[0]
-            flags[index] = gap > reach * (1.0 + 1e-9) + 1e-12
-        return flags
+        return prediction.outside(self._flat(), self.offset_, self.scale_, self.support_, data)
 
     def umatrix(
         self, neighbourhood: str | int = "edges", normalise: bool = False
     ) -> NDArray[np.float64]:
         """U-matrix, ``shape``: each node's mean weight distance, in scaled units, to its
-        lattice neighbours (:func:`pdmap.som_quality.umatrix`).
+        lattice neighbours (:func:`pdmap.quality.umatrix`).
 
         ``neighbourhood="edges"`` (or 4): the edge neighbours, pdmap's default and the
         one its figures use; ``"all"`` (or 8) adds the diagonal ones, as MiniSom's
         ``distance_map`` and somoclu do, with ``normalise=True`` as MiniSom's is.
         """
-        return som_quality.umatrix(self.check_fitted(), neighbourhood, normalise)
+        return quality.umatrix(self.check_fitted(), neighbourhood, normalise)
 
     def component_planes(self) -> NDArray[np.float64]:
         """One lattice image per input column, physical units, ``(d, *shape)``."""
@@ -605,8 +495,8 @@ class SOM:
     def topographic_error(self, X: ArrayLike) -> float:
         """Share of rows whose first and second best-matching units are not lattice
         neighbours (diagonals included: the 8-neighbourhood on a 2-D lattice)."""
-        _, nearest = som_kernels.nearest_nodes(self._flat(), self.to_scaled(X), k=2)
-        return som_quality.topographic_error(self.lattice, nearest[:, 0], nearest[:, 1])
+        _, nearest = kernels.nearest_nodes(self._flat(), self.to_scaled(X), k=2)
+        return quality.topographic_error(self.lattice, nearest[:, 0], nearest[:, 1])
 
     # -- persistence ----------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
@@ -630,14 +520,14 @@ class SOM:
 
     def save(self, path: str | Path) -> Path:
         """Write the map to an ``.npz`` (no pickle) with its metadata as JSON inside,
-        atomically (:func:`pdmap.som_io.save`)."""
-        return som_io.save(self, path)
+        atomically (:func:`pdmap.files.save`)."""
+        return files.save(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> SOM:
         """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly
-        (:func:`pdmap.som_io.load`)."""
-        return som_io.load(path, cls)
+        (:func:`pdmap.files.load`)."""
+        return files.load(path, cls)
 
     # -- helpers --------------------------------------------------------------------------
     def check_fitted(self) -> NDArray:
@@ -695,33 +585,3 @@ def _check_training_options(mode: str, epochs: int) -> None:
     if mode not in ("online", "batch"):
         raise ValueError(f"mode must be 'online' or 'batch', got {mode!r}")
     checks.integer("epochs", epochs, 1)
-
-
-def _check_local_options(neighbours: int, ridge: float) -> None:
-    checks.integer("neighbours", neighbours, 1)
-    checks.positive("ridge", ridge)
-
-
-def training_curve(
-    som: SOM, X: ArrayLike, epochs: int, mode: str = "online", every: int = 1, **fit_options
-) -> dict[str, NDArray[np.float64]]:
-    """Train ``som`` on X and trace its errors: epoch, training seconds, QE and TE.
-
-    Errors are evaluated on X after every ``every`` epochs and the last one;
-    the time spent evaluating them is not counted as training time.
-    """
-    rows: list[tuple[float, float, float, float]] = []
-    clock = {"eval": 0.0}
-    start = time.perf_counter()
-
-    def trace(epoch: int, trained: SOM) -> None:
-        if epoch % every and epoch != epochs:
-            return
-        t0 = time.perf_counter()
-        elapsed = t0 - start - clock["eval"]
-        rows.append((epoch, elapsed, trained.quantization_error(X), trained.topographic_error(X)))
-        clock["eval"] += time.perf_counter() - t0
-
-    som.fit(X, mode=mode, epochs=epochs, on_epoch=trace, **fit_options)
-    table = np.array(rows)
-    return {"epoch": table[:, 0], "seconds": table[:, 1], "qe": table[:, 2], "te": table[:, 3]}

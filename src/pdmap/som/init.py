@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap.grid import Lattice
+from pdmap.som.grid import Lattice
 
 INITS = ("pca", "random")
 

@@ -243,7 +243,7 @@ class Schema:
     # -- other schemas -------------------------------------------------------------------
     def with_history(self, lags: Sequence[int], columns: Sequence[str]) -> Schema:
         """This schema followed by, for each lag l and column c, ``lag<l>_<c>`` (see
-        :func:`pdmap.history.with_history` for the values)."""
+        :func:`pdmap.acquisition.history.with_history` for the values)."""
         self.index(list(columns))
         extra = tuple(
             replace(
@@ -347,7 +347,7 @@ def _findings(
     return found
 
 
-#: The planar schema of the paper: x = [p1, p23, λ, κ] (equation 4), κ signed (pdmap.kinematics).
+#: The planar schema of the paper: x = [p1, p23, λ, κ] (equation 4), κ signed (pdmap.physics.kinematics).
 PLANAR = Schema(
     (
         pressure("p1_kpa", (0,), "p1 [kPa]"),

@@ -33,7 +33,7 @@ def series_starts(series: ArrayLike) -> NDArray[np.int64]:
         values, counts = np.unique(ids[firsts], return_counts=True)
         raise ValueError(
             f"series id {values[counts > 1][0]!r} comes back after another id: "
-            "give each run its own id (pdmap.datasets run ids change at every gap)"
+            "give each run its own id (pdmap.acquisition.datasets run ids change at every gap)"
         )
     return firsts[np.cumsum(new) - 1]
 

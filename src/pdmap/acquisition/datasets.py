@@ -8,10 +8,10 @@ On disk (format 2) a dataset is one CSV, written atomically::
 
 ``time_s`` is the recording's clock (NaN where a source had none), ``run_id``
 changes at every gap (a frame vision flagged, a frame missing from the camera
-file, a new run), so that history columns (:mod:`pdmap.history`) never join
+file, a new run), so that history columns (:mod:`pdmap.acquisition.history`) never join
 samples across one; ``frame_number`` is the camera frame the row was measured
 on (-1 for data without frames). The columns after them are the schema's
-(:mod:`pdmap.schema`).
+(:mod:`pdmap.acquisition.schema`).
 
 Format 1 (header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm``, frame numbers in a
 ``<name>.frames.csv`` sidecar) still loads, with the planar schema, unknown
@@ -33,9 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import atomic
+from pdmap.acquisition.schema import KNOWN, PLANAR, SPATIAL, Schema
+from pdmap.acquisition.tabular import numeric_rows
 from pdmap.errors import RecordingError
-from pdmap.schema import KNOWN, PLANAR, SPATIAL, Schema
-from pdmap.tabular import numeric_rows
 
 FORMAT_VERSION = 2
 #: The columns every format-2 dataset starts with, before its schema's.

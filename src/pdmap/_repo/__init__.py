@@ -1,0 +1,1 @@
+"""Repository tooling, not part of the library's API: paths of the repository, tables, the notebook runner."""

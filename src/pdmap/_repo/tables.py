@@ -1,0 +1,52 @@
+"""The one way a notebook writes a table: CSV for machines, Markdown for the README, atomically."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from pdmap import atomic
+
+
+def _cell(value: object, digits: int) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else f"{value:.{digits}f}"
+    return str(value)
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    with atomic.replacing(path, "w") as stream:
+        stream.write(text)
+
+
+def _columns_and_cells(rows: Sequence[dict], path: str | Path, digits: int) -> tuple[list, list]:
+    if not rows:
+        raise ValueError(f"{path}: no rows to write")
+    columns = list(rows[0])
+    for i, row in enumerate(rows):
+        if list(row) != columns:
+            raise ValueError(f"{path}: row {i} has columns {list(row)}, expected {columns}")
+    return columns, [[_cell(row[c], digits) for c in columns] for row in rows]
+
+
+def write(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
+    """Write ``rows`` (dicts with the same keys, in column order) as CSV at ``path`` (.csv).
+
+    Floats get ``digits`` decimals (NaN: empty), so the same numbers give the
+    same bytes.
+    """
+    path = Path(path).with_suffix(".csv")
+    columns, body = _columns_and_cells(rows, path, digits)
+    _write_atomically(path, "\n".join(",".join(r) for r in [columns, *body]) + "\n")
+    return path
+
+
+def write_markdown(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
+    """Write ``rows`` as a Markdown table at ``path`` (.md), for the README and for reading."""
+    path = Path(path).with_suffix(".md")
+    columns, body = _columns_and_cells(rows, path, digits)
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(r) + " |" for r in body]
+    _write_atomically(path, "\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,1 @@
+"""Acquisition: babbling schedules, session recordings, the column schema, datasets, importers."""

@@ -1,0 +1,90 @@
+"""Pressure schedules for motor babbling: slow ramps, as in section 3.2 of the paper."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap import checks
+
+
+def piecewise_linear(
+    knot_times_s: ArrayLike, knot_pressures_kpa: ArrayLike, dt_s: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sample straight ramps between knots every ``dt_s``.
+
+    ``knot_pressures_kpa`` is ``(n_knots,)`` or ``(n_knots, n_channels)``;
+    returns times ``(n,)`` and pressures ``(n, n_channels)`` from the first
+    knot to the last.
+    """
+    checks.positive("dt_s", dt_s)
+    knots_t = np.asarray(knot_times_s, dtype=float)
+    knots_p = np.asarray(knot_pressures_kpa, dtype=float)
+    if knots_p.ndim == 1:
+        knots_p = knots_p[:, None]
+    if knots_t.ndim != 1 or len(knots_t) != len(knots_p) or np.any(np.diff(knots_t) < 0):
+        raise ValueError("knot times must be one non-decreasing value per knot")
+    t = np.arange(knots_t[0], knots_t[-1] + 0.5 * dt_s, dt_s)
+    p = np.column_stack([np.interp(t, knots_t, col) for col in knots_p.T])
+    return t, p
+
+
+#: The planar protocol: (p1, p23) knots as fractions of the maximum pressure.
+#: p1 alone, p23 alone, both together, then crossings (one rising as the other falls).
+PLANAR_KNOTS = (
+    (0, 0),
+    (1, 0),
+    (0, 0),  # p1 alone: right bending
+    (0, 1),
+    (0, 0),  # p23 alone: left bending
+    (1, 1),
+    (0, 0),  # both: extension
+    (1, 0),
+    (0, 1),
+    (1, 0),
+    (0, 0),  # crossings through the centre
+    (0.5, 0.5),
+    (1, 0.5),
+    (0.5, 1),
+    (0, 0),  # partial pressures
+)
+
+
+def planar_babbling(
+    n_samples: int = 734, sample_rate_hz: float = 4.0, max_pressure_kpa: float = 100.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The planar babbling schedule of section 3.2: slow ramps with p2 = p3.
+
+    Equal-duration ramps through :data:`PLANAR_KNOTS`, sampled ``n_samples``
+    times at ``sample_rate_hz``. Returns sample times ``(n,)`` [s] and
+    commanded pressures ``(n, 3)`` [kPa] for chambers 1, 2, 3.
+    """
+    if n_samples < 2 or sample_rate_hz <= 0 or max_pressure_kpa <= 0:
+        raise ValueError("need at least 2 samples, a positive rate and a positive pressure")
+    times = np.arange(n_samples) / sample_rate_hz
+    knots = max_pressure_kpa * np.asarray(PLANAR_KNOTS, dtype=float)
+    knot_times = np.linspace(0.0, times[-1], len(knots))
+    p1 = np.interp(times, knot_times, knots[:, 0])
+    p23 = np.interp(times, knot_times, knots[:, 1])
+    return times, np.column_stack([p1, p23, p23])
+
+
+#: Ramps of :data:`PLANAR_KNOTS` that show one motion each (knot from, knot to).
+PLANAR_MOTIONS = {
+    "right bending (p1 alone)": (0, 1),
+    "left bending (p23 alone)": (2, 3),
+    "extension (both pressures)": (4, 5),
+}
+
+
+def planar_motion_rows(times_s: ArrayLike, motion: str) -> NDArray[np.int64]:
+    """Indices of the samples of a planar babbling run (its sample times ``times_s`` [s],
+    from the start of the schedule) that lie on one ramp of :data:`PLANAR_MOTIONS`."""
+    if motion not in PLANAR_MOTIONS:
+        raise ValueError(f"unknown motion {motion!r}; available: {list(PLANAR_MOTIONS)}")
+    times = np.asarray(times_s, dtype=float)
+    if times.ndim != 1 or len(times) < 2:
+        raise ValueError("need the sample times of a whole run (at least 2)")
+    knot_times = np.linspace(times[0], times[-1], len(PLANAR_KNOTS))
+    first, last = PLANAR_MOTIONS[motion]
+    return np.flatnonzero((times >= knot_times[first]) & (times <= knot_times[last]))

@@ -1,0 +1,343 @@
+"""Bring your own robot: a lab's existing data into pdmap, without hand editing.
+
+Three ways in, one per kind of data a lab already has:
+
+* a CSV in pdmap's format (header ``p1_kpa,p23_kpa,lambda_mm,kappa_per_mm``,
+  template in ``data/templates/dataset_template.csv``): :func:`pdmap.acquisition.session.load_dataset`;
+* a CSV with other column names or units: :func:`import_csv`, given which of
+  its columns is which and in what unit;
+* a RealSense recording (``.db3``) and a pressure log written by other
+  software: :func:`import_session` turns them into a pdmap session folder
+  (camera file, pressure log on the frames' times, ``recording.json`` with
+  the provenance and checksums) that notebook 02 replays like any other.
+  Command line: ``python -m pdmap.acquisition.importers --help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import shutil
+import sys
+import warnings
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import pdmap
+from pdmap.acquisition import session
+from pdmap.acquisition.schema import PLANAR
+from pdmap.acquisition.session import DATASET_COLUMNS, Dataset, RecordingError
+from pdmap.errors import UnitsWarning
+from pdmap.hardware.camera import play_recording, recorded_frame_counts
+
+#: Units a source column may be in, and the factor to pdmap's unit.
+UNIT_FACTORS = {
+    "kpa": {
+        "kPa": 1.0,
+        "Pa": 1e-3,
+        "hPa": 0.1,
+        "bar": 100.0,
+        "mbar": 0.1,
+        "MPa": 1e3,
+        "psi": 6.894757,
+    },
+    "mm": {"mm": 1.0, "cm": 10.0, "m": 1e3, "um": 1e-3},
+    "per_mm": {"1/mm": 1.0, "1/cm": 0.1, "1/m": 1e-3},
+    "s": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9},
+}
+
+
+def unit_factor(quantity: str, unit: str) -> float:
+    """The factor from ``unit`` to pdmap's unit of ``quantity`` ('kpa', 'mm', 'per_mm', 's')."""
+    table = UNIT_FACTORS[quantity]
+    if unit not in table:
+        raise ValueError(f"unknown unit {unit!r} for {quantity}; known: {sorted(table)}")
+    return table[unit]
+
+
+def _quantity(column: str) -> str:
+    return "per_mm" if column.endswith("per_mm") else column.rsplit("_", 1)[-1]
+
+
+def _read_table(path: Path) -> tuple[list[str], list[list[str]]]:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: not found")
+    with path.open(newline="") as handle:
+        rows = list(csv.reader(handle))
+    if not rows:
+        raise ValueError(f"{path}: empty file")
+    return [h.strip() for h in rows[0]], rows[1:]
+
+
+def _column(path: Path, header: list[str], rows: list[list[str]], name: str) -> NDArray[np.float64]:
+    if name not in header:
+        raise ValueError(f"{path}: no column {name!r}; the file has {header}")
+    k = header.index(name)
+    values = np.empty(len(rows))
+    for i, row in enumerate(rows):
+        try:
+            values[i] = float(row[k])
+        except (ValueError, IndexError):
+            cell = row[k] if k < len(row) else "(missing)"
+            raise ValueError(
+                f"{path}, row {i + 2}, column {name!r}: {cell!r} is not a number"
+            ) from None
+        if not np.isfinite(values[i]):
+            raise ValueError(f"{path}, row {i + 2}, column {name!r}: value is not finite")
+    return values
+
+
+def import_csv(
+    path: str | Path,
+    columns: dict[str, str | Sequence[str]],
+    units_of: dict[str, str] | None = None,
+) -> Dataset:
+    """A dataset from a CSV with other column names or units.
+
+    ``columns`` maps each of pdmap's columns (``p1_kpa``, ``p23_kpa``,
+    ``lambda_mm``, ``kappa_per_mm``) to the source's column name, or to a list
+    of names to average (``"p23_kpa": ["p2", "p3"]``). ``units_of`` gives the
+    source unit of a pdmap column where it is not pdmap's (``{"p1_kpa": "bar",
+    "kappa_per_mm": "1/m"}``; see :data:`UNIT_FACTORS`). Values are converted,
+    checked for plausibility (:meth:`pdmap.acquisition.schema.Schema.check`) and returned;
+    errors name the file, the row and the column.
+    """
+    path = Path(path)
+    units_of = units_of or {}
+    missing = [c for c in DATASET_COLUMNS if c not in columns]
+    extra = [c for c in list(columns) + list(units_of) if c not in DATASET_COLUMNS]
+    if missing or extra:
+        raise ValueError(
+            f"columns must map exactly {list(DATASET_COLUMNS)}; missing {missing}, unknown {extra}"
+        )
+    factors = {
+        name: unit_factor(_quantity(name), units_of.get(name, _default_unit(name)))
+        for name in DATASET_COLUMNS
+    }
+    header, rows = _read_table(path)
+    if not rows:
+        raise ValueError(f"{path}: no samples")
+    out = np.empty((len(rows), 4))
+    for j, name in enumerate(DATASET_COLUMNS):
+        sources = [columns[name]] if isinstance(columns[name], str) else list(columns[name])
+        values = np.mean([_column(path, header, rows, s) for s in sources], axis=0)
+        out[:, j] = values * factors[name]
+    PLANAR.check(out, str(path))
+    return Dataset(out)
+
+
+def _default_unit(column: str) -> str:
+    return {"kpa": "kPa", "mm": "mm", "per_mm": "1/mm"}[_quantity(column)]
+
+
+def import_session(
+    recording: str | Path,
+    pressure_log: str | Path,
+    folder: str | Path,
+    *,
+    time_column: str,
+    pressure_columns: Sequence[str],
+    calibration: dict[str, Any],
+    time_unit: str = "s",
+    pressure_unit: str = "kPa",
+    time_offset_s: float = 0.0,
+    valve_full_scale_kpa: float = 200.0,
+    description: str = "",
+) -> Path:
+    """A pdmap session folder from a RealSense recording and another program's pressure log.
+
+    ``recording`` is a RealSense ``.db3``; ``pressure_log`` a CSV with a time
+    column and one pressure column per chamber (``pressure_columns``: three
+    names, chambers 1, 2, 3, in ``pressure_unit``). Each frame's pressures are
+    the log interpolated linearly at the frame's timestamp, after adding
+    ``time_offset_s`` to the log's times (0 when both clocks start together);
+    frames outside the log's time span are left out with a warning. The log
+    gives one pressure per chamber, written as both the commanded and the
+    measured pressure. ``calibration`` is the camera calibration of
+    :class:`pdmap.vision.Calibration` as a mapping (``base_px`` at least).
+    ``folder`` must not exist; ``recording.json`` records the sources, their
+    sha256, the importer's settings and ``description``.
+    """
+    from pdmap.vision import Calibration
+
+    recording, pressure_log, folder = Path(recording), Path(pressure_log), Path(folder)
+    if recording.suffix != ".db3":
+        raise ValueError(
+            f"{recording}: pdmap reads RealSense .db3 recordings; convert .bag files with the RealSense tools first"
+        )
+    if len(pressure_columns) != 3:
+        raise ValueError(
+            f"pressure_columns must name 3 columns (chambers 1, 2, 3), got {list(pressure_columns)}"
+        )
+    recorded_frame_counts(recording)  # a readable recording, or a clear error now
+    cal = Calibration(**{k: tuple(v) if isinstance(v, list) else v for k, v in calibration.items()})
+    header, rows = _read_table(pressure_log)
+    if len(rows) < 2:
+        raise ValueError(f"{pressure_log}: needs at least 2 rows to interpolate, got {len(rows)}")
+    times = (
+        _column(pressure_log, header, rows, time_column) * unit_factor("s", time_unit)
+        + time_offset_s
+    )
+    if np.any(np.diff(times) <= 0):
+        bad = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 3
+        raise ValueError(
+            f"{pressure_log}, row {bad}, column {time_column!r}: time does not increase"
+        )
+    factor = unit_factor("kpa", pressure_unit)
+    pressures = np.column_stack(
+        [_column(pressure_log, header, rows, c) * factor for c in pressure_columns]
+    )
+    if pressures.min() < -1.0 or pressures.max() > valve_full_scale_kpa:
+        warnings.warn(
+            f"{pressure_log}: pressures span {pressures.min():.3g}-{pressures.max():.3g} kPa after "
+            f"converting from {pressure_unit}: is the unit right?",
+            UnitsWarning,
+            stacklevel=2,
+        )
+    frames = [(f.frame_number, f.timestamp_ms / 1e3) for f in play_recording(recording)]
+    folder.mkdir(parents=True, exist_ok=False)
+    try:
+        kept = [(n, t) for n, t in frames if times[0] <= t <= times[-1]]
+        if len(kept) < len(frames):
+            warnings.warn(
+                f"{recording}: {len(frames) - len(kept)} of {len(frames)} frames lie outside the "
+                f"pressure log's time span {times[0]:.3f}-{times[-1]:.3f} s: left out",
+                session.RecordingWarning,
+                stacklevel=2,
+            )
+        if not kept:
+            raise ValueError(
+                f"{recording} and {pressure_log}: no frame lies within the log's times (check time_offset_s)"
+            )
+        shutil.copyfile(recording, folder / session.CAMERA_FILE)
+        with (folder / session.LOG_FILE).open("w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(session.LOG_COLUMNS)
+            for k, (number, t) in enumerate(kept):
+                p = [float(np.interp(t, times, pressures[:, c])) for c in range(3)]
+                writer.writerow(
+                    [
+                        k,
+                        f"{t:.6f}",
+                        number,
+                        *(f"{v:.6f}" for v in p),
+                        *(f"{v:.6f}" for v in p),
+                        "nan",
+                        "nan",
+                    ]
+                )
+        meta = {
+            "format_version": session.FORMAT_VERSION,
+            "name": folder.name,
+            "complete": True,
+            "started": datetime.now(UTC).isoformat(timespec="seconds"),
+            "pdmap_version": pdmap.__version__,
+            "git_commit": session.git_commit(),
+            "seed": None,
+            "protocol": {"name": "imported", "description": description},
+            "n_samples_planned": len(kept),
+            "rig": {
+                "kind": "imported",
+                "calibration": json.loads(json.dumps(dataclasses.asdict(cal), default=_plain)),
+                "valve_full_scale_kpa": valve_full_scale_kpa,
+            },
+            "source": {
+                "recording": str(recording),
+                "recording_sha256": session.sha256(recording),
+                "pressure_log": str(pressure_log),
+                "pressure_log_sha256": session.sha256(pressure_log),
+                "time_column": time_column,
+                "time_unit": time_unit,
+                "time_offset_s": time_offset_s,
+                "pressure_columns": list(pressure_columns),
+                "pressure_unit": pressure_unit,
+            },
+            "n_samples": len(kept),
+            "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+            "files": {
+                name: session.sha256(folder / name)
+                for name in (session.CAMERA_FILE, session.LOG_FILE)
+            },
+        }
+        (folder / session.META_FILE).write_text(json.dumps(meta, indent=1))
+    except BaseException:
+        shutil.rmtree(
+            folder, ignore_errors=True
+        )  # a half-imported folder would look like a session
+        raise
+    return folder
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else str(value)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m pdmap.acquisition.importers",
+        description="Turn a RealSense recording and a pressure log into a pdmap session folder.",
+    )
+    parser.add_argument("recording", type=Path, help="RealSense .db3 recording")
+    parser.add_argument("pressure_log", type=Path, help="CSV written by the pressure software")
+    parser.add_argument(
+        "folder", type=Path, help="the session folder to create, e.g. data/raw/my_robot"
+    )
+    parser.add_argument("--time-column", required=True)
+    parser.add_argument(
+        "--pressure-columns", required=True, help="three names, chambers 1,2,3, comma separated"
+    )
+    parser.add_argument("--time-unit", default="s", choices=sorted(UNIT_FACTORS["s"]))
+    parser.add_argument("--pressure-unit", default="kPa", choices=sorted(UNIT_FACTORS["kpa"]))
+    parser.add_argument("--time-offset-s", type=float, default=0.0)
+    parser.add_argument("--base-px", required=True, help="x,y of the robot's base in the image")
+    parser.add_argument(
+        "--tangent", default="0,1", help="image direction from the base into the robot"
+    )
+    parser.add_argument(
+        "--normal", default="-1,0", help="image direction the tip moves under p1 alone"
+    )
+    parser.add_argument("--description", default="")
+    args = parser.parse_args(argv)
+
+    def pair(text: str, name: str) -> list[float]:
+        try:
+            x, y = (float(v) for v in text.split(","))
+        except ValueError:
+            parser.error(f"--{name} must be two numbers x,y, got {text!r}")
+        return [x, y]
+
+    folder = import_session(
+        args.recording,
+        args.pressure_log,
+        args.folder,
+        time_column=args.time_column,
+        pressure_columns=[c.strip() for c in args.pressure_columns.split(",")],
+        calibration={
+            "base_px": pair(args.base_px, "base-px"),
+            "tangent": pair(args.tangent, "tangent"),
+            "normal": pair(args.normal, "normal"),
+        },
+        time_unit=args.time_unit,
+        pressure_unit=args.pressure_unit,
+        time_offset_s=args.time_offset_s,
+        description=args.description,
+    )
+    rec = session.load_recording(folder)
+    print(
+        f"{folder}: {len(rec)} samples; replay it with notebook 02: -p recording {folder.name} -p raw_dir {folder.parent}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except (ValueError, FileNotFoundError, FileExistsError, RecordingError) as error:
+        sys.exit(f"error: {error}")

@@ -1,0 +1,426 @@
+"""Session recordings and the datasets derived from them.
+
+A recording is a folder ``data/raw/<name>/``:
+
+* ``camera.db3``: the RealSense recording (colour + depth);
+* ``pressures.csv``: one row per sample, written and flushed as it is taken:
+  sample, time, frame number, commanded and (where measured) actual
+  pressures, and for simulated rigs the true λ, κ;
+* ``recording.json``: provenance (rig, protocol, seed, package version, git
+  commit), ``complete`` (false until the recording ended normally) and the
+  sha256 of each file.
+
+An interrupted recording keeps every sample already taken and stays marked
+incomplete; :func:`load_recording` reads it as it is. :func:`extract_dataset`
+measures its frames into a dataset (:mod:`pdmap.acquisition.datasets`).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import subprocess
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm.auto import tqdm
+
+import pdmap
+from pdmap import atomic, vision
+from pdmap._repo import paths
+from pdmap.acquisition.datasets import (
+    Dataset,
+    frames_sidecar,
+    load_dataset,
+    run_ids_at_gaps,
+    write_dataset,
+)
+from pdmap.acquisition.schema import PLANAR
+from pdmap.acquisition.tabular import numeric_rows
+from pdmap.errors import RecordingError, RecordingWarning
+from pdmap.hardware import render
+from pdmap.hardware.camera import Frameset, play_recording, recorded_frame_counts
+from pdmap.hardware.rig import Capture, Rig
+from pdmap.vision import Calibration, Measurement
+
+FORMAT_VERSION = 1
+CAMERA_FILE, LOG_FILE, META_FILE = "camera.db3", "pressures.csv", "recording.json"
+LOG_COLUMNS = (
+    "sample",
+    "time_s",
+    "frame_number",
+    "p1_cmd_kpa",
+    "p2_cmd_kpa",
+    "p3_cmd_kpa",
+    "p1_actual_kpa",
+    "p2_actual_kpa",
+    "p3_actual_kpa",
+    "true_lambda_mm",
+    "true_kappa_per_mm",
+)
+DATASET_COLUMNS = PLANAR.names
+__all__ = [  # the datasets' names, kept here for scripts written against earlier releases
+    "Dataset",
+    "RecordingError",
+    "RecordingWarning",
+    "frames_sidecar",
+    "load_dataset",
+    "write_dataset",
+]
+
+
+def sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=paths.ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
+def _write_json_atomically(path: Path, content: dict[str, Any]) -> None:
+    _write_text_atomically(path, json.dumps(content, indent=2) + "\n")
+
+
+# -- recording ----------------------------------------------------------------------------
+def record(
+    rig_factory: Callable[[Path], Rig],
+    folder: str | Path,
+    times_s: ArrayLike,
+    commands_kpa: ArrayLike,
+    protocol: dict[str, Any],
+    seed: int | None = None,
+    progress: bool = False,
+    on_sample: Callable[[int, Capture], None] | None = None,
+) -> Path:
+    """Run a pressure schedule on a rig and record it into ``folder`` (which must not exist).
+
+    ``rig_factory(camera_path)`` builds the rig, recording its camera to
+    ``camera_path``. For each sample k: command p_k, let the rig advance to
+    t_{k+1}, capture, append and flush the log row. The rig vents on every
+    exit path; on an exception or Ctrl-C the folder keeps what was taken and
+    ``recording.json`` says ``complete: false``.
+    """
+    folder = Path(folder)
+    times = np.asarray(times_s, dtype=float)
+    commands = np.asarray(commands_kpa, dtype=float)
+    if commands.shape != (len(times), 3):
+        raise ValueError(
+            f"commands must be (n, 3) for n = {len(times)} times, got {commands.shape}"
+        )
+    folder.mkdir(parents=True, exist_ok=False)
+    meta: dict[str, Any] = {
+        "format_version": FORMAT_VERSION,
+        "name": folder.name,
+        "complete": False,
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "pdmap_version": pdmap.__version__,
+        "git_commit": git_commit(),
+        "seed": seed,
+        "protocol": protocol,
+        "n_samples_planned": len(times),
+    }
+    _write_json_atomically(folder / META_FILE, meta)
+    taken = 0
+    with (folder / LOG_FILE).open("w", newline="") as log, rig_factory(folder / CAMERA_FILE) as rig:
+        meta["rig"] = rig.describe()
+        _write_json_atomically(folder / META_FILE, meta)
+        writer = csv.writer(log)
+        writer.writerow(LOG_COLUMNS)
+        log.flush()
+        steps = np.diff(times, append=times[-1] + (times[-1] - times[0]) / max(1, len(times) - 1))
+        for k in tqdm(range(len(times)), desc="recording", disable=not progress):
+            sent = rig.command(commands[k])
+            rig.advance(float(steps[k]))
+            capture = rig.capture()
+            actual = capture.actual_kpa if capture.actual_kpa is not None else [math.nan] * 3
+            truth = capture.truth or {}
+            writer.writerow(
+                [
+                    k,
+                    f"{times[k] + steps[k]:.6f}",
+                    capture.frames.frame_number,
+                    *(f"{v:.6f}" for v in sent),
+                    *(f"{v:.6f}" for v in actual),
+                    f"{truth.get('lambda_mm', math.nan):.9g}",
+                    f"{truth.get('kappa_per_mm', math.nan):.9g}",
+                ]
+            )
+            log.flush()
+            os.fsync(log.fileno())  # a power cut now loses at most the sample being written
+            taken = k + 1
+            if on_sample is not None:
+                on_sample(k, capture)
+    meta.update(
+        complete=True,
+        n_samples=taken,
+        finished=datetime.now(UTC).isoformat(timespec="seconds"),
+        files={name: sha256(folder / name) for name in (CAMERA_FILE, LOG_FILE)},
+    )
+    _write_json_atomically(folder / META_FILE, meta)
+    return folder
+
+
+# -- loading and validation -----------------------------------------------------------------
+@dataclass
+class Recording:
+    folder: Path
+    meta: dict[str, Any]
+    log: dict[str, NDArray[np.float64]]
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.meta.get("complete"))
+
+    @property
+    def calibration(self) -> Calibration:
+        cal = self.meta["rig"]["calibration"]
+        optional = {}
+        if "lambda_range_mm" in cal:
+            optional["lambda_range_mm"] = tuple(cal["lambda_range_mm"])
+        if "max_abs_kappa_per_mm" in cal:
+            optional["max_abs_kappa_per_mm"] = cal["max_abs_kappa_per_mm"]
+        if "segmentation" in cal:
+            rules = {
+                k: tuple(v) if isinstance(v, list) else v for k, v in cal["segmentation"].items()
+            }
+            optional["segmentation"] = vision.Segmentation(**rules)
+        return Calibration(
+            tuple(cal["base_px"]),
+            tuple(cal["tangent"]),
+            tuple(cal["normal"]),
+            cal.get("mm_per_px"),
+            **optional,
+        )
+
+    def __len__(self) -> int:
+        return len(self.log["sample"])
+
+    @cached_property
+    def pressures_kpa(self) -> NDArray[np.float64]:
+        """Actual pressures where the rig measured them, else the commanded ones, ``(n, 3)``."""
+        actual = np.column_stack([self.log[f"p{i}_actual_kpa"] for i in (1, 2, 3)])
+        commanded = np.column_stack([self.log[f"p{i}_cmd_kpa"] for i in (1, 2, 3)])
+        return np.where(np.isnan(actual), commanded, actual)
+
+    @cached_property
+    def row_by_frame(self) -> dict[int, int]:
+        """Log row of each recorded frame number."""
+        return {int(f): i for i, f in enumerate(self.log["frame_number"])}
+
+    def rows_of(self, frame_numbers: ArrayLike) -> NDArray[np.int64]:
+        """The log row of each frame number (a KeyError names a frame the log lacks)."""
+        return np.array(
+            [self.row_by_frame[int(f)] for f in np.ravel(frame_numbers)], dtype=np.int64
+        )
+
+    def framesets(self) -> Iterator[Frameset]:
+        """The recorded frames, loss-free, in order."""
+        return play_recording(self.folder / CAMERA_FILE)
+
+    def frame_measurer(self, noise_seed: int) -> Callable[[Frameset], Measurement]:
+        """How to measure this recording's frames: a simulated rig's are noise-free, so
+        seeded camera noise is added first; a real camera's are measured as they are.
+        """
+        if self.meta["rig"].get("kind") == "simulated":
+            return noisy_measure(self.calibration, noise_seed)
+        return lambda frames: vision.measure(frames, self.calibration)
+
+
+def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recording:
+    """Read and validate a recording folder; errors name the file, the row and the problem."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RecordingError(f"{folder}: recording folder not found")
+    for name in (META_FILE, LOG_FILE, CAMERA_FILE):
+        if not (folder / name).is_file():
+            raise RecordingError(f"{folder / name}: missing")
+    meta_path = folder / META_FILE
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as error:
+        raise RecordingError(f"{meta_path}: not valid JSON ({error})") from error
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise RecordingError(
+            f"{meta_path}: unknown format version {meta.get('format_version')!r} "
+            f"(this pdmap reads version {FORMAT_VERSION})"
+        )
+    if "rig" not in meta:
+        raise RecordingError(f"{meta_path}: no rig description (the recording never started)")
+    full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
+    log = _read_log(folder / LOG_FILE, full_scale, complete=bool(meta.get("complete")))
+    frames = recorded_frame_counts(folder / CAMERA_FILE)
+    n = len(log["sample"])
+    if meta.get("complete"):
+        if meta.get("n_samples") != n:
+            raise RecordingError(
+                f"{folder / LOG_FILE}: {n} rows, but {meta_path} records "
+                f"{meta.get('n_samples')} samples"
+            )
+        for stream, count in frames.items():
+            if count != n:
+                raise RecordingError(
+                    f"{folder / CAMERA_FILE}: {count} {stream} frames, but "
+                    f"{folder / LOG_FILE} has {n} rows"
+                )
+        if verify_checksums:
+            for name, expected in meta.get("files", {}).items():
+                if sha256(folder / name) != expected:
+                    raise RecordingError(f"{folder / name}: sha256 differs from {meta_path}")
+    return Recording(folder, meta, log)
+
+
+def _read_log(
+    path: Path, full_scale_kpa: float, complete: bool = True
+) -> dict[str, NDArray[np.float64]]:
+    rows: list[list[float]] = []
+    for line, values in numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete, logged=True):
+        for name, value in zip(LOG_COLUMNS, values, strict=True):
+            if math.isnan(value) and not name.startswith(
+                ("p1_actual", "p2_actual", "p3_actual", "true_")
+            ):
+                raise RecordingError(f"{path}, row {line}: {name} is NaN")
+            if "kpa" in name and not math.isnan(value) and not 0 <= value <= full_scale_kpa:
+                raise RecordingError(
+                    f"{path}, row {line}: {name} = {value} kPa is outside "
+                    f"the valve's range 0-{full_scale_kpa:g} kPa"
+                )
+        if rows and values[1] <= rows[-1][1]:
+            raise RecordingError(f"{path}, row {line}: time {values[1]} s does not increase")
+        if rows and values[2] <= rows[-1][2]:
+            raise RecordingError(
+                f"{path}, row {line}: frame number {values[2]:.0f} does not increase"
+            )
+        rows.append(values)
+    if not rows:
+        raise RecordingError(f"{path}: no samples")
+    table = np.array(rows)
+    return {name: table[:, i] for i, name in enumerate(LOG_COLUMNS)}
+
+
+# -- datasets --------------------------------------------------------------------------------
+def extract_dataset(
+    recording: Recording,
+    measure: Callable[[Frameset], Measurement],
+    progress: bool = False,
+    on_frame: Callable[[int, Frameset, Measurement], None] | None = None,
+) -> tuple[Dataset, list[tuple[int, str]]]:
+    """Measure every recorded frame and pair it with its pressures, in the planar schema
+    (:data:`pdmap.acquisition.schema.PLANAR`: p23 is the mean of p2 and p3).
+
+    Returns the dataset, with each row's time and a run id that changes at every
+    frame left out, and the frames that were flagged (frame number, reason),
+    which are left out, never silently measured.
+    """
+    rows, shapes, frames, flagged = [], [], [], []
+    seen = 0
+    bar = tqdm(recording.framesets(), total=len(recording), desc="replay", disable=not progress)
+    for frameset in bar:
+        i = recording.row_by_frame.get(frameset.frame_number)
+        if i is None:
+            continue
+        seen += 1
+        m = measure(frameset)
+        if on_frame is not None:
+            on_frame(i, frameset, m)
+        if not m.found:
+            flagged.append((frameset.frame_number, m.reason))
+            continue
+        rows.append(i)
+        shapes.append((m.lambda_mm, m.kappa_per_mm))
+        frames.append(frameset.frame_number)
+    if recording.complete and seen != len(recording):
+        raise RecordingError(
+            f"{recording.folder / CAMERA_FILE}: playback delivered {seen} of the "
+            f"{len(recording)} logged frames"
+        )
+    if seen < len(recording):  # an interrupted recording: the last frames never reached the file
+        missing = sorted(set(recording.row_by_frame) - set(frames) - {f for f, _ in flagged})
+        warnings.warn(
+            f"{recording.folder / CAMERA_FILE}: {len(recording) - seen} logged samples have no "
+            f"frame in the camera file (the recording stopped before they were written), "
+            f"frames {missing[:10]}: left out",
+            RecordingWarning,
+            stacklevel=2,
+        )
+    if not rows:
+        raise RecordingError(
+            f"{recording.folder}: no frame could be measured ({len(flagged)} flagged, first: "
+            f"{flagged[0][1] if flagged else 'none delivered'}): no dataset to write"
+        )
+    X = PLANAR.vector(recording.pressures_kpa[rows], np.array(shapes))
+    dataset = Dataset(
+        X,
+        np.array(frames, dtype=np.int64),
+        recording.log["time_s"][rows],
+        run_ids_at_gaps(rows),
+        PLANAR,
+    )
+    return dataset, flagged
+
+
+def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
+    """The dataset a replay writes: ``<recording>.csv`` for the default camera noise,
+    ``<recording>_noise<k>.csv`` otherwise, so that a replay with other settings never
+    replaces the shipped dataset by accident."""
+    return f"{recording}.csv" if noise_seed == 0 else f"{recording}_noise{noise_seed}.csv"
+
+
+def _write_text_atomically(path: Path, text: str) -> None:
+    with atomic.replacing(path, "w", newline="") as stream:
+        stream.write(text)
+
+
+def noisy_measure(
+    calibration: Calibration, seed: int, grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0
+) -> Callable[[Frameset], Measurement]:
+    """A frame measurer that first adds seeded camera noise (for noise-free recordings).
+
+    The noise of each frame is drawn from (seed, frame number), so a replay
+    gives the same dataset whatever order or subset of frames it sees.
+    """
+
+    def measure(frames: Frameset) -> Measurement:
+        rng = np.random.default_rng([seed, frames.frame_number])
+        frames.color_bgr, frames.depth_raw = render.add_camera_noise(
+            frames.color_bgr, frames.depth_raw, rng, grey_sigma, depth_sigma_mm
+        )
+        return vision.measure(frames, calibration)
+
+    return measure
+
+
+class ExampleFrames:
+    """Keeps copies of a few chosen frames (and their measurements) during a replay."""
+
+    def __init__(self, rows: ArrayLike) -> None:
+        self.rows = {int(r) for r in np.asarray(rows).ravel()}
+        self.frames: dict[int, tuple[Frameset, Measurement]] = {}
+
+    def __call__(self, row: int, frames: Frameset, measurement: Measurement) -> None:
+        if row in self.rows:
+            self.frames[row] = (frames, measurement)

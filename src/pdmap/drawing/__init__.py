@@ -1,0 +1,1 @@
+"""Drawing: the figure style and saving, lattice panels, diagrams, Rerun logs."""

@@ -1,0 +1,279 @@
+"""Rerun (.rrd) logs of a session: camera frames, the detected arc, the 3D backbone, p(t), q(t).
+
+Uses an explicit ``rr.RecordingStream`` (never the global one) writing to a
+file, with a default blueprint: camera view, 3D view, and time series of
+pressures and configuration on one ``frame`` timeline (plus ``time``).
+Open the file with the pinned viewer: ``.venv/bin/rerun results/rerun/x.rrd``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+from numpy.typing import NDArray
+
+from pdmap import atomic
+from pdmap.acquisition.session import Recording
+from pdmap.hardware.camera import Frameset
+from pdmap.physics import kinematics
+from pdmap.vision import Measurement
+
+PRESSURE_NAMES = ["p1 [kPa]", "p2 [kPa]", "p3 [kPa]"]
+
+
+def blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/camera", name="camera"),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="/robot", name="backbone"),
+                rrb.TimeSeriesView(origin="/pressure", name="pressures"),
+                rrb.TimeSeriesView(origin="/q", name="λ, κ"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+def _planar_xyz(lambda_mm: float, kappa_per_mm: float) -> NDArray[np.float64]:
+    """The planar backbone in the 3D view's frame (x across, z down the robot)."""
+    backbone = kinematics.planar_backbone(lambda_mm, kappa_per_mm)
+    return np.column_stack([backbone[:, 0], np.zeros(len(backbone)), -backbone[:, 1]])
+
+
+def _backbone(
+    lambda_mm: float, kappa_per_mm: float, color=(240, 120, 40), radius=2.0
+) -> rr.LineStrips3D:
+    return rr.LineStrips3D(
+        [_planar_xyz(lambda_mm, kappa_per_mm)], radii=radius, colors=[list(color)]
+    )
+
+
+def _umatrix_image(umatrix: NDArray) -> rr.Image:
+    """The U-matrix as an RGB image (magma: dark valleys, bright ridges), node (row, column) at pixel (y, x)."""
+    import matplotlib as mpl
+
+    span = np.ptp(umatrix) or 1.0
+    rgb = mpl.colormaps["magma"]((umatrix - umatrix.min()) / span)[..., :3]
+    return rr.Image((255 * rgb).astype(np.uint8))
+
+
+class _RrdFile:
+    """An .rrd file written beside its target and renamed over it on :meth:`close`, so two
+    runs writing the same log at once, or an interrupted run, never leave a mixed file."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        recording_id: str,
+        default_blueprint: rrb.Blueprint,
+        provenance: dict[str, Any] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._temporary = atomic.temporary_beside(self.path, ".rrd")
+        self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
+        self.stream.save(self._temporary, default_blueprint=default_blueprint)
+        if provenance:
+            self.stream.send_property(
+                "provenance", rr.AnyValues(**{k: str(v) for k, v in provenance.items()})
+            )
+
+    def close(self) -> None:
+        """Flush, close and move the finished file into place."""
+        self.stream.flush()
+        self.stream.disconnect()
+        os.replace(self._temporary, self.path)
+
+
+class SessionLog(_RrdFile):
+    """One .rrd file per session; call :meth:`log_sample` per frame, then :meth:`close`."""
+
+    def __init__(
+        self, path: str | Path, recording_id: str, provenance: dict[str, Any] | None = None
+    ):
+        super().__init__(path, recording_id, blueprint(), provenance)
+        self.stream.log("/pressure", rr.SeriesLines(names=PRESSURE_NAMES), static=True)
+        self.stream.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
+        self.stream.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
+
+    def log_sample(
+        self,
+        frame_number: int,
+        time_s: float,
+        color_bgr: NDArray[np.uint8],
+        pressures_kpa: NDArray,
+        lambda_mm: float,
+        kappa_per_mm: float,
+        arc_px: NDArray | None = None,
+    ) -> None:
+        """Log one sample: the JPEG frame, the measured arc over it, the backbone, p and q."""
+        s = self.stream
+        s.set_time("frame", sequence=int(frame_number))
+        s.set_time("time", duration=float(time_s))
+        s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
+        if arc_px is not None:
+            s.log("/camera/arc", rr.LineStrips2D([arc_px], colors=[[0, 120, 255]], radii=1.5))
+        s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
+        if np.isfinite(lambda_mm):
+            s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
+            s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
+            s.log("/robot/backbone", _backbone(lambda_mm, kappa_per_mm))
+
+    def log_measurement(
+        self, row: int, frames: Frameset, measurement: Measurement, recording: Recording
+    ) -> None:
+        """Log one replayed frame with its measurement (an ``on_frame`` callback of a replay)."""
+        self.log_sample(
+            frames.frame_number,
+            float(recording.log["time_s"][row]),
+            frames.color_bgr,
+            recording.pressures_kpa[row],
+            measurement.lambda_mm,
+            measurement.kappa_per_mm,
+            measurement.arc_px if measurement.found else None,
+        )
+
+
+def lattice_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/lattice", name="map (U-matrix, clusters, BMU)"),
+                rrb.TimeSeriesView(origin="/q", name="λ, κ"),
+            ),
+            rrb.Spatial3DView(origin="/robot", name="backbone"),
+        ),
+        collapse_panels=True,
+    )
+
+
+class LatticeLog(_RrdFile):
+    """A trained map in Rerun: the U-matrix and the cluster labels as images, and the
+    best-matching unit of every sample as a point moving over them.
+
+    Samples are logged on the ``frame`` and ``time`` timelines of the session log
+    (:class:`SessionLog`) under the same recording id, so opening both files
+    together (``rerun 02_….rrd 04_….rrd``) shows the camera, the robot and its
+    place on the map at one position of the timeline. Lattice pixel (x, y) is
+    node (column, row), row 0 at the top as in any image.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        recording_id: str,
+        umatrix: NDArray,
+        cluster_layers: dict[str, tuple[NDArray, tuple[str, ...], tuple[str, ...]]],
+        provenance: dict[str, Any] | None = None,
+    ):
+        import matplotlib as mpl
+
+        super().__init__(path, recording_id, lattice_blueprint(), provenance)
+        s = self.stream
+        s.log("/lattice/umatrix", _umatrix_image(umatrix), static=True)
+        for name, (labels, names, colours) in cluster_layers.items():
+            infos = [
+                rr.AnnotationInfo(id=k, label=label, color=mpl.colors.to_rgb(colour))
+                for k, (label, colour) in enumerate(zip(names, colours, strict=True))
+            ]
+            s.log(f"/lattice/{name}", rr.AnnotationContext(infos), static=True)
+            s.log(
+                f"/lattice/{name}",
+                rr.SegmentationImage(labels.astype(np.uint8), opacity=0.4),
+                static=True,
+            )
+        s.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
+        s.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
+
+    def log_sample(
+        self,
+        frame_number: int,
+        time_s: float,
+        node_rc: NDArray,
+        lambda_mm: float,
+        kappa_per_mm: float,
+    ) -> None:
+        """One sample: its best-matching unit (row, column), its measured backbone and q."""
+        s = self.stream
+        s.set_time("frame", sequence=int(frame_number))
+        s.set_time("time", duration=float(time_s))
+        row, col = (float(v) for v in node_rc)
+        s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
+        s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
+        s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
+        s.log("/robot/backbone", _backbone(lambda_mm, kappa_per_mm))
+
+
+def control_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/camera", name="camera"),
+                rrb.Spatial2DView(origin="/lattice", name="map: best-matching unit"),
+            ),
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="/robot", name="target (green) and reached (orange)"),
+                rrb.TimeSeriesView(origin="/pressure", name="pressures"),
+                rrb.TimeSeriesView(origin="/error", name="error [% of range]"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+class ControlLog(_RrdFile):
+    """Closed-loop control in Rerun, one ``step`` (iteration) at a time: the camera frame,
+    target and reached backbones, pressures, error, and the reached shape's
+    best-matching unit over the map's U-matrix."""
+
+    def __init__(self, path: str | Path, recording_id: str, umatrix: NDArray) -> None:
+
+        super().__init__(path, recording_id, control_blueprint())
+        s = self.stream
+        s.log("/lattice/umatrix", _umatrix_image(umatrix), static=True)
+        s.log("/pressure", rr.SeriesLines(names=["p1 [kPa]", "p23 [kPa]"]), static=True)
+        s.log("/error", rr.SeriesLines(names=["λ [%]", "κ [%]"]), static=True)
+        self.step = 0
+
+    def log_step(
+        self,
+        color_bgr: NDArray[np.uint8],
+        target: NDArray,
+        reached: NDArray,
+        pressures_kpa: NDArray,
+        error_pct: NDArray,
+        node_rc: NDArray,
+    ) -> None:
+        s = self.stream
+        s.set_time("step", sequence=self.step)
+        s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
+        s.log("/robot/target", _backbone(*target, color=(60, 200, 40), radius=1.5))
+        s.log("/robot/reached", _backbone(*reached))
+        s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
+        s.log("/error", rr.Scalars(np.asarray(error_pct, dtype=float)))
+        row, col = (float(v) for v in node_rc)
+        s.log("/lattice/bmu", rr.Points2D([[col, row]], radii=1.2, colors=[[53, 208, 255]]))
+        self.step += 1
+
+    def step_logger(self, som: Any, target: NDArray):
+        """An ``on_step`` callback for :meth:`pdmap.control.Controller.reach` logging every
+        iteration towards ``target`` with the reached shape's best-matching unit on ``som``."""
+
+        def on_step(step: Any, sample: Any) -> None:
+            node = som.lattice_position(som.bmu([[*step.pressures_kpa, *step.measured]]))[0]
+            self.log_step(
+                sample.capture.frames.color_bgr,
+                target,
+                step.measured,
+                step.pressures_kpa,
+                step.error_pct,
+                node,
+            )
+
+        return on_step

@@ -1,0 +1,1 @@
+"""Rigs and devices: valves, camera, the simulated and the lab rig, sampling a rig live."""

@@ -1,0 +1,84 @@
+"""Measuring a rig as it runs: one sample at a time, through the rig interface and the vision step.
+
+The same path as a recorded session (command, advance, capture, measure),
+without writing a session folder: what recalibration and control need on the
+lab rig and on the simulated one alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap import vision
+from pdmap.acquisition import session
+from pdmap.acquisition.schema import PLANAR
+from pdmap.hardware.camera import Frameset
+from pdmap.hardware.rig import Capture, Rig
+from pdmap.vision import Measurement
+
+
+@dataclass
+class Sample:
+    """One measured state: pressures at the valves (commanded where the rig reads none), and λ, κ."""
+
+    pressures_kpa: NDArray[np.float64]  # (3,)
+    measurement: Measurement
+    capture: Capture
+
+    @property
+    def found(self) -> bool:
+        return self.measurement.found
+
+    @property
+    def q(self) -> NDArray[np.float64]:
+        """[λ mm, κ 1/mm], NaN when the frame was not measured."""
+        m = self.measurement
+        return np.array([m.lambda_mm, m.kappa_per_mm]) if m.found else np.full(2, np.nan)
+
+
+def frame_measurer(rig: Rig, noise_seed: int | None = 0) -> Callable[[Frameset], Measurement]:
+    """How a rig's frames are measured: with seeded camera noise on a simulated rig
+    (its frames are noise-free), as they come on the lab rig."""
+    if rig.noise_free_frames and noise_seed is not None:
+        return session.noisy_measure(rig.calibration, noise_seed)
+    return lambda frames: vision.measure(frames, rig.calibration)
+
+
+def sample(
+    rig: Rig, pressures_kpa: ArrayLike, settle_s: float, measure: Callable[[Frameset], Measurement]
+) -> Sample:
+    """Command pressures (clamped by the rig), wait ``settle_s``, capture and measure."""
+    sent = rig.command(pressures_kpa)
+    rig.advance(settle_s)
+    capture = rig.capture()
+    actual = capture.actual_kpa if capture.actual_kpa is not None else sent
+    return Sample(np.asarray(actual, dtype=float), measure(capture.frames), capture)
+
+
+def babble(
+    rig: Rig, times_s: ArrayLike, commands_kpa: ArrayLike, noise_seed: int = 0
+) -> NDArray[np.float64]:
+    """Run a babbling schedule and return its training vectors [p1, p23, λ, κ] ``(n, 4)``
+    (:data:`pdmap.acquisition.schema.PLANAR`, p23 the mean of p2 and p3, as a recording's dataset):
+    pressures at the valves, deformations measured by vision (unmeasured frames dropped)."""
+    times = np.asarray(times_s, dtype=float)
+    commands = np.asarray(commands_kpa, dtype=float)
+    if commands.shape != (len(times), 3) or len(times) < 2:
+        raise ValueError(
+            f"commands must be (n, 3) for n = {len(times)} >= 2 times, got {commands.shape}"
+        )
+    steps = np.diff(times, append=times[-1] + (times[-1] - times[0]) / (len(times) - 1))
+    measure = frame_measurer(rig, noise_seed)
+    pressures, shapes = [], []
+    for command, step in zip(commands, steps, strict=True):
+        taken = sample(rig, command, float(step), measure)
+        if taken.found:
+            pressures.append(taken.pressures_kpa)
+            shapes.append(taken.q)
+    if not pressures:
+        return np.empty((0, len(PLANAR)))
+    return PLANAR.vector(np.array(pressures), np.array(shapes))

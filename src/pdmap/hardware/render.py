@@ -1,0 +1,120 @@
+"""Synthetic camera frames of the simulated segment (what a D435 beside the robot would see).
+
+The camera looks at the bending plane (the base frame's x-z plane) from a
+distance; image u follows base x, image v follows base z (down the hanging
+robot). The body is a filled polygon of ±R normal offsets around the
+projected centreline with a *flat* tip face, the mount a dark block over the
+base, and a green marker sits on the tip face. Depth is the robot at its
+distance in front of a background plane. Frames are noise-free: camera noise
+is added after playback (:func:`add_camera_noise`), so recordings stay small.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pdmap.hardware.camera import CameraIntrinsics
+
+BODY_BGR = (40, 120, 240)  # orange
+MARKER_BGR = (60, 200, 40)  # green
+MOUNT_BGR = (60, 60, 60)
+BACKGROUND_BGR = (215, 215, 215)
+_SUBPIXEL_BITS = 4
+ANTIALIAS = False
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Camera, robot placement and appearance of the virtual rig."""
+
+    intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics.d435_color)
+    distance_mm: float = 500.0  # camera to the bending plane
+    background_mm: float = 900.0  # camera to the wall behind the robot
+    base_pixel: tuple[float, float] = (320.0, 60.0)  # where the base centre appears (u, v)
+    body_radius_mm: float = 15.0
+    marker_radius_mm: float = 7.0
+
+    def project(self, points_mm: NDArray) -> tuple[NDArray, NDArray]:
+        """Base-frame points ``(n, 3)`` -> pixel coordinates ``(n, 2)`` and camera depth [mm]."""
+        k = self.intrinsics
+        depth = self.distance_mm + points_mm[:, 1]
+        base_x = (self.base_pixel[0] - k.ppx) * self.distance_mm / k.fx
+        base_y = (self.base_pixel[1] - k.ppy) * self.distance_mm / k.fy
+        u = k.ppx + k.fx * (points_mm[:, 0] + base_x) / depth
+        v = k.ppy + k.fy * (points_mm[:, 2] + base_y) / depth
+        return np.column_stack([u, v]), depth
+
+
+def _fill(image: NDArray, polygon_px: NDArray, color: tuple[int, ...], antialias: bool) -> None:
+    pts = np.round(polygon_px * (1 << _SUBPIXEL_BITS)).astype(np.int32)
+    line = cv2.LINE_AA if antialias else cv2.LINE_8
+    cv2.fillPoly(image, [pts], color, lineType=line, shift=_SUBPIXEL_BITS)
+
+
+def body_outline(centreline_px: NDArray, radius_px: float) -> NDArray:
+    """Polygon of the body: ±radius normal offsets of the centreline, joined by a flat tip face."""
+    tangent = np.gradient(centreline_px, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    return np.vstack(
+        [centreline_px + radius_px * normal, (centreline_px - radius_px * normal)[::-1]]
+    )
+
+
+def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
+    """Color (BGR, uint8) and depth (uint16, mm) frames of a backbone ``(n, 3)`` in the base frame."""
+    k = scene.intrinsics
+    centre_px, depth = scene.project(backbone_mm)
+    px_per_mm = k.fx / scene.distance_mm
+    radius_px = scene.body_radius_mm * px_per_mm
+    color = np.empty((k.height, k.width, 3), np.uint8)
+    color[:] = BACKGROUND_BGR
+    outline = body_outline(centre_px, radius_px)
+    _fill(color, outline, BODY_BGR, antialias=ANTIALIAS)
+    bu, bv = scene.base_pixel
+    mount = np.array(
+        [
+            [bu - 1.4 * radius_px, 0],
+            [bu + 1.4 * radius_px, 0],
+            [bu + 1.4 * radius_px, bv],
+            [bu - 1.4 * radius_px, bv],
+        ]
+    )
+    _fill(color, mount, MOUNT_BGR, antialias=ANTIALIAS)
+    tip = centre_px[-1]
+    marker_px = scene.marker_radius_mm * px_per_mm
+    cv2.circle(
+        color,
+        tuple(np.round(tip * (1 << _SUBPIXEL_BITS)).astype(int)),
+        round(marker_px * (1 << _SUBPIXEL_BITS)),
+        MARKER_BGR,
+        -1,
+        cv2.LINE_AA if ANTIALIAS else cv2.LINE_8,
+        _SUBPIXEL_BITS,
+    )
+    depth_mm = np.full((k.height, k.width), round(scene.background_mm), np.uint16)
+    robot = np.zeros((k.height, k.width), np.uint8)
+    _fill(robot, outline, (1,), antialias=False)
+    _fill(robot, mount, (1,), antialias=False)
+    depth_mm[robot > 0] = round(float(np.median(depth)))
+    return color, depth_mm
+
+
+def add_camera_noise(
+    color: NDArray[np.uint8],
+    depth_mm: NDArray[np.uint16],
+    rng: np.random.Generator,
+    grey_sigma: float = 4.0,
+    depth_sigma_mm: float = 1.0,
+) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
+    """Seeded sensor noise: Gaussian grey-level noise on colour, Gaussian noise on depth."""
+    noisy = color.astype(np.float32) + rng.normal(0.0, grey_sigma, color.shape).astype(np.float32)
+    noisy_depth = depth_mm.astype(np.float32) + rng.normal(0.0, depth_sigma_mm, depth_mm.shape)
+    return (
+        np.clip(np.round(noisy), 0, 255).astype(np.uint8),
+        np.clip(np.round(noisy_depth), 0, 65535).astype(np.uint16),
+    )

@@ -1,0 +1,410 @@
+"""Festo VPPE proportional pressure regulators driven by Phidget22 analog outputs.
+
+Pressure to setpoint voltage (voltage variants, 0-10 V ↔ 0 to full scale):
+V = 10 V · p / p_FS, with p first clamped to [0, min(p_robot_max, p_FS)] so
+that no pressure above the robot's limit and no negative voltage is ever
+sent (Phidget outputs can go to -10 V). Below 0.1 V the VPPE exhausts.
+
+Safety: the Phidget failsafe timer is enabled on every
+output and refreshed by every setpoint, so the outputs drop to 0 V if the
+process dies; where a board lacks failsafe (EPHIDGET_UNSUPPORTED), a
+software watchdog thread vents when the control loop stops refreshing.
+:meth:`ValveBank.vent` follows the manual's switch-off order: setpoints to
+0 V, wait for the chambers to exhaust, disable, close; then supply air and
+24 V may be switched off by hand.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import signal
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pdmap import checks
+from pdmap.errors import ValveError
+
+log = logging.getLogger(__name__)
+
+SETPOINT_FULL_SCALE_V = 10.0
+#: Festo part-number pattern of the VPPE voltage variants: VPPE-3-1-1/8-<bar>-010-E1
+_VPPE = re.compile(r"^VPPE-3-1-1/8-(?P<bar>2|6|10)-(?P<signal>010|420|005)-(?P<rest>[A-Z0-9]+)$")
+
+
+def full_scale_kpa(part_number: str) -> float:
+    """The regulation full scale of a Festo VPPE from its part number [kPa]."""
+    match = _VPPE.match(part_number.strip())
+    if not match:
+        raise ValueError(
+            f"unknown Festo VPPE part number {part_number!r}; expected e.g. 'VPPE-3-1-1/8-2-010-E1'"
+        )
+    if match["signal"] != "010":
+        raise ValueError(f"{part_number}: only the 0-10 V variants (-010-) are supported")
+    return 100.0 * float(match["bar"])
+
+
+def clamp_pressure(pressures_kpa: ArrayLike, max_pressure_kpa: float) -> NDArray[np.float64]:
+    """Clamp to [0, max]; NaN becomes 0 (vent), never a setpoint."""
+    p = np.nan_to_num(np.asarray(pressures_kpa, dtype=float), nan=0.0, posinf=max_pressure_kpa)
+    return np.clip(p, 0.0, max_pressure_kpa)
+
+
+def pressure_to_voltage(
+    pressures_kpa: ArrayLike, full_scale: float, max_pressure_kpa: float
+) -> NDArray:
+    """Setpoint voltage for each pressure, after clamping to the robot's and the valve's limit."""
+    limit = min(max_pressure_kpa, full_scale)
+    volts = SETPOINT_FULL_SCALE_V * clamp_pressure(pressures_kpa, limit) / full_scale
+    return np.clip(volts, 0.0, SETPOINT_FULL_SCALE_V)
+
+
+def voltage_to_pressure(volts: ArrayLike, full_scale: float) -> NDArray[np.float64]:
+    """Pressure read from a VPPE actual-value output (same slope as the setpoint)."""
+    return full_scale * np.asarray(volts, dtype=float) / SETPOINT_FULL_SCALE_V
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A Phidget channel: device serial number, channel index, and hub port (-1: none)."""
+
+    serial: int
+    channel: int
+    hub_port: int = -1
+
+
+def _phidget_classes():
+    from Phidget22.Devices.VoltageInput import VoltageInput
+    from Phidget22.Devices.VoltageOutput import VoltageOutput
+    from Phidget22.ErrorCode import ErrorCode
+    from Phidget22.PhidgetException import PhidgetException
+
+    return VoltageOutput, VoltageInput, PhidgetException, ErrorCode
+
+
+#: Phidget22.ErrorEventCode.EEPHIDGET_FAILSAFE: the failsafe timer expired and the output went to 0 V.
+FAILSAFE_EVENT = 4108
+
+
+#: The usual limits of a VoltageOutput's failsafe timer [ms]; the board's own
+#: (getMinFailsafeTime / getMaxFailsafeTime) are checked again when the valves open.
+FAILSAFE_RANGE_MS = (500, 30000)
+#: The shortest period of the software watchdog that stands in on boards without failsafe [ms].
+WATCHDOG_MIN_MS = 50
+_GUARDED = (signal.SIGINT, signal.SIGTERM)
+
+
+class _SignalGuard:
+    """SIGINT and SIGTERM handlers kept from the moment the valves open until all are at 0 V.
+
+    A signal that arrives while no vent is under way vents the valves first
+    and only then raises (``KeyboardInterrupt``, ``SystemExit(128 + signum)``,
+    or the handler installed before), so no exception a signal causes can
+    leave a chamber pressurised. While a vent is under way (``holding``) a
+    signal is only recorded, and delivered once the vent is over. The
+    handler's first instruction records the signal: a burst that lands before
+    ``holding`` is set runs a complete vent of its own before it raises.
+    Signals the process ignored before (``SIG_IGN``) stay ignored.
+    """
+
+    def __init__(self, vent) -> None:
+        self._vent = vent
+        self.holding = False
+        self.caught: list[int] = []
+        self._previous: dict[int, object] = {}
+        if threading.current_thread() is threading.main_thread():
+            for signum in _GUARDED:
+                if signal.getsignal(signum) is not signal.SIG_IGN:
+                    self._previous[signum] = signal.signal(signum, self._handle)
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        self.caught.append(signum)
+        if not self.holding:
+            self._vent()  # vents, then delivers what was caught
+
+    def release(self) -> None:
+        """Put the previous handlers back (main thread; handlers others replaced stay)."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+        # Blocked while the handlers change, so that no signal finds one restored and the
+        # other not; what arrives meanwhile is delivered, to the restored handlers, after.
+        mask = getattr(signal, "pthread_sigmask", None)  # POSIX
+        blocked = mask(signal.SIG_BLOCK, _GUARDED) if mask else None
+        try:
+            for signum in _GUARDED:
+                self._restore(signum)
+        finally:
+            if mask:
+                mask(signal.SIG_SETMASK, blocked)
+
+    def _restore(self, signum: int) -> None:
+        if signum in self._previous and signal.getsignal(signum) == self._handle:
+            signal.signal(signum, self._previous[signum])
+
+    def deliver(self) -> None:
+        """Raise what the caught signals would have raised (one exception for a burst)."""
+        if not self.caught:
+            return
+        caught, self.caught = self.caught, []
+        if threading.current_thread() is not threading.main_thread():
+            for signum in dict.fromkeys(caught):  # the main thread's handler delivers them
+                signal.raise_signal(signum)
+            return
+        signum = signal.SIGTERM if signal.SIGTERM in caught else caught[0]
+        previous = self._previous.get(signum, signal.getsignal(signum))
+        if callable(previous) and previous not in (self._handle, signal.default_int_handler):
+            previous(signum, None)
+        elif signum == signal.SIGINT and previous is not signal.SIG_IGN:
+            raise KeyboardInterrupt
+        elif previous is not signal.SIG_IGN:
+            raise SystemExit(128 + signum)
+
+
+class ValveBank:
+    """One VPPE per chamber on Phidget VoltageOutput channels, optional actual-value inputs.
+
+    ``api`` replaces the Phidget22 classes (tests pass fakes with the same
+    method names and error codes).
+    """
+
+    def __init__(
+        self,
+        outputs: list[Channel],
+        full_scale: float,
+        max_pressure_kpa: float,
+        inputs: list[Channel] | None = None,
+        input_gain: float = 1.0,
+        failsafe_ms: int = 1000,
+        attach_timeout_ms: int = 5000,
+        vent_settle_s: float = 0.5,
+        api: tuple | None = None,
+    ) -> None:
+        if inputs and len(inputs) != len(outputs):
+            raise ValueError("give one actual-value input per output, or none")
+        self.full_scale = checks.positive("full_scale", full_scale)
+        self.max_pressure_kpa = checks.positive("max_pressure_kpa", max_pressure_kpa)
+        if self.max_pressure_kpa > self.full_scale:
+            raise ValueError(
+                f"max_pressure_kpa = {max_pressure_kpa} exceeds the valve's full scale "
+                f"({full_scale} kPa): the setpoints would be clipped without a word"
+            )
+        # valve volts per volt read (2.0 behind a 2:1 divider)
+        self.input_gain = checks.positive("input_gain", input_gain)
+        # the board's own failsafe limits are checked when its channels open; a board
+        # without failsafe gets the software watchdog, which can be faster
+        self.failsafe_ms = checks.integer("failsafe_ms", failsafe_ms, WATCHDOG_MIN_MS)
+        if self.failsafe_ms > FAILSAFE_RANGE_MS[1]:
+            raise ValueError(
+                f"failsafe_ms must lie in {WATCHDOG_MIN_MS}-{FAILSAFE_RANGE_MS[1]} ms, "
+                f"got {failsafe_ms}"
+            )
+        self.vent_settle_s = checks.number("vent_settle_s", vent_settle_s)
+        if not 0.0 <= self.vent_settle_s <= 10.0:
+            raise ValueError(f"vent_settle_s must lie in 0-10 s, got {vent_settle_s}")
+        self._api = api or _phidget_classes()
+        output_cls, input_cls, self._exception, self._codes = self._api
+        self._outputs, self._inputs = [], []
+        self._faults: list[str] = []  # detaches and tripped failsafes, by channel
+        self._software_watchdog: threading.Thread | None = None
+        self._last_refresh = time.monotonic()
+        self._lock = threading.RLock()
+        self._closed = False  # every channel vented, disabled and closed
+        self._venting = False  # vent() has started: no new setpoints
+        self._vented: set[int] = set()  # outputs confirmed at 0 V
+        self._shut: set[int] = set()  # vented outputs that were disabled and closed
+        self._guard = _SignalGuard(self.vent)  # from here on, a signal vents first
+        try:
+            for spec in outputs:
+                self._outputs.append(self._open(output_cls(), spec, attach_timeout_ms))
+            for spec in inputs or []:
+                self._inputs.append(self._open(input_cls(), spec, attach_timeout_ms))
+            for ch in self._outputs:
+                ch.setVoltage(0.0)
+                ch.setEnabled(True)
+            self._enable_failsafe()
+        except BaseException:
+            self.vent()
+            raise
+
+    def _open(self, ch, spec: Channel, timeout_ms: int):
+        ch.setDeviceSerialNumber(spec.serial)
+        if spec.hub_port >= 0:
+            ch.setHubPort(spec.hub_port)
+        ch.setChannel(spec.channel)
+        ch.setOnDetachHandler(self._on_detach)
+        ch.setOnErrorHandler(self._on_error)
+        ch.openWaitForAttachment(timeout_ms)
+        return ch
+
+    @staticmethod
+    def _name(ch) -> str:
+        return f"serial {ch.getDeviceSerialNumber()} channel {ch.getChannel()}"
+
+    def _on_detach(self, ch) -> None:
+        self._faults.append(f"valve channel detached: {self._name(ch)}")
+
+    def _on_error(self, ch, code: int, description: str) -> None:
+        if code == FAILSAFE_EVENT:  # the channel now refuses setpoints until reopened
+            self._faults.append(f"failsafe tripped on {self._name(ch)}")
+        log.error("Phidget error event %s on %s: %s", code, self._name(ch), description)
+
+    def _enable_failsafe(self) -> None:
+        unsupported = False
+        for ch in self._outputs:
+            try:
+                low, high = ch.getMinFailsafeTime(), ch.getMaxFailsafeTime()
+                if not low <= self.failsafe_ms <= high:
+                    raise ValueError(
+                        f"failsafe_ms = {self.failsafe_ms} is outside the {low}-{high} ms this "
+                        f"board allows ({self._name(ch)})"
+                    )
+                ch.enableFailsafe(self.failsafe_ms)
+            except self._exception as error:
+                if error.code != self._codes.EPHIDGET_UNSUPPORTED:
+                    raise
+                unsupported = True
+        if unsupported:
+            log.warning("failsafe unsupported on this board: using a software watchdog")
+            self._software_watchdog = threading.Thread(target=self._watch, daemon=True)
+            self._software_watchdog.start()
+
+    def _watch(self) -> None:
+        while not self._closed:  # alive until every channel is vented and closed
+            time.sleep(self.failsafe_ms / 3000.0)
+            if (
+                time.monotonic() - self._last_refresh > self.failsafe_ms / 1000.0
+                and not self._closed
+            ):
+                log.error("control loop silent for %d ms: venting", self.failsafe_ms)
+                self.vent()
+
+    def _raise_on_fault(self) -> None:
+        if self._faults:
+            raise ValveError("; ".join(self._faults))
+
+    @property
+    def hardware_failsafe(self) -> bool:
+        return self._software_watchdog is None
+
+    def set_pressures(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
+        if self._closed or self._venting:
+            raise ValveError("the valves are vented and closed")
+        self._raise_on_fault()
+        volts = pressure_to_voltage(pressures_kpa, self.full_scale, self.max_pressure_kpa)
+        if volts.shape != (len(self._outputs),):
+            raise ValueError(f"expected {len(self._outputs)} pressures, got {volts.shape}")
+        with self._lock:
+            for ch, v in zip(self._outputs, volts, strict=True):
+                ch.setVoltage(float(v))  # also resets the failsafe timer
+            self._last_refresh = time.monotonic()
+        return volts
+
+    def refresh(self) -> None:
+        """Keep the failsafe from tripping while holding the current setpoints."""
+        self._raise_on_fault()
+        with self._lock:
+            if self.hardware_failsafe:
+                for ch in self._outputs:
+                    ch.resetFailsafe()
+            self._last_refresh = time.monotonic()
+
+    def actual_pressures(self) -> NDArray[np.float64] | None:
+        """Pressures from the valves' actual-value outputs, or None without inputs."""
+        if not self._inputs:
+            return None
+        volts = [self.input_gain * ch.getVoltage() for ch in self._inputs]
+        return voltage_to_pressure(volts, self.full_scale)
+
+    def vent(self) -> None:
+        """Setpoints to 0 V, wait for the exhaust, disable and close every channel.
+
+        Safe to call again, and safe to interrupt: a channel counts as vented
+        only once its 0 V setpoint was accepted, an interrupt (Ctrl-C, any
+        ``BaseException``) raised while one channel is set does not stop the
+        others from being set, and it is raised again only after every
+        channel was tried. SIGINT and SIGTERM are guarded from the moment the
+        bank opens (:class:`_SignalGuard`): one arriving during a vent is held
+        back and delivered after it, one arriving at any other moment vents
+        first. A later ``vent()`` retries every channel not yet at 0 V; the
+        software watchdog keeps running until all are.
+        """
+        # Each step below is a single load or store, so a signal between any two of them
+        # either finds `holding` set (recorded, delivered at the end) or runs a whole
+        # vent of its own before it raises.
+        guard = self._guard
+        outer = guard.holding
+        guard.holding = True  # signals are only recorded from here
+        try:
+            pending = self._vent_channels()
+        finally:
+            guard.holding = outer
+        if outer:  # a vent inside a vent: the outer one delivers
+            if pending is not None:
+                raise pending
+            return
+        if self._closed:
+            guard.release()
+        if pending is not None:
+            raise pending
+        guard.deliver()
+
+    def _vent_channels(self) -> BaseException | None:
+        """One pass of venting; returns the first interrupt it held back, if any."""
+        pending: BaseException | None = None
+        with self._lock:
+            self._venting = True  # refuse new setpoints from here on
+            for i, ch in enumerate(self._outputs):
+                if i in self._vented:
+                    continue
+                try:
+                    ch.setVoltage(0.0)
+                    self._vented.add(i)
+                except Exception as error:  # noqa: BLE001 (keep venting the others)
+                    log.error("could not set 0 V on a valve: %s", error)
+                except BaseException as interrupt:  # noqa: BLE001 (vent the rest first)
+                    pending = pending or interrupt
+            to_close = sorted(self._vented - self._shut)
+            if to_close:
+                try:
+                    time.sleep(self.vent_settle_s)  # let the exhaust run before disabling
+                except BaseException as interrupt:  # noqa: BLE001
+                    pending = pending or interrupt
+                self._close_outputs(to_close)
+            if len(self._shut) == len(self._outputs) and not self._closed:
+                self._close_inputs()
+                self._closed = True
+                log.info("valves vented; now switch off supply air, then 24 V (Festo manual §8)")
+            elif not self._closed:
+                log.error(
+                    "valve channels %s not confirmed at 0 V: call vent() again",
+                    sorted(set(range(len(self._outputs))) - self._vented),
+                )
+        return pending
+
+    def _close_outputs(self, indices: list[int]) -> None:
+        """Disable and close vented outputs (Festo's order: 0 V, wait, disable, close)."""
+        for i in indices:
+            ch = self._outputs[i]
+            for step in (lambda c: c.setEnabled(False), lambda c: c.close()):
+                try:
+                    step(ch)
+                except Exception as error:  # noqa: BLE001
+                    log.warning("while closing a valve channel: %s", error)
+            self._shut.add(i)
+
+    def _close_inputs(self) -> None:
+        for ch in self._inputs:
+            try:
+                ch.close()
+            except Exception as error:  # noqa: BLE001
+                log.warning("while closing an input channel: %s", error)
+
+    @property
+    def vented(self) -> bool:
+        """Every output confirmed at 0 V."""
+        return len(self._vented) == len(self._outputs)

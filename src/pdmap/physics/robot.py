@@ -1,0 +1,460 @@
+"""The simulated braided segment: steady state from virtual work (equation 3).
+
+This is the stand-in for the paper's unknown robot. The SOM never sees it,
+only what a rig records of it.
+
+State q = (λ, κx, κy) [mm, 1/mm, 1/mm], the curvature-vector form of
+(λ, κ, ψ) with κ = |(κx, κy)|, ψ = atan2(κy, κx); it has no singularity
+at κ = 0. Chamber lengths are l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)),
+equation 2 with per-chamber offsets r_i and angles φ_i.
+
+Energy, in µJ (= kPa·mm³ = mN·mm):
+
+    U(q; p) = U_axial(λ) + U_bend(q) + U_gravity(q) - Σ_i p_i A_i l_i(q)
+
+* U_axial = A_m λ0 W(λ/λ0), the Gent law W(s) = -(μ J_m / 2) ln(1 - (I1 - 3)/J_m),
+  I1 = s² + 2/s, J_m = s_max² + 2/s_max - 3: neo-Hookean at small stretch,
+  stiffening without bound as the braid locks at s_max;
+* U_bend = ½ E I λ |κ - κ0|², with a rest curvature κ0 from fabrication;
+* U_gravity = -w ĝ·x_com(q) - w_tip ĝ·x_tip(q), the weight w acting at the
+  arc's mean point, ĝ the gravity direction in the base frame (the mount);
+* the pneumatic term is exactly linear in p (gauge pressure, rigid chamber
+  cross-sections A_i).
+
+Equation 3 at equilibrium reads ∇U_mech(q) = B(q) p with
+B_ij = A_j ∂l_j/∂q_i: :meth:`SimulatedSegment.equilibrium` solves it for q,
+:meth:`SimulatedSegment.pressures` for p, the exact inverse p = f(q).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
+
+from pdmap.physics.kinematics import CHAMBER_ANGLES_RAD, planar_state
+
+#: Gravity direction ĝ in the base frame (z along the base tangent, into the robot).
+MOUNT_GRAVITY = {
+    "hanging": (0.0, 0.0, 1.0),  # base on top, the robot hangs down along +z
+    "upright": (0.0, 0.0, -1.0),  # base below, gravity pushes back along the robot
+    "horizontal": (1.0, 0.0, 0.0),  # sags towards chamber 1's side, in the bending plane
+    "none": (0.0, 0.0, 0.0),  # weightless (tests, or a robot on a table)
+}
+
+
+@dataclass(frozen=True)
+class SegmentParameters:
+    """Geometry and material of one segment.
+
+    The defaults are assumptions for an elastomer segment of the paper's kind
+    (it gives none): 120 mm long, 30 mm across, three 9 mm chambers 8.5 mm off
+    the axis, an effective Young's modulus of 0.2 MPa with the braid included.
+    """
+
+    rest_length_mm: float = 120.0
+    outer_radius_mm: float = 15.0
+    chamber_offset_mm: float = 8.5  # r, backbone-to-chamber distance
+    chamber_radius_mm: float = 4.5  # a, so A = π a² = 63.6 mm²
+    youngs_modulus_kpa: float = 200.0  # effective, braid included (0.1-0.4 MPa)
+    stretch_limit: float = 1.6  # s_max of the Gent law: the braid locks
+    density_kg_per_m3: float = 1080.0
+    tip_mass_g: float = 0.0
+    mount: str = "hanging"  # a key of MOUNT_GRAVITY
+    gravity_m_per_s2: float = 9.81
+    max_pressure_kpa: float = 120.0  # the robot's safe limit (1.2 bar)
+
+    def __post_init__(self) -> None:
+        if self.mount not in MOUNT_GRAVITY:
+            raise ValueError(f"mount must be one of {sorted(MOUNT_GRAVITY)}, got {self.mount!r}")
+        if not self.chamber_radius_mm + self.chamber_offset_mm < self.outer_radius_mm:
+            raise ValueError("chambers must lie inside the body: a + r < R")
+        if self.stretch_limit <= 1.0:
+            raise ValueError("stretch_limit must exceed 1")
+
+    @property
+    def chamber_area_mm2(self) -> float:
+        return np.pi * self.chamber_radius_mm**2
+
+    @property
+    def body_area_mm2(self) -> float:
+        """Elastic cross-section A_m: the disc minus three chambers."""
+        return np.pi * (self.outer_radius_mm**2 - 3.0 * self.chamber_radius_mm**2)
+
+    @property
+    def second_moment_mm4(self) -> float:
+        """I of the disc minus three chambers (parallel axes; Σ cos² φ_i = 3/2 for any bending axis)."""
+        a2 = self.chamber_radius_mm**2
+        chambers = 3.0 * np.pi * a2 * (a2 / 4.0) + 1.5 * np.pi * a2 * self.chamber_offset_mm**2
+        return np.pi * self.outer_radius_mm**4 / 4.0 - chambers
+
+    @property
+    def weight_mn(self) -> float:
+        mass_kg = self.density_kg_per_m3 * self.body_area_mm2 * self.rest_length_mm * 1e-9
+        return mass_kg * self.gravity_m_per_s2 * 1e3
+
+    @property
+    def tip_weight_mn(self) -> float:
+        return self.tip_mass_g * self.gravity_m_per_s2
+
+
+@dataclass(frozen=True)
+class Fabrication:
+    """Per-chamber areas, offsets and angles as built, and the rest curvature vector."""
+
+    areas_mm2: NDArray[np.float64]
+    offsets_mm: NDArray[np.float64]
+    angles_rad: NDArray[np.float64]
+    rest_curvature_per_mm: NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+
+    @classmethod
+    def ideal(cls, params: SegmentParameters) -> Fabrication:
+        """Three identical chambers at exactly 0°, 120°, 240° and no rest curvature."""
+        return cls(
+            areas_mm2=np.full(3, params.chamber_area_mm2),
+            offsets_mm=np.full(3, params.chamber_offset_mm),
+            angles_rad=CHAMBER_ANGLES_RAD.copy(),
+        )
+
+    @classmethod
+    def draw(
+        cls,
+        params: SegmentParameters,
+        seed: int,
+        area_error: float = 0.03,
+        offset_error: float = 0.02,
+        angle_error_deg: float = 2.0,
+        rest_curvature_per_mm: float = 3e-4,
+    ) -> Fabrication:
+        """Fabrication errors drawn from ``seed``: relative area and offset errors
+        N(0, area_error), N(0, offset_error), angle errors N(0, angle_error_deg) and
+        a rest curvature of the given magnitude in a random direction.
+        """
+        rng = np.random.default_rng(seed)
+        direction = rng.uniform(-np.pi, np.pi)
+        return cls(
+            areas_mm2=params.chamber_area_mm2 * (1.0 + area_error * rng.standard_normal(3)),
+            offsets_mm=params.chamber_offset_mm * (1.0 + offset_error * rng.standard_normal(3)),
+            angles_rad=CHAMBER_ANGLES_RAD + np.deg2rad(angle_error_deg) * rng.standard_normal(3),
+            rest_curvature_per_mm=rest_curvature_per_mm
+            * np.array([np.cos(direction), np.sin(direction)]),
+        )
+
+
+def _series_coefficients(start: int, terms: int = 10) -> tuple[float, ...]:
+    """(-1)^n / (2n + start)! for n < terms."""
+    return tuple((-1.0) ** n / math.factorial(2 * n + start) for n in range(terms))
+
+
+_SERIES = {start: _series_coefficients(start) for start in (1, 2, 3)}
+
+
+def _series(u: float, start: int) -> tuple[float, float]:
+    """Σ_n (-u)^n / (2n + start)! and its u-derivative (Horner), accurate for u < 0.25."""
+    value = slope = 0.0
+    for n, coef in reversed(list(enumerate(_SERIES[start]))):
+        slope = slope * u + n * coef if n else slope
+        value = value * u + coef
+    return value, slope
+
+
+def arc_shape_functions(u: float) -> tuple[tuple[float, float], ...]:
+    """G0, G1, G2 of u = c² (c = κλ, the bend angle [rad]) with their u-derivatives.
+
+    G0 = sin c / c, G1 = (1 - cos c)/c², G2 = (c - sin c)/c³, so that for a
+    constant-curvature arc, in (across, along) the base tangent,
+    tip = (k λ² G1, λ G0) and mean point = (k λ² G2, λ G1).
+    Series below c = 0.5 (no cancellation), closed forms above.
+    """
+    if u < 0.25:
+        return _series(u, 1), _series(u, 2), _series(u, 3)
+    c = math.sqrt(u)
+    sin, cos = math.sin(c), math.cos(c)
+    return (
+        (sin / c, (c * cos - sin) / (2 * c**3)),
+        ((1 - cos) / c**2, (c * sin - 2 * (1 - cos)) / (2 * c**4)),
+        ((c - sin) / c**3, (c * (1 - cos) - 3 * (c - sin)) / (2 * c**5)),
+    )
+
+
+class SimulatedSegment:
+    """Steady-state physics of one segment, with its fabrication errors.
+
+    ``SimulatedSegment()`` is the ideal, symmetric segment;
+    ``SimulatedSegment.with_fabrication_errors(seed)`` draws errors so that pure
+    extension bends slightly, as in the paper's Figure 2J.
+    """
+
+    def __init__(
+        self, params: SegmentParameters | None = None, fabrication: Fabrication | None = None
+    ) -> None:
+        self.params = params or SegmentParameters()
+        self.fabrication = fabrication or Fabrication.ideal(self.params)
+        p = self.params
+        self._shear_modulus = p.youngs_modulus_kpa / 3.0
+        self._jm = p.stretch_limit**2 + 2.0 / p.stretch_limit - 3.0
+        self._bending_stiffness = p.youngs_modulus_kpa * p.second_moment_mm4
+        self._gravity = np.asarray(MOUNT_GRAVITY[p.mount])
+
+    @classmethod
+    def with_fabrication_errors(
+        cls, seed: int, params: SegmentParameters | None = None, **errors: float
+    ) -> SimulatedSegment:
+        params = params or SegmentParameters()
+        return cls(params, Fabrication.draw(params, seed, **errors))
+
+    @classmethod
+    def from_description(cls, described: dict) -> SimulatedSegment:
+        """The segment a simulated rig recorded, from its ``describe()`` entry in recording.json."""
+        try:
+            params = SegmentParameters(**described["segment"])
+            fab = described["fabrication"]
+            fabrication = Fabrication(**{key: np.asarray(fab[key], dtype=float) for key in fab})
+        except (KeyError, TypeError) as error:
+            raise ValueError(f"not a simulated rig's description: {error}") from error
+        return cls(params, fabrication)
+
+    # -- the energy and its gradient -------------------------------------------------
+    def _gent_slack(self, stretch: float) -> float:
+        """1 - (I1 - 3)/J_m with I1 = s² + 2/s: positive inside the Gent law's domain."""
+        if stretch <= 0:
+            return -np.inf
+        return 1.0 - (stretch**2 + 2.0 / stretch - 3.0) / self._jm
+
+    def _gent_slope(self, stretch: float) -> float:
+        """dW/ds of the Gent law per unit reference volume [kPa]; inf outside its domain."""
+        slack = self._gent_slack(stretch)
+        if slack <= 0:
+            return np.inf
+        return 0.5 * self._shear_modulus * (2.0 * stretch - 2.0 / stretch**2) / slack
+
+    def in_domain(self, q: ArrayLike) -> bool:
+        """Whether the Gent energy is finite at q (the braid is not past locking)."""
+        return self._gent_slack(q[0] / self.params.rest_length_mm) > 0
+
+    def mechanical_energy(self, q: ArrayLike) -> float:
+        """U_axial + U_bend + U_gravity [µJ]."""
+        lam, kx, ky = q
+        p = self.params
+        slack = self._gent_slack(lam / p.rest_length_mm)
+        if slack <= 0:
+            return np.inf
+        axial = -0.5 * self._shear_modulus * self._jm * np.log(slack)
+        axial *= p.body_area_mm2 * p.rest_length_mm
+        dk = np.array([kx, ky]) - self.fabrication.rest_curvature_per_mm
+        bend = 0.5 * self._bending_stiffness * lam * (dk @ dk)
+        com, tip = self._arc_points(q)
+        gravity = -(p.weight_mn * com + p.tip_weight_mn * tip) @ self._gravity
+        return float(axial + bend + gravity)
+
+    def _arc_points(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
+        """Mean point and tip of the arc in the base frame [mm]."""
+        lam, kx, ky = q
+        (g0, _), (g1, _), (g2, _) = arc_shape_functions(lam**2 * (kx**2 + ky**2))
+        com = np.array([kx * lam**2 * g2, ky * lam**2 * g2, lam * g1])
+        tip = np.array([kx * lam**2 * g1, ky * lam**2 * g1, lam * g0])
+        return com, tip
+
+    def _arc_point_jacobians(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
+        """∂(mean point)/∂q and ∂(tip)/∂q, each 3x3 (row: coordinate, column: λ, κx, κy)."""
+        lam, kx, ky = q
+        k2 = kx**2 + ky**2
+        (g0, d0), (g1, d1), (g2, d2) = arc_shape_functions(lam**2 * k2)
+        du = np.array([2 * lam * k2, 2 * lam**2 * kx, 2 * lam**2 * ky])
+
+        def across(g: float, dg: float) -> NDArray:
+            # rows for k_x λ² G(u) and k_y λ² G(u)
+            rows = np.outer([kx, ky], lam**2 * dg * du)
+            rows[:, 0] += np.array([kx, ky]) * 2 * lam * g
+            rows[0, 1] += lam**2 * g
+            rows[1, 2] += lam**2 * g
+            return rows
+
+        def along(g: float, dg: float) -> NDArray:
+            row = lam * dg * du
+            row[0] += g
+            return row
+
+        com = np.vstack([across(g2, d2), along(g1, d1)])
+        tip = np.vstack([across(g1, d1), along(g0, d0)])
+        return com, tip
+
+    def mechanical_gradient(self, q: ArrayLike) -> NDArray[np.float64]:
+        """∇_q (U_axial + U_bend + U_gravity): [mN, mN·mm, mN·mm]."""
+        lam, kx, ky = q
+        p = self.params
+        dk = np.array([kx, ky]) - self.fabrication.rest_curvature_per_mm
+        grad = np.empty(3)
+        grad[0] = p.body_area_mm2 * self._gent_slope(lam / p.rest_length_mm)
+        grad[0] += 0.5 * self._bending_stiffness * (dk @ dk)
+        grad[1:] = self._bending_stiffness * lam * dk
+        jac_com, jac_tip = self._arc_point_jacobians(q)
+        grad -= (p.weight_mn * jac_com + p.tip_weight_mn * jac_tip).T @ self._gravity
+        return grad
+
+    def chamber_lengths(self, q: ArrayLike) -> NDArray[np.float64]:
+        """l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)) [mm]."""
+        lam, kx, ky = q
+        f = self.fabrication
+        return lam * (1 - f.offsets_mm * (kx * np.cos(f.angles_rad) + ky * np.sin(f.angles_rad)))
+
+    def input_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
+        """B(q), B_ij = A_j ∂l_j/∂q_i: the generalised force of unit pressure in chamber j."""
+        lam, kx, ky = q
+        f = self.fabrication
+        cos, sin = np.cos(f.angles_rad), np.sin(f.angles_rad)
+        dl = np.vstack(
+            [
+                1 - f.offsets_mm * (kx * cos + ky * sin),
+                -lam * f.offsets_mm * cos,
+                -lam * f.offsets_mm * sin,
+            ]
+        )
+        return dl * f.areas_mm2
+
+    def energy(self, q: ArrayLike, pressures_kpa: ArrayLike) -> float:
+        """U(q; p) = U_mech(q) - Σ p_i A_i l_i(q) [µJ]."""
+        work = np.asarray(pressures_kpa) @ (self.fabrication.areas_mm2 * self.chamber_lengths(q))
+        return self.mechanical_energy(q) - float(work)
+
+    def gradient(self, q: ArrayLike, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        """∇_q U(q; p) = ∇U_mech(q) - B(q) p; zero at equilibrium (equation 3)."""
+        return self.mechanical_gradient(q) - self.input_matrix(q) @ np.asarray(pressures_kpa)
+
+    # -- forward and inverse maps ----------------------------------------------------
+    def equilibrium(
+        self, pressures_kpa: ArrayLike, start: ArrayLike | None = None, tol: float = 1e-10
+    ) -> NDArray[np.float64]:
+        """q*(p) = argmin_q U(q; p): damped Newton on ∇U, Hessian by central differences.
+
+        The Hessian is kept from one step to the next while the gradient keeps
+        shrinking at least tenfold, and recomputed otherwise (warm-started ramps
+        then cost one gradient per step). ``start`` warm-starts the search; by
+        default the rest shape. Converges when the Newton step is below ``tol``
+        relative to q's scale.
+        """
+        p = np.asarray(pressures_kpa, dtype=float)
+        q = (
+            np.array([self.params.rest_length_mm, *self.fabrication.rest_curvature_per_mm])
+            if start is None
+            else np.array(start, dtype=float)
+        )
+        lam0 = self.params.rest_length_mm
+        scale = np.array([lam0, 1.0 / lam0, 1.0 / lam0])
+        energy = self.energy(q, p)
+        h, g_norm = None, np.inf
+        for _ in range(100):
+            g = self.gradient(q, p)
+            if h is None or np.linalg.norm(g * scale) > 0.1 * g_norm:
+                h = self._hessian(q, p, scale)
+            g_norm = np.linalg.norm(g * scale)
+            step = self._newton_step(h, g)
+            if np.all(np.abs(step) < tol * scale):
+                return q + step
+            t = 1.0
+            trial = q + step
+            e_trial = self.energy(trial, p)
+            # Armijo backtracking; near the minimum U is flat to rounding, which is allowed for
+            rounding = 1e-12 * abs(energy)
+            while e_trial > energy + 1e-4 * t * (g @ step) + rounding and t > 1e-6:
+                t *= 0.5
+                trial = q + t * step
+                e_trial = self.energy(trial, p)
+            if not np.isfinite(e_trial):
+                raise RuntimeError(f"equilibrium left the material's domain at p={p}")
+            q, energy = trial, e_trial
+        raise RuntimeError(f"equilibrium did not converge at p={p}")
+
+    def _hessian(self, q: NDArray, p: NDArray, scale: NDArray) -> NDArray:
+        h = np.empty((3, 3))
+        for i in range(3):
+            dq = np.zeros(3)
+            dq[i] = 1e-6 * scale[i]
+            h[:, i] = (self.gradient(q + dq, p) - self.gradient(q - dq, p)) / (2 * dq[i])
+        return 0.5 * (h + h.T)
+
+    @staticmethod
+    def _newton_step(h: NDArray, g: NDArray) -> NDArray:
+        """Newton step, made a descent direction where the Hessian is not positive definite."""
+        values, vectors = np.linalg.eigh(h)
+        floor = 1e-8 * max(np.abs(values).max(), 1.0)
+        return -vectors @ ((vectors.T @ g) / np.maximum(np.abs(values), floor))
+
+    def pressures(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Exact inverse p = f(q) = B(q)⁻¹ ∇U_mech(q) of the hysteresis-free model [kPa].
+
+        Valid as a physical pressure only where every p_i ≥ 0.
+        """
+        return np.linalg.solve(self.input_matrix(q), self.mechanical_gradient(q))
+
+    def planar_equilibrium(self, p1_kpa: float, p23_kpa: float) -> tuple[float, float]:
+        """(λ, κ_planar) under p = (p1, p23, p23); κ_planar = -κx, the curvature seen in the x-z plane."""
+        q = self.equilibrium([p1_kpa, p23_kpa, p23_kpa])
+        length, kappa = planar_state(q)
+        return float(length), float(kappa)
+
+    def planar_pressures(
+        self, length_mm: float, planar_curvature_per_mm: float
+    ) -> tuple[float, float]:
+        """Exact planar inverse: (λ, κ_planar) -> (p1, p23) with p2 = p3 = p23.
+
+        The out-of-plane curvature κy that fabrication errors induce is the
+        third unknown: for each κy the λ and κx rows of ∇U_mech = B p give
+        (p1, p23) linearly, and κy is the root of the remaining row.
+        """
+
+        def solve(ky: float) -> tuple[NDArray, float]:
+            q = np.array([length_mm, -planar_curvature_per_mm, ky])
+            b = self.input_matrix(q)
+            b2 = np.column_stack([b[:, 0], b[:, 1] + b[:, 2]])
+            g = self.mechanical_gradient(q)
+            p = np.linalg.solve(b2[:2], g[:2])
+            return p, float(g[2] - b2[2] @ p)
+
+        p, residual = solve(0.0)
+        if residual != 0.0:  # symmetric chambers stay in plane exactly
+            p = solve(brentq(lambda ky: solve(ky)[1], -0.02, 0.02, xtol=1e-16, rtol=1e-15))[0]
+        return float(p[0]), float(p[1])
+
+
+def planar_steady_state_map(
+    segment: SimulatedSegment, p1_kpa: ArrayLike, p23_kpa: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """λ and κ_planar over the pressure square, arrays indexed [p23, p1].
+
+    Each solve warm-starts from its neighbour, so a fine grid costs a few
+    Newton steps per point.
+    """
+    p1 = np.asarray(p1_kpa, dtype=float)
+    p23 = np.asarray(p23_kpa, dtype=float)
+    length = np.empty((p23.size, p1.size))
+    kappa = np.empty_like(length)
+    row_start = None
+    for i, b in enumerate(p23):
+        q = row_start
+        for j, a in enumerate(p1):
+            q = segment.equilibrium([a, b, b], start=q)
+            row_start = q if j == 0 else row_start
+            length[i, j], kappa[i, j] = planar_state(q)
+    return length, kappa
+
+
+def planar_inverse_map(
+    segment: SimulatedSegment, lengths_mm: ArrayLike, planar_curvatures_per_mm: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """p1 and p23 that hold each (λ, κ_planar) of a grid, arrays indexed [κ, λ].
+
+    The exact inverse of the hysteresis-free model; entries are physical only
+    where both pressures are non-negative.
+    """
+    lam = np.asarray(lengths_mm, dtype=float)
+    kap = np.asarray(planar_curvatures_per_mm, dtype=float)
+    p1 = np.empty((kap.size, lam.size))
+    p23 = np.empty_like(p1)
+    for i, k in enumerate(kap):
+        for j, length in enumerate(lam):
+            p1[i, j], p23[i, j] = segment.planar_pressures(length, k)
+    return p1, p23

@@ -1,0 +1,140 @@
+"""Saving and loading maps: an ``.npz`` without pickle, with versioned JSON metadata inside.
+
+The file holds the map's state (:meth:`pdmap.SOM.state`): the weights in
+scaled units, the column scaling, the training support (residuals that
+:meth:`pdmap.SOM.outside` needs) and the metadata: the parameters, the
+lattice, the current values of equation 8, the number of updates, the
+feature names. It is written atomically (:mod:`pdmap.atomic`).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pdmap import atomic
+
+if TYPE_CHECKING:
+    from pdmap.som.estimator import SOM
+
+FORMAT_VERSION = 3
+#: Versions :func:`load` reads (version 1 files carry no training support; versions 1 and 2
+#: hold 2-D lattices as rows and cols).
+READABLE_VERSIONS = (1, 2, 3)
+_ARRAYS = {"weights": "weights_", "offset": "offset_", "scale": "scale_", "support": "support_"}
+
+
+def map_path(path: str | Path) -> Path:
+    """Where :func:`save` writes: ``path`` itself when it ends in ``.npz``, else ``path`` with
+    ``.npz`` appended (``model.v1.1`` → ``model.v1.1.npz``: nothing in the name is replaced)."""
+    path = Path(path)
+    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+
+def save(som: SOM, path: str | Path) -> Path:
+    """Write the map's :meth:`~pdmap.SOM.state` to an ``.npz`` (no pickle), metadata as JSON
+    inside; returns the path written (:func:`map_path`)."""
+    state = som.state()
+    path = map_path(path)
+    params = dict(state["params"])
+    params["init"] = params["init"] if isinstance(params["init"], str) else "array"
+    metadata = {
+        "format_version": FORMAT_VERSION,
+        "params": params,
+        "lattice_shape": list(som.lattice.shape),
+        "dim": int(state["weights_"].shape[-1]),
+        "sigma_current": state["sigma_"],
+        "gamma_current": state["gamma_"],
+        "n_updates": state["n_updates_"],
+        "feature_names": state["feature_names"],
+    }
+    support = state["support_"] if state["support_"] is not None else np.zeros((0, metadata["dim"]))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # atomically (pdmap.atomic): an interrupt or a full disk never destroys the previous map
+    with atomic.replacing(path, "wb") as stream:
+        np.savez(
+            stream,
+            weights=state["weights_"],
+            offset=state["offset_"],
+            scale=state["scale_"],
+            support=support,
+            metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
+        )
+    return path
+
+
+def load(path: str | Path, cls: type[SOM]) -> SOM:
+    """Read a map written by :func:`save` as a ``cls``; a damaged file, an unknown version or
+    inconsistent contents fail with a ``ValueError`` naming the file.
+
+    Initial weights given as an array are not saved: such a map reloads with
+    ``init="pca"`` for any later ``fit`` (``partial_fit`` continues from its weights).
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            archive = np.load(handle, allow_pickle=False)
+            if not isinstance(archive, np.lib.npyio.NpzFile):
+                raise TypeError(f"a single array ({type(archive).__name__}), not a map archive")
+            with archive:
+                arrays = {key: archive[key] for key in ("weights", "offset", "scale", "metadata")}
+                arrays["support"] = archive["support"] if "support" in archive.files else None
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: map file not found") from None
+    except (zipfile.BadZipFile, KeyError, TypeError, ValueError, OSError, EOFError) as error:
+        raise ValueError(f"{path}: not a readable pdmap SOM file ({error})") from error
+    try:
+        meta = json.loads(arrays["metadata"].tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: damaged metadata ({error})") from error
+    if not isinstance(meta, dict) or meta.get("format_version") not in READABLE_VERSIONS:
+        version = meta.get("format_version") if isinstance(meta, dict) else None
+        raise ValueError(
+            f"{path}: SOM format version {version!r} is not supported "
+            f"(this pdmap reads versions {READABLE_VERSIONS})"
+        )
+    try:
+        state = _state(meta, arrays)
+        return cls.from_state(state)
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValueError(
+            f"{path}: inconsistent map file ({type(error).__name__}: {error})"
+        ) from None
+
+
+def _state(meta: dict, arrays: dict) -> dict:
+    """The :meth:`~pdmap.SOM.state` a file's metadata and arrays describe."""
+    if meta["format_version"] >= 3:
+        params = dict(meta["params"])
+    else:  # rows and cols, the hyperparameters at the top level
+        names = ("rows", "cols", "seed", "sigma", "sigma_final", "gamma", "gamma_final", "eta")
+        params = {name: meta[name] for name in names} | {"init": meta["init"]}
+    if params["init"] == "array":
+        params["init"] = "pca"
+    state = {"params": params}
+    for key, name in _ARRAYS.items():
+        value = arrays[key]
+        if value is not None and not np.all(np.isfinite(value)):
+            raise ValueError(f"{key} holds values that are not finite")
+        state[name] = None if value is None or not value.size else value.astype(float)
+    dim = meta["dim"]
+    if (
+        state["offset_"] is None
+        or state["offset_"].shape != (dim,)
+        or state["scale_"].shape != (dim,)
+    ):
+        raise ValueError(f"offset and scale must have {dim} values")
+    if state["weights_"] is None or state["weights_"].shape[-1] != dim:
+        raise ValueError(f"weights must have {dim} columns")
+    state.update(
+        sigma_=float(meta["sigma_current"]),
+        gamma_=float(meta["gamma_current"]),
+        n_updates_=int(meta["n_updates"]),
+        feature_names=meta["feature_names"],
+        rng_=None,
+    )
+    return state

@@ -1,0 +1,106 @@
+"""Partial-vector prediction from a map's codebook: the nearest node, or a local linear model.
+
+Both take the codebook in the map's scaled units, ``(n_nodes, d)``, the rows
+to complete ``(n, d)`` with NaN in the unknown columns, and return the rows
+filled in. Rows are grouped by their pattern of known columns, so any number
+of columns and any mix of patterns (inverse, forward, mixed) works in one call.
+
+* :func:`nearest_node`: the paper's prediction (section 3.3): the best-matching
+  unit on the known columns K, i = argmin_j ‖w^j_K - x_K‖ (equation 5 restricted
+  to K), and the unknown columns U read off its weights, x̂_U = w^i_U.
+* :func:`local_linear`: the "local Jacobian-like transformations" the paper
+  announces as its next step. Around the query, the k nodes nearest on K
+  are fitted by weighted least squares with an affine model
+  w^j_U ≈ a + J (w^j_K - x_K), and the prediction is its value at the query,
+  x̂_U = a. Weights are LOESS's tricube of the distance on K,
+  ω_j = (1 - (d_j / d_max)³)³ with d_max just beyond the k-th distance, and
+  the Jacobian J is ridge-regularised,
+
+      min_{a,J}  Σ_j ω_j ‖w^j_U - a - J (w^j_K - x_K)‖² + α d_max² Σ_j ω_j ‖J‖²_F,
+
+  so that a neighbourhood that is nearly collinear on K (a thin fold of the
+  map, a single column known) gives a flat, bounded slope along its thin
+  direction instead of an explosive one: a direction whose spread is below
+  about √α of the neighbourhood's radius carries no slope.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from pdmap.som.kernels import nearest_nodes
+
+#: Nodes in each local fit (a 7x7 patch's worth), capped at a quarter of the map.
+DEFAULT_NEIGHBOURS = 49
+#: α of the ridge on the local Jacobian, relative to the neighbourhood's radius squared.
+DEFAULT_RIDGE = 1e-2
+
+
+def patterns_of(rows: NDArray) -> list[tuple[NDArray[np.bool_], NDArray[np.int64]]]:
+    """Group rows by which columns are NaN: [(missing mask (d,), row indices), ...]."""
+    missing = np.isnan(rows)
+    patterns, inverse = np.unique(missing, axis=0, return_inverse=True)
+    return [(pattern, np.flatnonzero(inverse.ravel() == p)) for p, pattern in enumerate(patterns)]
+
+
+def nearest_node(codebook: NDArray, rows: NDArray) -> NDArray[np.float64]:
+    """Fill NaNs with the best-matching unit's weights on the known columns (the paper)."""
+    out = rows.copy()
+    for missing, index in patterns_of(rows):
+        if not missing.any():
+            continue
+        known = ~missing
+        _, winner = nearest_nodes(  # ties to the lowest index, as in training and SOM.bmu
+            np.ascontiguousarray(codebook[:, known]),
+            np.ascontiguousarray(rows[np.ix_(index, known)]),
+        )
+        out[np.ix_(index, missing)] = codebook[np.ix_(np.atleast_1d(winner), missing)]
+    return out
+
+
+def local_affine(
+    codebook: NDArray,
+    x_known: NDArray,
+    known: NDArray[np.bool_],
+    neighbours: int = DEFAULT_NEIGHBOURS,
+    ridge: float = DEFAULT_RIDGE,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The local affine model at each query: values a ``(n, |U|)`` and Jacobians J ``(n, |U|, |K|)``
+    of the unknown columns U with respect to the known ones K (scaled units)."""
+    n_nodes = len(codebook)
+    n_known = int(known.sum())
+    k = min(n_nodes, max(n_known + 2, min(int(neighbours), n_nodes // 4)))
+    distance, nearest = cKDTree(codebook[:, known]).query(x_known, k=k)
+    distance, nearest = distance.reshape(len(x_known), k), nearest.reshape(len(x_known), k)
+    radius = np.maximum(distance[:, -1:] * (1.0 + 1e-6), 1e-9)
+    weight = (1.0 - (distance / radius) ** 3) ** 3  # tricube, (n, k)
+    nodes = codebook[nearest]  # (n, k, d)
+    design = np.concatenate(
+        [np.ones((len(x_known), k, 1)), nodes[:, :, known] - x_known[:, None, :]], axis=-1
+    )
+    weighted = design.transpose(0, 2, 1) * weight[:, None, :]  # (n, 1 + |K|, k)
+    gram = weighted @ design
+    penalty = np.eye(n_known + 1)
+    penalty[0, 0] = 0.0  # the intercept is not shrunk
+    gram += (ridge * weight.sum(axis=1) * radius[:, 0] ** 2)[:, None, None] * penalty
+    coef = np.linalg.solve(gram, weighted @ nodes[:, :, ~known])  # (n, 1 + |K|, |U|)
+    return coef[:, 0, :], coef[:, 1:, :].transpose(0, 2, 1)
+
+
+def local_linear(
+    codebook: NDArray,
+    rows: NDArray,
+    neighbours: int = DEFAULT_NEIGHBOURS,
+    ridge: float = DEFAULT_RIDGE,
+) -> NDArray[np.float64]:
+    """Fill NaNs with a ridge-regularised local affine fit over the nearest nodes on the known columns."""
+    out = rows.copy()
+    for missing, index in patterns_of(rows):
+        if not missing.any():
+            continue
+        known = ~missing
+        values, _ = local_affine(codebook, rows[np.ix_(index, known)], known, neighbours, ridge)
+        out[np.ix_(index, missing)] = values
+    return out
