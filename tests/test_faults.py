@@ -679,7 +679,7 @@ for _name, _edit, _match in (
     (
         "a colour threshold out of range",
         lambda c: c.update(vision={"marker_green_min": 400}),
-        "vision: marker_green_min",
+        "vision.marker_green_min: must lie in -255 .. 255",
     ),
     (
         "a section that is not an object",

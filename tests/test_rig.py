@@ -97,3 +97,47 @@ def test_unreadable_lab_configurations(tmp_path):
         load_lab_config(write(tmp_path, "{valves: "))
     with pytest.raises(FileNotFoundError, match=r"nowhere\.json"):
         load_lab_config(tmp_path / "nowhere.json")
+
+
+def test_the_toml_template_loads_as_its_json_equivalent(tmp_path):
+    from pdmap._repo import paths
+
+    template = load_lab_config(paths.DATA / "templates" / "lab_config.toml")
+    assert template.failsafe_ms == 1000
+    assert [c.channel for c in template.inputs] == [0, 1, 2]
+    assert template.inputs[2].hub_port == 2
+    assert template.camera_serial == "843112070000"
+    equivalent = json.loads(json.dumps(GOOD))
+    equivalent["failsafe_ms"] = 1000
+    equivalent["vision"] = {"marker_green_margin": 80}
+    assert load_lab_config(write(tmp_path, equivalent)) == template
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("failsafe_ms = 1000\n[valves\n", r"lab\.toml: \(file\): not valid TOML"),
+        (
+            "[robot]\nmax_presure_kpa = 1\n",
+            r"lab\.toml: robot\.max_presure_kpa: unknown key; did you mean 'robot\.max_pressure_kpa'",
+        ),
+        (
+            "[valves]\nbase_px = [1, 2]\n",
+            r"valves\.base_px: misplaced: this key belongs under 'calibration'",
+        ),
+        ("robot = 5\n", r"lab\.toml: robot: must be an object with keys \['max_pressure_kpa'\]"),
+    ],
+)
+def test_a_bad_toml_configuration_names_the_file_and_the_key(tmp_path, text, message):
+    path = tmp_path / "lab.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=message):
+        load_lab_config(path)
+
+
+def test_a_folder_or_a_binary_file_is_not_a_configuration(tmp_path):
+    with pytest.raises(ValueError, match="is a folder, not a lab configuration"):
+        load_lab_config(tmp_path)
+    (tmp_path / "lab.json").write_bytes(b"\xff\xfe{}")
+    with pytest.raises(ValueError, match=r"lab\.json: not a text \(UTF-8\) file"):
+        load_lab_config(tmp_path / "lab.json")

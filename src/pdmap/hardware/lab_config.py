@@ -1,0 +1,377 @@
+"""The lab rig's configuration: a declarative model of the file, checked once, key by key.
+
+A lab writes one file (TOML, so that it can comment it; JSON still loads)::
+
+    failsafe_ms = 1000                       # the Phidget failsafe: 0 V if the process dies
+
+    [valves]
+    part_number = "VPPE-3-1-1/8-2-010-E1"   # a 2-bar VPPE, 0-10 V setpoint
+    outputs = [{serial = 527000, channel = 0}, {serial = 527000, channel = 1},
+               {serial = 527000, channel = 2}]
+    inputs = [{serial = 527100, channel = 0}, {serial = 527100, channel = 1},
+              {serial = 527100, channel = 2}]
+
+    [robot]
+    max_pressure_kpa = 120
+
+    [camera]
+    serial = "843112070000"
+
+    [calibration]
+    base_px = [320, 60]
+    tangent = [0, 1]
+    normal = [-1, 0]
+
+    [vision]
+    marker_green_margin = 60
+
+Every section is a pydantic model that forbids keys it does not declare;
+types and ranges are declared once, on the fields. An error names the file,
+the key path and the problem; an unknown key gets the closest known one, a
+key in the wrong section the section it belongs to. The checks that concern
+the objects built from the file (:class:`LabConfig`, :class:`pdmap.hardware.valves.ValveBank`,
+:class:`pdmap.vision.Calibration`) are theirs, so code that builds them
+without a file gets them too.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    ValidationError,
+    model_validator,
+)
+
+from pdmap import checks
+from pdmap.hardware.valves import FAILSAFE_RANGE_MS, Channel, full_scale_kpa
+from pdmap.vision import Calibration, Segmentation
+
+
+def _integer(low: int, high: int | None = None) -> BeforeValidator:
+    def check(value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"must be an integer, got {value!r}")  # noqa: TRY004 (pydantic wants ValueError)
+        if value < low or (high is not None and value > high):
+            raise ValueError(
+                f"must lie in {low} .. {high if high is not None else '∞'}, got {value}"
+            )
+        return value
+
+    return BeforeValidator(check)
+
+
+def _number(positive: bool) -> BeforeValidator:
+    def check(value: Any) -> float:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise ValueError(f"must be a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise ValueError(f"must be positive, got {value}")
+        return float(value)
+
+    return BeforeValidator(check)
+
+
+def _pair(value: Any) -> Any:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise ValueError(f"must be a list of 2 numbers, got {value!r}")
+    return value
+
+
+def _text(value: Any) -> str:
+    if not isinstance(value, str):
+        raise ValueError(f"must be a string, got {value!r}")  # noqa: TRY004 (as above)
+    return value
+
+
+Integer = Annotated[int, _integer(0)]
+Positive = Annotated[float, _number(positive=True)]
+Finite = Annotated[float, _number(positive=False)]
+Pair = Annotated[tuple[Finite, Finite], BeforeValidator(_pair)]
+Text = Annotated[str, BeforeValidator(_text)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ChannelSection(_Section):
+    """One Phidget channel: the board's serial number, the channel, the VINT hub port (-1: none)."""
+
+    serial: Integer
+    channel: Annotated[int, _integer(0, 63)]
+    hub_port: Annotated[int, _integer(-1, 63)] = -1
+
+
+def _channels(count_allowed: tuple[int, ...]) -> BeforeValidator:
+    def check(value: Any) -> Any:
+        if not isinstance(value, list):
+            raise ValueError("must be a list of channels")  # noqa: TRY004 (as above)
+        if len(value) not in count_allowed:
+            wanted = " or ".join("none" if n == 0 else str(n) for n in count_allowed)
+            raise ValueError(f"need {wanted} channels (one per chamber), got {len(value)}")
+        return value
+
+    return BeforeValidator(check)
+
+
+def _distinct(channels: tuple[ChannelSection, ...]) -> tuple[ChannelSection, ...]:
+    seen: dict[tuple[int, int, int], int] = {}
+    for i, ch in enumerate(channels):
+        key = (ch.serial, ch.hub_port, ch.channel)
+        if key in seen:
+            raise ValueError(f"[{i}]: same serial, hub port and channel as [{seen[key]}]")
+        seen[key] = i
+    return channels
+
+
+def _part_number(value: Any) -> str:
+    full_scale_kpa(_text(value))  # a ValueError names the part numbers it knows
+    return value
+
+
+class ValvesSection(_Section):
+    """The valves: the Festo part number, the outputs driving them, their actual-value inputs."""
+
+    part_number: Annotated[str, BeforeValidator(_part_number)]
+    outputs: Annotated[tuple[ChannelSection, ...], _channels((3,)), AfterValidator(_distinct)]
+    inputs: Annotated[tuple[ChannelSection, ...], _channels((0, 3)), AfterValidator(_distinct)] = ()
+    input_gain: Positive = 1.0
+
+
+class RobotSection(_Section):
+    max_pressure_kpa: Positive
+
+
+class CameraSection(_Section):
+    serial: Text | None = None
+
+
+class CalibrationSection(_Section):
+    base_px: Pair
+    tangent: Pair = (0.0, 1.0)
+    normal: Pair = (-1.0, 0.0)
+    mm_per_px: Positive | None = None
+    lambda_range_mm: Pair = (30.0, 500.0)
+    max_abs_kappa_per_mm: Positive = 0.05
+
+
+class VisionSection(_Section):
+    """Colour rules (:class:`pdmap.vision.Segmentation`), each optional."""
+
+    body_red_minus_blue: Annotated[int, _integer(-255, 255)] = 110
+    body_red_min: Annotated[int, _integer(-255, 255)] = 150
+    marker_green_margin: Annotated[int, _integer(-255, 255)] = 80
+    marker_green_min: Annotated[int, _integer(-255, 255)] = 120
+    body_channels: tuple[int, int, int] = (0, 1, 2)
+    marker_channels: tuple[int, int, int] = (0, 1, 2)
+
+
+class LabFile(_Section):
+    """The whole file."""
+
+    valves: ValvesSection
+    robot: RobotSection
+    calibration: CalibrationSection
+    camera: CameraSection = CameraSection()
+    vision: VisionSection = VisionSection()
+    failsafe_ms: Annotated[int, _integer(*FAILSAFE_RANGE_MS)] = 1000
+
+    @model_validator(mode="after")
+    def _within_the_valve(self) -> LabFile:
+        full_scale = full_scale_kpa(self.valves.part_number)
+        if self.robot.max_pressure_kpa > full_scale:
+            raise ValueError(
+                f"robot.max_pressure_kpa: {self.robot.max_pressure_kpa} kPa exceeds the valve's "
+                f"{full_scale} kPa"
+            )
+        return self
+
+
+def _sections(model: type[BaseModel], prefix: str = "") -> dict[str, set[str]]:
+    """Every key each section may hold ("" is the top level; lists of sections end in [])."""
+    keys = {prefix: set(model.model_fields)}
+    for name, info in model.model_fields.items():
+        inner = _section_of(info.annotation)
+        if inner is not None:
+            many = info.annotation is not inner
+            keys |= _sections(inner, f"{prefix}.{name}".lstrip(".") + ("[]" if many else ""))
+    return keys
+
+
+def _section_of(annotation: Any) -> type[BaseModel] | None:
+    """The section model an annotation holds, directly or as tuple[Section, ...]."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()):
+        found = _section_of(arg)
+        if found is not None:
+            return found
+    return None
+
+
+#: Every key the lab configuration may hold, by section (from the models above).
+LAB_CONFIG_KEYS = _sections(LabFile)
+
+
+@dataclass(frozen=True)
+class LabConfig:
+    """What the lab rig needs to know, read from a file by :func:`load_lab_config`."""
+
+    valve_part_number: str
+    outputs: tuple[Channel, ...]
+    max_pressure_kpa: float
+    calibration: Calibration
+    inputs: tuple[Channel, ...] = ()
+    input_gain: float = 1.0  # valve volts per volt read on the inputs (2.0 behind a 2:1 divider)
+    camera_serial: str | None = None
+    failsafe_ms: int = 1000
+    full_scale_kpa: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        """The checks of the configuration file, for a configuration built in code too."""
+        object.__setattr__(self, "full_scale_kpa", full_scale_kpa(self.valve_part_number))
+        checks.positive("max_pressure_kpa", self.max_pressure_kpa)
+        if self.max_pressure_kpa > self.full_scale_kpa:
+            raise ValueError(
+                f"max_pressure_kpa = {self.max_pressure_kpa} exceeds the "
+                f"{self.valve_part_number}'s full scale of {self.full_scale_kpa} kPa"
+            )
+        low, high = FAILSAFE_RANGE_MS
+        if not low <= checks.integer("failsafe_ms", self.failsafe_ms, least=None) <= high:
+            raise ValueError(f"failsafe_ms must lie in {low}-{high} ms, got {self.failsafe_ms}")
+        checks.positive("input_gain", self.input_gain)
+        if len(self.outputs) != 3 or len(self.inputs) not in (0, 3):
+            raise ValueError(
+                f"need 3 output channels and 3 or no input channels, got "
+                f"{len(self.outputs)} and {len(self.inputs)}"
+            )
+
+
+def load_lab_config(path: str | Path) -> LabConfig:
+    """Read and validate a lab configuration (``.toml``, or JSON); every error names the file
+    and the key (see the module's docstring for the file)."""
+    path = Path(path)
+    raw = _read(path)
+    try:
+        parsed = LabFile.model_validate(raw)
+    except ValidationError as error:
+        # every problem, a misspelt or misplaced key first (it often explains a "missing")
+        found = sorted(error.errors(), key=lambda e: _PRIORITY.get(e["type"], 2))
+        raise ValueError(f"{path}: " + "; ".join(_explain(e) for e in found[:5])) from None
+    try:
+        calibration = _calibration(parsed)
+    except ValueError as error:
+        raise ValueError(f"{path}: calibration: {error}") from None
+    valves = parsed.valves
+    return LabConfig(
+        valve_part_number=valves.part_number,
+        outputs=tuple(Channel(c.serial, c.channel, c.hub_port) for c in valves.outputs),
+        inputs=tuple(Channel(c.serial, c.channel, c.hub_port) for c in valves.inputs),
+        input_gain=valves.input_gain,
+        max_pressure_kpa=parsed.robot.max_pressure_kpa,
+        calibration=calibration,
+        camera_serial=parsed.camera.serial,
+        failsafe_ms=parsed.failsafe_ms,
+    )
+
+
+def _read(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: lab configuration not found") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a folder, not a lab configuration file") from None
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path}: not a text (UTF-8) file ({error})") from None
+    if path.suffix == ".toml":
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise ValueError(f"{path}: (file): not valid TOML ({error})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: (file): not valid JSON ({error})") from None
+
+
+def _calibration(parsed: LabFile) -> Calibration:
+    cal, rules = parsed.calibration, parsed.vision
+    try:
+        segmentation = Segmentation(**rules.model_dump())
+    except ValueError as error:
+        raise ValueError(f"vision: {error}") from None
+    return Calibration(
+        base_px=cal.base_px,
+        tangent=cal.tangent,
+        normal=cal.normal,
+        mm_per_px=cal.mm_per_px,
+        lambda_range_mm=cal.lambda_range_mm,
+        max_abs_kappa_per_mm=cal.max_abs_kappa_per_mm,
+        segmentation=segmentation,
+    )
+
+
+_PRIORITY = {"extra_forbidden": 0, "model_type": 1, "missing": 3}
+
+
+def _where(loc: tuple) -> str:
+    """A key path as the file writes it: ``valves.outputs[1].serial``."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else f".{part}"
+    return out.lstrip(".")
+
+
+def _explain(error: dict) -> str:
+    """One pydantic error in the file's words: the key path, then the problem."""
+    loc, kind = tuple(error["loc"]), error["type"]
+    where = _where(loc)
+    if kind == "extra_forbidden":
+        return f"{where}: {_unknown_key(loc)}"
+    if kind == "missing":
+        return f"{where}: missing"
+    if kind in ("model_type", "model_attributes_type"):
+        section = LAB_CONFIG_KEYS.get(
+            _where(tuple("[]" if isinstance(p, int) else p for p in loc)).replace(".[]", "[]"),
+            set(),
+        )
+        return f"{where or '(file)'}: must be an object with keys {sorted(section)}"
+    message = error["msg"].removeprefix("Value error, ")
+    if not where:
+        return message
+    return f"{where}{'' if message.startswith('[') else ': '}{message}"
+
+
+def _unknown_key(loc: tuple) -> str:
+    """Why a key is refused: the closest key of its section, or the section it belongs to."""
+    key = loc[-1]
+    section = _where(tuple("[]" if isinstance(p, int) else p for p in loc[:-1])).replace(
+        ".[]", "[]"
+    )
+    allowed = sorted(LAB_CONFIG_KEYS.get(section, set()))
+    prefix = f"{section.replace('[]', f'[{loc[-2]}]') if section.endswith('[]') else section}."
+    prefix = "" if prefix == "." else prefix
+    hint = difflib.get_close_matches(key, allowed, n=1)
+    if hint:
+        return f"unknown key; did you mean '{prefix}{hint[0]}'?"
+    homes = [s for s, keys in LAB_CONFIG_KEYS.items() if key in keys]
+    if homes:
+        home = homes[0].replace("[]", "[i]")
+        return f"misplaced: this key belongs under {home or 'the top level'!r}"
+    return f"unknown key; allowed here: {allowed}"
