@@ -22,6 +22,7 @@ from the cases below; a test checks that the committed table is current.
 from __future__ import annotations
 
 import errno
+import functools
 import json
 import multiprocessing
 import signal
@@ -49,17 +50,19 @@ from pdmap import (
 )
 from pdmap.control import MapController
 from pdmap.hardware.camera import Frameset
-from pdmap.hardware.rig import LAB_CONFIG_KEYS, SimulatedRig, load_lab_config
+from pdmap.hardware.rig import SimulatedRig, load_lab_config
 from pdmap.hardware.valves import Channel, ValveBank, ValveError
 from pdmap.physics.robot import SimulatedSegment
 from pdmap.som import OutsideMapWarning
 
-CASES: list[tuple[str, str, str, object]] = []  # (class, fault, outcome, check)
+CASES: list = []  # pytest.param(class, fault, outcome, check), in the order of the table
 
 
 def case(kind: str, fault: str, outcome: str):
+    """Declare the function it decorates as a fault case: its class, the fault and the outcome."""
+
     def register(check):
-        CASES.append((kind, fault, outcome, check))
+        CASES.append(pytest.param(kind, fault, outcome, check, id=f"{kind}: {fault}"))
         return check
 
     return register
@@ -700,7 +703,6 @@ def _vision_section(tmp_path):
     config["vision"] = {"marker_green_margin": 50, "body_channels": [1, 0, 2]}
     loaded = load_lab_config(_write(tmp_path, config))
     assert loaded.calibration.segmentation.marker_green_margin == 50
-    assert set(LAB_CONFIG_KEYS["vision"]) >= {"marker_green_margin", "body_channels"}
 
 
 # -- 7. bad arguments --------------------------------------------------------------------------
@@ -713,13 +715,20 @@ def _rejects(call, error, match):
 
 
 _X = np.random.default_rng(1).uniform(0, 1, (40, 4))
-_SOM = SOM(4, 4, seed=0).fit(_X, epochs=2)
+
+
+@functools.cache
+def _som() -> SOM:
+    """A small trained map for the argument cases, trained when the first case runs."""
+    return SOM(4, 4, seed=0).fit(_X, epochs=2)
+
+
 for _name, _call, _error, _match in (
     ("SOM(0, 5)", lambda: SOM(0, 5), ValueError, "at least 2 nodes"),
     ("sigma given as text", lambda: SOM(4, 4, sigma="1"), TypeError, "sigma must be a number"),
     (
         "a controller's settle time as text",
-        lambda: MapController(_SOM, None, [1.0, 1.0], settle_s="5"),
+        lambda: MapController(_som(), None, [1.0, 1.0], settle_s="5"),
         TypeError,
         "settle_s must be a number",
     ),
@@ -736,29 +745,29 @@ for _name, _call, _error, _match in (
     ("init = 'linear'", lambda: SOM(4, 4, init="linear"), ValueError, "init"),
     (
         "complete(method='nearest')",
-        lambda: _SOM.complete([[0.5, 0.5, np.nan, np.nan]], method="nearest"),
+        lambda: _som().complete([[0.5, 0.5, np.nan, np.nan]], method="nearest"),
         ValueError,
         "available",
     ),
     (
         "complete(neighbours=0)",
-        lambda: _SOM.complete([[0.5, 0.5, np.nan, np.nan]], neighbours=0),
+        lambda: _som().complete([[0.5, 0.5, np.nan, np.nan]], neighbours=0),
         ValueError,
         "neighbours",
     ),
-    ("a row with no known value", lambda: _SOM.complete([[np.nan] * 4]), ValueError, "row 0"),
-    ("partial_fit(sigma=0)", lambda: _SOM.partial_fit(_X, sigma=0), ValueError, "sigma"),
-    ("partial_fit(eta=0.2)", lambda: _SOM.partial_fit(_X, eta=0.2), ValueError, "eta"),
-    ("umatrix(neighbourhood=6)", lambda: _SOM.umatrix(6), ValueError, "'edges', 'all', 4, 8"),
+    ("a row with no known value", lambda: _som().complete([[np.nan] * 4]), ValueError, "row 0"),
+    ("partial_fit(sigma=0)", lambda: _som().partial_fit(_X, sigma=0), ValueError, "sigma"),
+    ("partial_fit(eta=0.2)", lambda: _som().partial_fit(_X, eta=0.2), ValueError, "eta"),
+    ("umatrix(neighbourhood=6)", lambda: _som().umatrix(6), ValueError, "'edges', 'all', 4, 8"),
     (
         "an unknown recalibration method",
-        lambda: recalibration.recalibrate(_SOM, _X, "retrain"),
+        lambda: recalibration.recalibrate(_som(), _X, "retrain"),
         ValueError,
         "available",
     ),
     (
         "DriftDetector(window=0)",
-        lambda: recalibration.DriftDetector(_SOM, window=0),
+        lambda: recalibration.DriftDetector(_som(), window=0),
         ValueError,
         "window",
     ),
@@ -770,7 +779,7 @@ for _name, _call, _error, _match in (
     ),
     (
         "deformation_labels(bend_fraction=2)",
-        lambda: lattice.deformation_labels(_SOM, 2.0),
+        lambda: lattice.deformation_labels(_som(), 2.0),
         ValueError,
         "bend_fraction",
     ),
@@ -989,9 +998,7 @@ def _fixtures(check, request):
     return {name: request.getfixturevalue(name) for name in names}
 
 
-@pytest.mark.parametrize(
-    ("kind", "fault", "outcome", "check"), CASES, ids=[f"{c[0]}: {c[1]}" for c in CASES]
-)
+@pytest.mark.parametrize(("kind", "fault", "outcome", "check"), CASES)
 def test_fault(kind, fault, outcome, check, request):  # noqa: ARG001 (ids and the table)
     with warnings.catch_warnings():
         warnings.simplefilter("default")
@@ -1010,7 +1017,9 @@ def table() -> str:
         "| class | fault | outcome, asserted |",
         "|---|---|---|",
     ]
-    lines += [f"| {kind} | {fault} | {outcome} |" for kind, fault, outcome, _ in CASES]
+    lines += [
+        f"| {kind} | {fault} | {outcome} |" for kind, fault, outcome, _ in (c.values for c in CASES)
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -146,3 +146,31 @@ def test_a_lab_colour_rule_travels_with_the_session(tmp_path):
     }
     rec = session.Recording(tmp_path, meta, {})
     assert rec.calibration.segmentation == rules
+
+
+def test_a_failed_import_leaves_nothing_and_the_corrected_one_succeeds(small_recording, tmp_path):
+    original = session.load_recording(small_recording)
+    log = tmp_path / "valves.csv"
+    foreign_log(original, log)
+    options = {
+        "time_column": "timestamp_ms",
+        "pressure_columns": ["valve_A_bar", "valve_B_bar", "valve_C_bar"],
+        "pressure_unit": "bar",
+        "calibration": {"base_px": original.meta["rig"]["calibration"]["base_px"]},
+    }
+    target = tmp_path / "raw" / "imported"
+    with (
+        pytest.raises(ValueError, match="no frame lies within the log's times"),
+        pytest.warns(session.RecordingWarning, match="12 of 12 frames lie outside"),
+    ):
+        importers.import_session(  # the log's ms read as seconds: no frame within its span
+            small_recording / session.CAMERA_FILE, log, target, time_offset_s=1e4, **options
+        )
+    assert not target.exists()
+    assert list((tmp_path / "raw").iterdir()) == []  # no half-built folder beside it either
+    folder = importers.import_session(
+        small_recording / session.CAMERA_FILE, log, target, time_unit="ms", **options
+    )
+    assert session.load_recording(folder).complete
+    with pytest.raises(FileExistsError, match="already exists"):
+        importers.import_session(small_recording / session.CAMERA_FILE, log, target, **options)

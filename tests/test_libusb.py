@@ -6,13 +6,18 @@ import textwrap
 
 import pytest
 
+from pdmap.hardware import libusb
+
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux only")
 
 PROBE = textwrap.dedent(
     """
-    import ctypes, pathlib, libusb_package
-    bundled = str(pathlib.Path(libusb_package.get_library_path()).resolve())
-    ctypes.CDLL(bundled, mode=ctypes.RTLD_GLOBAL)      # what pdmap.hardware.libusb does as a fallback
+    import importlib.util, pathlib, sys
+    # pdmap's own fallback, run alone (importing pdmap would load the system's copy first)
+    spec = importlib.util.spec_from_file_location("fallback", sys.argv[1])
+    fallback = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fallback)
+    bundled = str(pathlib.Path(fallback.load_bundled()).resolve())
     import pyrealsense2 as rs
     from Phidget22.Devices.VoltageOutput import VoltageOutput
     device = rs.software_device()
@@ -25,9 +30,13 @@ PROBE = textwrap.dedent(
 )
 
 
-def test_bundled_libusb_is_the_one_the_drivers_use():
+def test_the_bundled_libusb_is_the_one_the_drivers_use():
     result = subprocess.run(
-        [sys.executable, "-c", PROBE], capture_output=True, text=True, check=True, timeout=120
+        [sys.executable, "-c", PROBE, libusb.__file__],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
     )
     in_use, n_copies = result.stdout.split()
     assert in_use == "True", result.stdout + result.stderr
@@ -40,3 +49,15 @@ def test_importing_pdmap_makes_the_drivers_importable():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert result.stdout.strip() == "system" or "libusb_package" in result.stdout
+
+
+def test_a_bundled_copy_that_cannot_load_warns_instead_of_breaking_the_import(
+    tmp_path, monkeypatch
+):
+    import libusb_package
+
+    broken = tmp_path / "libusb-1.0.so.0"
+    broken.write_bytes(b"not an ELF file")
+    monkeypatch.setattr(libusb_package, "get_library_path", lambda: broken)
+    with pytest.warns(RuntimeWarning, match="cannot be loaded .* everything that needs no device"):
+        assert libusb.load_bundled() is None

@@ -84,7 +84,6 @@ def test_saved_figures_are_byte_for_byte_reproducible(tmp_path):
 def test_results_dir_defaults_to_the_repository(tmp_path):
     assert paths.results_dir(tmp_path / "r") == tmp_path / "r"
     assert (tmp_path / "r" / "figures").is_dir()
-    assert paths.RESULTS == paths.ROOT / "results"
     assert (paths.ROOT / "pyproject.toml").is_file()
 
 

@@ -53,3 +53,22 @@ def test_logged_samples_read_back(tmp_path):
     np.testing.assert_allclose([v[0] for v in kappa], np.arange(6))  # logged in 1/m
     pressure = tables["/pressure"].sort_by("frame").column("Scalars:scalars").to_pylist()
     assert pressure[3] == [3.0, 6.0, 6.0]
+
+
+def test_a_log_left_unfinished_leaves_no_temporary_and_keeps_the_previous_file(tmp_path):
+    path = tmp_path / "s.rrd"
+    path.write_bytes(b"the previous log")
+    try:
+        with SessionLog(path, recording_id="interrupted") as log:
+            log.log_sample(1, 0.0, np.zeros((8, 8, 3), np.uint8), [0, 0, 0], 120.0, 0.0)
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        pass
+    assert path.read_bytes() == b"the previous log"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.rrd"]
+    forgotten = SessionLog(tmp_path / "t.rrd", recording_id="forgotten")
+    del forgotten  # never closed: collected, and its temporary with it
+    import gc
+
+    gc.collect()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.rrd"]

@@ -410,3 +410,25 @@ def test_a_map_file_with_nan_weights_or_a_missing_key_is_named(trained, tmp_path
     np.save(tmp_path / "weights.npy", arrays["weights"])
     with pytest.raises(ValueError, match=r"weights\.npy: not a readable pdmap SOM file"):
         SOM.load(tmp_path / "weights.npy")
+
+
+def test_load_or_fit_reuses_a_map_only_for_the_same_data_parameters_and_options(tmp_path):
+    from pdmap.som.files import load_or_fit
+
+    X = planar_dataset(150)
+    path = tmp_path / "models" / "som_6x6"
+    first, loaded = load_or_fit(path, SOM(6, 6, seed=1), X, epochs=4)
+    assert not loaded
+    again, loaded = load_or_fit(path, SOM(6, 6, seed=1), X, epochs=4)
+    assert loaded
+    np.testing.assert_array_equal(again.weights_, first.weights_)
+    # the generator continues where training left it: the same partial fit either way
+    a = first.partial_fit(X[:40], epochs=2).weights_
+    b = again.partial_fit(X[:40], epochs=2).weights_
+    np.testing.assert_array_equal(a, b)
+    for other in (
+        lambda: load_or_fit(path, SOM(6, 6, seed=1, sigma_final=0.5), X, epochs=4),
+        lambda: load_or_fit(path, SOM(6, 6, seed=1), X[:-1], epochs=4),
+        lambda: load_or_fit(path, SOM(6, 6, seed=1), X, epochs=5),
+    ):
+        assert other()[1] is False  # another parameter, other data, another option: retrained

@@ -10,6 +10,7 @@ previous file intact, and no temporary file behind.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Iterator
@@ -55,3 +56,14 @@ def replacing(path: str | Path, mode: str = "w", **open_options) -> Iterator[IO]
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Replace ``path`` with ``text`` atomically (newlines written as given)."""
+    with replacing(path, "w", newline="") as stream:
+        stream.write(text)
+
+
+def write_json(path: str | Path, content: object) -> None:
+    """Replace ``path`` with ``content`` as indented JSON, atomically."""
+    write_text(path, json.dumps(content, indent=2) + "\n")

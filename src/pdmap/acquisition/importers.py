@@ -19,8 +19,10 @@ import argparse
 import csv
 import dataclasses
 import json
+import os
 import shutil
 import sys
+import tempfile
 import warnings
 from collections.abc import Sequence
 from datetime import UTC, datetime
@@ -31,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import pdmap
+from pdmap import atomic
 from pdmap.acquisition import session
 from pdmap.acquisition.schema import PLANAR
 from pdmap.acquisition.session import DATASET_COLUMNS, Dataset, RecordingError
@@ -202,7 +205,14 @@ def import_session(
             stacklevel=2,
         )
     frames = [(f.frame_number, f.timestamp_ms / 1e3) for f in play_recording(recording)]
-    folder.mkdir(parents=True, exist_ok=False)
+    if folder.exists():
+        raise FileExistsError(f"{folder}: already exists; import into a new folder")
+    # built aside and renamed into place: the folder appears whole, or not at all
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    final, folder = (
+        folder,
+        Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.importing-")),
+    )
     try:
         kept = [(n, t) for n, t in frames if times[0] <= t <= times[-1]]
         if len(kept) < len(frames):
@@ -235,7 +245,7 @@ def import_session(
                 )
         meta = {
             "format_version": session.FORMAT_VERSION,
-            "name": folder.name,
+            "name": final.name,
             "complete": True,
             "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "pdmap_version": pdmap.__version__,
@@ -266,13 +276,14 @@ def import_session(
                 for name in (session.CAMERA_FILE, session.LOG_FILE)
             },
         }
-        (folder / session.META_FILE).write_text(json.dumps(meta, indent=1))
+        atomic.write_json(folder / session.META_FILE, meta)
+        os.rename(folder, final)  # fails, leaving nothing, if the target appeared meanwhile
     except BaseException:
         shutil.rmtree(
             folder, ignore_errors=True
         )  # a half-imported folder would look like a session
         raise
-    return folder
+    return final
 
 
 def _plain(value: Any) -> Any:

@@ -102,10 +102,6 @@ def git_commit() -> str:
     return out.stdout.strip()
 
 
-def _write_json_atomically(path: Path, content: dict[str, Any]) -> None:
-    _write_text_atomically(path, json.dumps(content, indent=2) + "\n")
-
-
 # -- recording ----------------------------------------------------------------------------
 def record(
     rig_factory: Callable[[Path], Rig],
@@ -144,11 +140,11 @@ def record(
         "protocol": protocol,
         "n_samples_planned": len(times),
     }
-    _write_json_atomically(folder / META_FILE, meta)
+    atomic.write_json(folder / META_FILE, meta)
     taken = 0
     with (folder / LOG_FILE).open("w", newline="") as log, rig_factory(folder / CAMERA_FILE) as rig:
         meta["rig"] = rig.describe()
-        _write_json_atomically(folder / META_FILE, meta)
+        atomic.write_json(folder / META_FILE, meta)
         writer = csv.writer(log)
         writer.writerow(LOG_COLUMNS)
         log.flush()
@@ -181,7 +177,7 @@ def record(
         finished=datetime.now(UTC).isoformat(timespec="seconds"),
         files={name: sha256(folder / name) for name in (CAMERA_FILE, LOG_FILE)},
     )
-    _write_json_atomically(folder / META_FILE, meta)
+    atomic.write_json(folder / META_FILE, meta)
     return folder
 
 
@@ -388,11 +384,6 @@ def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
     ``<recording>_noise<k>.csv`` otherwise, so that a replay with other settings never
     replaces the shipped dataset by accident."""
     return f"{recording}.csv" if noise_seed == 0 else f"{recording}_noise{noise_seed}.csv"
-
-
-def _write_text_atomically(path: Path, text: str) -> None:
-    with atomic.replacing(path, "w", newline="") as stream:
-        stream.write(text)
 
 
 def noisy_measure(

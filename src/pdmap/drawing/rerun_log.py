@@ -9,8 +9,9 @@ Open the file with the pinned viewer: ``.venv/bin/rerun results/rerun/x.rrd``.
 from __future__ import annotations
 
 import os
+import weakref
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import rerun as rr
@@ -65,7 +66,12 @@ def _umatrix_image(umatrix: NDArray) -> rr.Image:
 
 class _RrdFile:
     """An .rrd file written beside its target and renamed over it on :meth:`close`, so two
-    runs writing the same log at once, or an interrupted run, never leave a mixed file."""
+    runs writing the same log at once, or an interrupted run, never leave a mixed file.
+
+    The temporary file (:func:`pdmap.atomic.temporary_beside`) is removed if the log is
+    never closed: by ``with`` on an exception, else when the object is collected or the
+    interpreter exits.
+    """
 
     def __init__(
         self,
@@ -77,6 +83,7 @@ class _RrdFile:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._temporary = atomic.temporary_beside(self.path, ".rrd")
+        self._discard = weakref.finalize(self, self._temporary.unlink, missing_ok=True)
         self.stream = rr.RecordingStream("pdmap", recording_id=recording_id)
         self.stream.save(self._temporary, default_blueprint=default_blueprint)
         if provenance:
@@ -89,6 +96,17 @@ class _RrdFile:
         self.stream.flush()
         self.stream.disconnect()
         os.replace(self._temporary, self.path)
+        self._discard.detach()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        if kind is None:
+            self.close()
+        else:  # the log is incomplete: the previous file, if any, stays
+            self.stream.disconnect()
+            self._discard()
 
 
 class SessionLog(_RrdFile):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import sys
+import warnings
 
 SONAME = "libusb-1.0.so.0"
 
@@ -34,6 +35,16 @@ def ensure_libusb() -> str | None:
         return "system"
     except OSError:
         pass
+    return load_bundled()
+
+
+def load_bundled() -> str | None:
+    """Load the copy of libusb that ``libusb-package`` ships; returns its path.
+
+    None, with a ``RuntimeWarning`` saying so, where that copy is missing or
+    cannot be loaded (a damaged wheel, another architecture): then the camera
+    and valve drivers will not import, but analysis, which needs neither, works.
+    """
     try:
         import libusb_package
     except ImportError:  # neither: the drivers' import will say what is missing
@@ -41,5 +52,14 @@ def ensure_libusb() -> str | None:
     path = libusb_package.get_library_path()
     if path is None:
         return None
-    ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+    try:
+        ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+    except OSError as error:
+        warnings.warn(
+            f"the bundled libusb ({path}) cannot be loaded ({error}): pyrealsense2 and "
+            "Phidget22 will not import; everything that needs no device still works",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
     return str(path)

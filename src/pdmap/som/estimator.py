@@ -59,6 +59,7 @@ FITTED = (
     "support_",
     "feature_names",
     "rng_",
+    "trained_on_",
 )
 
 
@@ -110,9 +111,12 @@ class SOM:
     ``weights_`` ``(*shape, d)`` in scaled units, ``offset_`` and ``scale_``
     (physical = offset + scale · scaled), ``sigma_``/``gamma_`` (current
     values of eq. 8), ``n_updates_``, ``support_`` (scaled residuals of
-    training samples to their winners, used by :meth:`outside`) and
-    ``feature_names``. Training is transactional: a ``fit`` or ``partial_fit``
-    that fails or is interrupted leaves the map as it was.
+    training samples to their winners, used by :meth:`outside`),
+    ``feature_names``, ``rng_`` (the generator of the sample order, where the
+    next ``partial_fit`` continues) and ``trained_on_`` (a key of the data and
+    options of the last ``fit``: :func:`pdmap.som.files.load_or_fit`).
+    Training is transactional: a ``fit`` or ``partial_fit`` that fails or is
+    interrupted leaves the map as it was.
     """
 
     def __init__(
@@ -269,6 +273,9 @@ class SOM:
         new.sigma_, new.gamma_, new.n_updates_ = self.initial_sigma(), float(self.gamma), 0
         new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
         new.support_ = new._residuals(scaled)
+        new.trained_on_ = files.training_key(
+            data, mode=mode, epochs=int(epochs), shuffle=shuffle, feature_names=new.feature_names
+        )
         return self._adopt(new)
 
     def partial_fit(
@@ -310,6 +317,7 @@ class SOM:
             on_epoch,
         )
         new.extend_support(new._residuals(scaled))
+        new.trained_on_ = None  # no longer the map of one fit
         return self._adopt(new)
 
     def set_weights(self, weights: ArrayLike, samples_scaled: ArrayLike) -> SOM:
@@ -324,6 +332,7 @@ class SOM:
         new = self._copy()
         new.weights_ = w
         new.extend_support(new._residuals(np.asarray(samples_scaled, dtype=float)))
+        new.trained_on_ = None
         return self._adopt(new)
 
     def extend_support(self, residuals: NDArray) -> None:

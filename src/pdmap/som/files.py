@@ -9,12 +9,14 @@ feature names. It is written atomically (:mod:`pdmap.atomic`).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pdmap import atomic
 
@@ -51,6 +53,8 @@ def save(som: SOM, path: str | Path) -> Path:
         "gamma_current": state["gamma_"],
         "n_updates": state["n_updates_"],
         "feature_names": state["feature_names"],
+        "rng_state": state["rng_"].bit_generator.state if state["rng_"] is not None else None,
+        "trained_on": state["trained_on_"],
     }
     support = state["support_"] if state["support_"] is not None else np.zeros((0, metadata["dim"]))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,6 +139,51 @@ def _state(meta: dict, arrays: dict) -> dict:
         gamma_=float(meta["gamma_current"]),
         n_updates_=int(meta["n_updates"]),
         feature_names=meta["feature_names"],
-        rng_=None,
+        rng_=_generator(meta.get("rng_state")),
+        trained_on_=meta.get("trained_on"),
     )
     return state
+
+
+def _generator(saved: dict | None) -> np.random.Generator | None:
+    """The sample-order generator as it was saved (None: the map's seed starts a new one)."""
+    if saved is None:
+        return None
+    rng = np.random.default_rng()
+    if saved.get("bit_generator") != type(rng.bit_generator).__name__:
+        raise ValueError(f"unknown random generator {saved.get('bit_generator')!r}")
+    rng.bit_generator.state = saved
+    return rng
+
+
+def training_key(X: NDArray, **fit_options: object) -> str:
+    """A key of training data ``(n, d)`` and ``fit`` options: equal keys, equal training."""
+    digest = hashlib.sha256(np.ascontiguousarray(X, dtype=np.float64).tobytes())
+    digest.update(str(np.shape(X)).encode())
+    digest.update(json.dumps(fit_options, sort_keys=True, default=str).encode())
+    return digest.hexdigest()
+
+
+def load_or_fit(path: str | Path, som: SOM, X: NDArray, **fit_options: object) -> tuple[SOM, bool]:
+    """The map saved at ``path`` if it is ``som`` trained on ``X`` with ``fit_options``, else
+    ``som.fit(X, **fit_options)``, saved there; returns the map and whether it was loaded.
+
+    Notebooks 04-07 take the maps notebook 03 wrote this way: a map is reused
+    only when its parameters, its training data and its ``fit`` options are all
+    the ones asked for, so a parameter changed in one notebook never silently
+    carries over to another. Loading is exact: the map, its support and its
+    sample-order generator are the ones training left.
+    """
+    path = map_path(path)
+    options = {"mode": "online", "epochs": 100, "shuffle": True, "feature_names": None}
+    options |= {k: v for k, v in fit_options.items() if k in options}  # what changes training
+    if options["feature_names"] is not None:
+        options["feature_names"] = list(options["feature_names"])
+    wanted = training_key(np.asarray(X, dtype=float), **options)
+    if path.is_file() and isinstance(som.init, str):
+        saved = load(path, type(som))
+        if saved.trained_on_ == wanted and saved.get_params() == som.get_params():
+            return saved, True
+    som.fit(X, **fit_options)
+    save(som, path)
+    return som, False
