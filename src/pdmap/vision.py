@@ -209,6 +209,8 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     if problem:
         return Measurement(False, tip_px=tip, reason=problem)
     d = (np.asarray(tip) - np.asarray(calibration.base_px)) * mm_per_px
+    if np.hypot(*d) < 1.0:  # a tip on its own base: no arc to fit
+        return Measurement(False, tip_px=tip, reason="the tip marker sits on the calibrated base")
     length, kappa = arc_from_tip(d, calibration)
     lo, hi = calibration.lambda_range_mm
     if not lo <= length <= hi:

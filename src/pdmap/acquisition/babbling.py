@@ -8,6 +8,37 @@ from numpy.typing import ArrayLike, NDArray
 from pdmap import checks
 
 
+def checked_schedule(
+    times_s: ArrayLike, commands_kpa: ArrayLike, least: int = 1
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A schedule as arrays, refused before any rig moves if a rig could not run it.
+
+    ``times_s`` ``(n,)``: finite and strictly increasing, at least ``least`` of them;
+    ``commands_kpa`` ``(n, 3)``: finite (a rig clamps them to its range; a NaN would
+    silently vent). Errors name the row.
+    """
+    times = np.asarray(times_s, dtype=float)
+    commands = np.asarray(commands_kpa, dtype=float)
+    if times.ndim != 1 or len(times) < least:
+        raise ValueError(f"a schedule needs at least {least} sample times, got shape {times.shape}")
+    if commands.shape != (len(times), 3):
+        raise ValueError(
+            f"commands must be (n, 3) for n = {len(times)} times, got {commands.shape}"
+        )
+    for name, values in (("time", times), ("command", commands)):
+        bad = np.flatnonzero(~np.isfinite(values).reshape(len(times), -1).all(axis=1))
+        if bad.size:
+            raise ValueError(f"schedule row {bad[0]}: {name} {values[bad[0]]} is not finite")
+    back = np.flatnonzero(np.diff(times) <= 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise ValueError(
+            f"schedule row {k}: time {times[k]} s does not come after {times[k - 1]} s "
+            "(times must increase)"
+        )
+    return times, commands
+
+
 def piecewise_linear(
     knot_times_s: ArrayLike, knot_pressures_kpa: ArrayLike, dt_s: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -38,6 +38,7 @@ from tqdm.auto import tqdm
 import pdmap
 from pdmap import atomic, vision
 from pdmap._repo import paths
+from pdmap.acquisition import babbling
 from pdmap.acquisition.datasets import (
     Dataset,
     frames_sidecar,
@@ -122,12 +123,7 @@ def record(
     ``recording.json`` says ``complete: false``.
     """
     folder = Path(folder)
-    times = np.asarray(times_s, dtype=float)
-    commands = np.asarray(commands_kpa, dtype=float)
-    if commands.shape != (len(times), 3):
-        raise ValueError(
-            f"commands must be (n, 3) for n = {len(times)} times, got {commands.shape}"
-        )
+    times, commands = babbling.checked_schedule(times_s, commands_kpa)  # before the rig moves
     folder.mkdir(parents=True, exist_ok=False)
     meta: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
@@ -257,9 +253,13 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
             raise RecordingError(f"{folder / name}: missing")
     meta_path = folder / META_FILE
     try:
-        meta = json.loads(meta_path.read_text())
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as error:
+        raise RecordingError(f"{meta_path}: not a text (UTF-8) file ({error})") from None
     except json.JSONDecodeError as error:
         raise RecordingError(f"{meta_path}: not valid JSON ({error})") from error
+    if not isinstance(meta, dict):
+        raise RecordingError(f"{meta_path}: must hold a JSON object, got {type(meta).__name__}")
     if meta.get("format_version") != FORMAT_VERSION:
         raise RecordingError(
             f"{meta_path}: unknown format version {meta.get('format_version')!r} "
@@ -267,7 +267,15 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
         )
     if "rig" not in meta:
         raise RecordingError(f"{meta_path}: no rig description (the recording never started)")
-    full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
+    if not isinstance(meta["rig"], dict) or not isinstance(meta["rig"].get("calibration"), dict):
+        raise RecordingError(f"{meta_path}: rig: must be an object with a calibration object")
+    try:
+        full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
+        Recording(folder, meta, {}).calibration  # noqa: B018 (built once here, to check it)
+    except (KeyError, TypeError, ValueError) as error:
+        raise RecordingError(
+            f"{meta_path}: rig: unusable calibration or valve range ({type(error).__name__}: {error})"
+        ) from None
     log = _read_log(folder / LOG_FILE, full_scale, complete=bool(meta.get("complete")))
     frames = recorded_frame_counts(folder / CAMERA_FILE)
     n = len(log["sample"])

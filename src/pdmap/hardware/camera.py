@@ -16,6 +16,7 @@ camera is the same whichever produced the frames.
 
 from __future__ import annotations
 
+import math
 import sqlite3
 import time
 from collections.abc import Iterator
@@ -25,6 +26,8 @@ from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
+
+from pdmap import checks
 
 DEPTH_UNITS_M = 0.001
 
@@ -39,6 +42,15 @@ class CameraIntrinsics:
     fy: float
     ppx: float
     ppy: float
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            checks.integer(name, getattr(self, name), least=1)
+        for name in ("fx", "fy"):
+            checks.positive(name, getattr(self, name))  # a focal length of 0 has no image
+        for name in ("ppx", "ppy"):
+            if not math.isfinite(checks.number(name, getattr(self, name))):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
 
     @classmethod
     def d435_color(cls) -> CameraIntrinsics:

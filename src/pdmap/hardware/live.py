@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import vision
-from pdmap.acquisition import session
+from pdmap.acquisition import babbling, session
 from pdmap.acquisition.schema import PLANAR
 from pdmap.hardware.camera import Frameset
 from pdmap.hardware.rig import Capture, Rig
@@ -65,12 +65,7 @@ def babble(
     """Run a babbling schedule and return its training vectors [p1, p23, λ, κ] ``(n, 4)``
     (:data:`pdmap.acquisition.schema.PLANAR`, p23 the mean of p2 and p3, as a recording's dataset):
     pressures at the valves, deformations measured by vision (unmeasured frames dropped)."""
-    times = np.asarray(times_s, dtype=float)
-    commands = np.asarray(commands_kpa, dtype=float)
-    if commands.shape != (len(times), 3) or len(times) < 2:
-        raise ValueError(
-            f"commands must be (n, 3) for n = {len(times)} >= 2 times, got {commands.shape}"
-        )
+    times, commands = babbling.checked_schedule(times_s, commands_kpa, least=2)
     steps = np.diff(times, append=times[-1] + (times[-1] - times[0]) / (len(times) - 1))
     measure = frame_measurer(rig, noise_seed)
     pressures, shapes = [], []
