@@ -262,6 +262,13 @@ class SOM:
         if feature_names is not None:  # their units checks (pdmap.acquisition.schema)
             Schema.from_names(feature_names).check(data, "training data")
         lo, hi = data.min(axis=0), data.max(axis=0)
+        with np.errstate(over="ignore"):
+            too_wide = ~np.isfinite(hi - lo)
+        if too_wide.any():
+            c = int(np.argmax(too_wide))
+            raise ValueError(
+                f"column {c}: values span {lo[c]:g} .. {hi[c]:g}, wider than a float holds"
+            )
         new = self.clone()
         new.offset_, new.scale_ = lo, np.where(hi > lo, hi - lo, 1.0)
         scaled = new._to_scaled(data)
@@ -563,6 +570,14 @@ class SOM:
         width = self.check_fitted().shape[-1]
         if data.shape[1] != width:
             raise ValueError(f"expected {width} columns, got {data.shape[1]}")
+        with np.errstate(over="ignore", invalid="ignore"):  # the map's units span about [0, 1]
+            beyond = np.isfinite(data) & ~(np.abs((data - self.offset_) / self.scale_) < 1e100)
+        if beyond.any():
+            row, col = np.argwhere(beyond)[0]
+            raise ValueError(
+                f"row {row}, column {col}: value {data[row, col]:g} is beyond any scale the map "
+                "can work in (wrong units?)"
+            )
         return data
 
 

@@ -18,6 +18,8 @@ from pdmap.som import kernels, local_linear
 
 COMPLETION_METHODS = ("local", "bmu")
 ON_OUTSIDE = ("warn", "nan", "raise", "ignore")
+#: Beyond this ridge (relative to the neighbourhood's radius squared) every local slope is 0.
+MAX_RIDGE = 1e6
 
 
 def check_options(method: str, on_outside: str, neighbours: int, ridge: float) -> None:
@@ -27,7 +29,10 @@ def check_options(method: str, on_outside: str, neighbours: int, ridge: float) -
     if on_outside not in ON_OUTSIDE:
         raise ValueError(f"on_outside must be one of {ON_OUTSIDE}, got {on_outside!r}")
     checks.integer("neighbours", neighbours, 1)
-    checks.positive("ridge", ridge)
+    if checks.positive("ridge", ridge) > MAX_RIDGE:
+        raise ValueError(
+            f"ridge must be at most {MAX_RIDGE:g} (every slope is 0 by then), got {ridge}"
+        )
 
 
 def complete(
