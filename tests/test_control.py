@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from fake_devices import Board, RenderingCamera, phidget_api
 
-from pdmap import SOM
+from pdmap import PLANAR, SOM
 from pdmap._repo import paths
 from pdmap.acquisition.session import load_dataset
 from pdmap.analysis import evaluation
 from pdmap.control import STATUSES, MapController, ModelController
+from pdmap.errors import UnitsWarning
 from pdmap.hardware.rig import LabConfig, LabRig, SimulatedRig
 from pdmap.hardware.valves import Channel
 from pdmap.physics.dynamics import Dynamics
@@ -101,3 +102,34 @@ def test_bad_controller_settings_fail_clearly(shipped):
             MapController(som, rig, span, gain=1.5)
         with pytest.raises(ValueError, match="target"):
             MapController(som, rig, span).reach([130.0, np.nan])
+
+
+def test_a_span_given_as_kappa_lambda_or_in_other_units_is_refused():
+    rng = np.random.default_rng(0)
+    X = PLANAR.vector(
+        rng.uniform(0, 100, (120, 3)),
+        np.column_stack([rng.uniform(120, 140, 120), rng.uniform(-0.005, 0.005, 120)]),
+    )
+    som = SOM(5, 5, seed=0).fit(X, epochs=2)
+    span = evaluation.training_span(X)[evaluation.Q]
+    with SimulatedRig() as rig:
+        MapController(som, rig, span)  # the map's own ranges are accepted
+        with pytest.raises(ValueError, match="swapped, or in other units"):
+            MapController(som, rig, span[::-1])
+        with pytest.raises(ValueError, match="swapped, or in other units"):
+            MapController(som, rig, [span[0], 1e3 * span[1]])  # κ range in 1/m
+
+
+def test_new_samples_in_other_units_warn():
+    rng = np.random.default_rng(0)
+    X = PLANAR.vector(
+        rng.uniform(0, 100, (120, 3)),
+        np.column_stack([rng.uniform(120, 140, 120), rng.uniform(-0.005, 0.005, 120)]),
+    )
+    in_per_m = X * [1, 1, 1, 1000]
+    named = SOM(5, 5, seed=0).fit(X, epochs=2, feature_names=list(PLANAR.names))
+    with pytest.warns(UnitsWarning, match=r"kappa_per_mm (reaches .* curvature in 1/m|lies)"):
+        named.partial_fit(in_per_m, epochs=1)
+    unnamed = SOM(5, 5, seed=0).fit(X, epochs=2)
+    with pytest.warns(UnitsWarning, match="column 3 lies .* training ranges from what the map"):
+        unnamed.partial_fit(in_per_m, epochs=1)

@@ -107,3 +107,32 @@ def test_repo_review_reports_no_failures():
     checks = json.loads(result.stdout)["checks"]
     failed = {name: c["description"] for name, c in checks.items() if c["result"] is False}
     assert not failed
+
+
+def test_a_killed_writers_temporary_is_removed_by_the_next_write_and_no_other(tmp_path):
+    import os
+    import signal
+
+    from pdmap import atomic
+
+    target = tmp_path / "map.npz"
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    orphan = tmp_path / f".map.npz.{child.pid}.abc123.tmp"  # what the killed writer left
+    orphan.write_bytes(b"half a map")
+    alive = tmp_path / f".map.npz.{os.getpid()}.def456.tmp"  # a write under way in this process
+    alive.write_bytes(b"being written")
+    atomic.write_text(target, "the map")
+    assert target.read_text() == "the map"
+    assert not orphan.exists()
+    assert alive.exists()
+    assert oct(target.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+
+
+def _umask():
+    import os
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask

@@ -10,6 +10,7 @@ previous file intact, and no temporary file behind.
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import tempfile
@@ -20,14 +21,43 @@ from typing import IO
 
 
 def temporary_beside(path: Path, suffix: str = ".tmp") -> Path:
-    """A new, empty, hidden file in ``path``'s folder (created with the folder if needed)."""
+    """A new, empty, hidden file in ``path``'s folder (created with the folder if needed).
+
+    Its name carries this process's id, ``.<name>.<pid>.<random><suffix>``: the
+    temporaries that a killed process (SIGKILL, a power cut) left beside the same
+    target are removed here, and only theirs.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    remove_orphans(path, suffix)
+    handle, name = tempfile.mkstemp(
+        dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=suffix
+    )
     try:
         os.fchmod(handle, 0o666 & ~_umask())  # mkstemp's 0600 would outlive the rename
     finally:
         os.close(handle)
     return Path(name)
+
+
+def remove_orphans(path: Path, suffix: str = ".tmp") -> list[Path]:
+    """Remove the temporaries of ``path`` whose writing process no longer runs; returns them."""
+    removed = []
+    for candidate in path.parent.glob(f".{glob.escape(path.name)}.*{suffix}"):
+        pid = candidate.name[len(path.name) + 2 :].split(".", 1)[0]
+        if pid.isdigit() and not _running(int(pid)):
+            candidate.unlink(missing_ok=True)
+            removed.append(candidate)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: running
+        return True
+    return True
 
 
 def _umask() -> int:

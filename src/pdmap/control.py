@@ -208,6 +208,13 @@ class MapController(Controller):
         self.som = som
         self._p = [names.index(n) for n in PLANAR.pressures]  # where the map keeps each
         self._q = [names.index(n) for n in PLANAR.shape]
+        learned = som.scale_[self._q]  # the ranges of λ and κ the map was trained on
+        ratio = self.span / learned
+        if np.any((ratio < 0.05) | (ratio > 20.0)):
+            raise ValueError(
+                f"span {self.span.tolist()} is not the ranges of (λ [mm], κ [1/mm]) the map "
+                f"learned, {learned.tolist()}: swapped, or in other units?"
+            )
 
     def _row(self, pressures: ArrayLike | None, shape: ArrayLike | None) -> NDArray:
         """One row in the map's column order, NaN where not given."""

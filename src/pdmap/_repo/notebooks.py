@@ -95,7 +95,24 @@ def main(argv: list[str] | None = None) -> int:
             kinds[p.parent.name] = kinds.get(p.parent.name, 0) + 1
         summary = ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items())) or "nothing new"
         print(f"{nb.stem:28s} {seconds:6.1f} s   wrote {summary}", flush=True)
+        for warning in warnings_in(executed / nb.name):
+            print(f"{'':28s} warning: {warning}", flush=True)
     return 0
+
+
+def warnings_in(executed: str | Path) -> list[str]:
+    """The warnings an executed notebook printed (its stderr), once each, in order: a headless
+    run shows them in the terminal, not only inside the notebook."""
+    import nbformat
+
+    found: dict[str, None] = {}
+    for cell in nbformat.read(str(executed), as_version=4).cells:
+        for output in cell.get("outputs", []):
+            if output.get("output_type") == "stream" and output.get("name") == "stderr":
+                for line in output.get("text", "").splitlines():
+                    if "Warning" in line:
+                        found[line.strip()] = None
+    return list(found)
 
 
 if __name__ == "__main__":

@@ -33,6 +33,8 @@ from pdmap.physics.robot import SegmentParameters, SimulatedSegment
 from pdmap.som import SOM, local_linear
 
 #: The paper's result (section 3.3): maximum coordinate error of the 60x60 map, % of range.
+#: Where the planar pressures (p1, p23) and shapes (λ, κ) are in a training vector, by name.
+P, Q = PLANAR.index(PLANAR.pressures), PLANAR.index(PLANAR.shape)
 PAPER_MAX_ERROR_PCT = {"p1": 17.3, "p23": 15.1, "lambda": 3.57, "kappa": 5.38}
 #: Vision noise of the shipped replay against the simulator's truth (results/tables/02_vision_errors.csv).
 VISION_NOISE_SD = {"lambda_mm": 0.11, "kappa_per_mm": 0.0092e-3}
@@ -299,13 +301,15 @@ def predictor_for(method: str, lattice: int = 60, minisom_epochs: int = 20) -> P
 
 
 def inverse_query(states: NDArray) -> NDArray[np.float64]:
-    """[NaN, NaN, λ, κ] rows: which pressures hold these deformations?"""
-    return np.column_stack([np.full((len(states), 2), np.nan), states])
+    """[NaN, NaN, λ, κ] rows: which pressures hold these deformations ``(n, 2)``?"""
+    return PLANAR.query(**dict(zip(PLANAR.shape, np.asarray(states, dtype=float).T, strict=True)))
 
 
 def forward_query(pressures: NDArray) -> NDArray[np.float64]:
-    """[p1, p23, NaN, NaN] rows: which deformation do these pressures give?"""
-    return np.column_stack([pressures, np.full((len(pressures), 2), np.nan)])
+    """[p1, p23, NaN, NaN] rows: which deformation do these pressures ``(n, 2)`` give?"""
+    return PLANAR.query(
+        **dict(zip(PLANAR.pressures, np.asarray(pressures, dtype=float).T, strict=True))
+    )
 
 
 @dataclass
@@ -350,16 +354,16 @@ def score(
     """
     complete = predictor(X, seed)
     span = training_span(X)
-    train_p = complete(inverse_query(X[:, 2:]))[:, :2]
-    held_p = complete(inverse_query(states))[:, :2]
-    held_q = complete(forward_query(pressures))[:, 2:]
+    train_p = complete(inverse_query(X[:, Q]))[:, P]
+    held_p = complete(inverse_query(states))[:, P]
+    held_q = complete(forward_query(pressures))[:, Q]
     reach = None
     if segment is not None:
-        reach = summarise(percent_of_range(reached(segment, held_p), states, span[2:]))
+        reach = summarise(percent_of_range(reached(segment, held_p), states, span[Q]))
     return Score(
-        summarise(percent_of_range(train_p, X[:, :2], span[:2])),
-        summarise(percent_of_range(held_p, pressures, span[:2])),
-        summarise(percent_of_range(held_q, states, span[2:])),
+        summarise(percent_of_range(train_p, X[:, P], span[P])),
+        summarise(percent_of_range(held_p, pressures, span[P])),
+        summarise(percent_of_range(held_q, states, span[Q])),
         reach,
     )
 
@@ -463,9 +467,9 @@ def inverse_rms_pct(som: SOM, pressures: NDArray, states: NDArray, span: NDArray
     """A map's held-out pressure error: RMS over the targets of ``complete`` (default
     predictor) for [NaN, NaN, λ, κ], in % of ``span`` (the training ranges, (4,) or (2,)),
     averaged over p1 and p23."""
-    predicted = som.complete(inverse_query(states), on_outside="ignore")[:, :2]
+    predicted = som.complete(inverse_query(states), on_outside="ignore")[:, P]
     return float(
-        summarise(percent_of_range(predicted, pressures, np.asarray(span)[:2]))["rms"].mean()
+        summarise(percent_of_range(predicted, pressures, np.asarray(span)[P]))["rms"].mean()
     )
 
 
@@ -489,4 +493,4 @@ def split_held_out(
     held[
         np.random.default_rng(seed).choice(len(X), max(1, round(share * len(X))), replace=False)
     ] = True
-    return X[~held], X[held, :2], X[held, 2:]
+    return X[~held], X[np.ix_(held, P)], X[np.ix_(held, Q)]

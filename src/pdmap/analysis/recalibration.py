@@ -95,7 +95,7 @@ def dynamic_som_update(
     A sample the map already represents (‖x − w^s‖ → 0) changes nothing; a sample far from it (the robot changed) moves the winner and a
     wide neighbourhood. There is no schedule to restart.
     """
-    scaled = som.to_scaled(X)
+    scaled = som.check_new_samples(X, "dynamic_som_update")
     checks.integer("epochs", epochs, 1)
     if checks.positive("learning_rate", learning_rate) > 1:
         raise ValueError(f"learning_rate must lie in (0, 1], got {learning_rate}")

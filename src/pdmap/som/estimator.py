@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
 from pdmap.acquisition.schema import Schema
+from pdmap.errors import UnitsWarning
 from pdmap.som import files, kernels, local_linear, prediction, quality, training
 from pdmap.som.grid import Lattice
 from pdmap.som.init import INITS, initial_weights
@@ -306,7 +308,7 @@ class SOM:
         scaling stays that of the first ``fit``; the samples' units are checked
         against the map's feature names.
         """
-        scaled = self.to_scaled(X)
+        scaled = self.check_new_samples(X, "partial_fit")
         if len(scaled) < 2:
             raise ValueError(f"training needs at least 2 samples, got {len(scaled)}")
         _check_training_options(mode, epochs)
@@ -407,6 +409,25 @@ class SOM:
     def to_scaled(self, X: ArrayLike) -> NDArray[np.float64]:
         """Complete rows in physical units as the map's scaled units (checked: finite, width)."""
         return self._to_scaled(self._validate_rows(X, allow_nan=False))
+
+    def check_new_samples(self, X: ArrayLike, source: str = "new samples") -> NDArray[np.float64]:
+        """Samples to adapt the map to, as scaled units; warns (``UnitsWarning``) where their
+        units look wrong: by the map's feature names (:mod:`pdmap.acquisition.schema`), and
+        for any column that lies more than 10 training ranges away from what the map learned
+        (κ in 1/m is a thousand)."""
+        scaled = self.to_scaled(X)
+        if self.feature_names is not None:
+            Schema.from_names(self.feature_names).check(np.asarray(X, dtype=float), source)
+        far = np.abs(scaled - 0.5).max(axis=0) > 10.0
+        for column in np.flatnonzero(far):
+            name = self.feature_names[column] if self.feature_names else f"column {column}"
+            warnings.warn(
+                f"{source}: {name} lies {np.abs(scaled[:, column] - 0.5).max():.0f} training "
+                "ranges from what the map learned: other units than its training data?",
+                UnitsWarning,
+                stacklevel=3,
+            )
+        return scaled
 
     def bmu(self, X: ArrayLike) -> NDArray[np.int64]:
         """Flat index of each row's best-matching unit (equation 5); NaN-free rows only."""
