@@ -1006,20 +1006,33 @@ def test_fault(kind, fault, outcome, check, request):  # noqa: ARG001 (ids and t
 
 
 def table() -> str:
+    """The committed table: counts by class, then every case with its asserted outcome."""
+    rows = [c.values for c in CASES]
+    counts: dict[str, int] = {}
+    for kind, *_ in rows:
+        counts[kind] = counts.get(kind, 0) + 1
     lines = [
         "# Fault injection",
         "",
         (
-            f"{len(CASES)} cases, run by `tests/test_faults.py` (regenerate this table with "
-            "`.venv/bin/python tests/test_faults.py`)."
+            f"{len(rows)} cases in {len(counts)} classes, run by `tests/test_faults.py` "
+            "(regenerate this table with `.venv/bin/python tests/test_faults.py`). Beside them, "
+            "`tests/test_signal_storm.py` sends bursts of SIGINT and SIGTERM at every call of "
+            "the lab rig's exit path and at random moments while it runs (every output at 0 V "
+            "at the end of every trial), and `tests/test_hostile.py` throws generated bad "
+            "inputs (Hypothesis, the same on every run) at every loader and entry point: a "
+            "correct result, a warning or a pdmap error naming the file or argument, never a "
+            "bare library exception."
         ),
+        "",
+        "| class | cases |",
+        "|---|---|",
+        *(f"| {kind} | {n} |" for kind, n in counts.items()),
         "",
         "| class | fault | outcome, asserted |",
         "|---|---|---|",
     ]
-    lines += [
-        f"| {kind} | {fault} | {outcome} |" for kind, fault, outcome, _ in (c.values for c in CASES)
-    ]
+    lines += [f"| {kind} | {fault} | {outcome} |" for kind, fault, outcome, _ in rows]
     return "\n".join(lines) + "\n"
 
 
