@@ -159,12 +159,10 @@ def test_a_failed_import_leaves_nothing_and_the_corrected_one_succeeds(small_rec
         "calibration": {"base_px": original.meta["rig"]["calibration"]["base_px"]},
     }
     target = tmp_path / "raw" / "imported"
-    with (
-        pytest.raises(ValueError, match="no frame lies within the log's times"),
-        pytest.warns(session.RecordingWarning, match="12 of 12 frames lie outside"),
-    ):
-        importers.import_session(  # the log's ms read as seconds: no frame within its span
-            small_recording / session.CAMERA_FILE, log, target, time_offset_s=1e4, **options
+    target.parent.mkdir()
+    with pytest.raises(ValueError, match=r"the clocks disagree 1e\+03-fold \(is the time unit 's'"):
+        importers.import_session(  # the log's ms read as seconds
+            small_recording / session.CAMERA_FILE, log, target, **options
         )
     assert not target.exists()
     assert list((tmp_path / "raw").iterdir()) == []  # no half-built folder beside it either
@@ -173,4 +171,37 @@ def test_a_failed_import_leaves_nothing_and_the_corrected_one_succeeds(small_rec
     )
     assert session.load_recording(folder).complete
     with pytest.raises(FileExistsError, match="already exists"):
-        importers.import_session(small_recording / session.CAMERA_FILE, log, target, **options)
+        importers.import_session(
+            small_recording / session.CAMERA_FILE, log, target, time_unit="ms", **options
+        )
+
+
+def test_an_import_never_interpolates_across_a_gap_and_warns_about_a_unit(
+    small_recording, tmp_path
+):
+    original = session.load_recording(small_recording)
+    log = tmp_path / "valves.csv"
+    foreign_log(original, log)
+    lines = log.read_text().splitlines(keepends=True)
+    del lines[5:9]  # four samples lost: a gap of about 1 s in the log
+    log.write_text("".join(lines))
+    options = {
+        "time_column": "timestamp_ms",
+        "time_unit": "ms",
+        "pressure_columns": ["valve_A_bar", "valve_B_bar", "valve_C_bar"],
+        "calibration": {"base_px": original.meta["rig"]["calibration"]["base_px"]},
+    }
+    with (
+        pytest.warns(units.UnitsWarning, match="never exceeds .* kPa: pressures in bar"),
+        pytest.warns(session.RecordingWarning, match="in a gap of the log"),
+    ):
+        folder = importers.import_session(  # bar values declared as kPa
+            small_recording / session.CAMERA_FILE,
+            log,
+            tmp_path / "gap",
+            pressure_unit="kPa",
+            **options,
+        )
+    imported = session.load_recording(folder)  # loads although frames were left out
+    assert len(imported) < len(original)
+    assert len(imported.meta["frames_without_log"]) == len(original) - len(imported)

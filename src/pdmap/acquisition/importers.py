@@ -35,9 +35,8 @@ from numpy.typing import NDArray
 import pdmap
 from pdmap import atomic
 from pdmap.acquisition import session
-from pdmap.acquisition.schema import PLANAR
+from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.acquisition.session import DATASET_COLUMNS, Dataset, RecordingError
-from pdmap.errors import UnitsWarning
 from pdmap.hardware.camera import play_recording, recorded_frame_counts
 
 #: Units a source column may be in, and the factor to pdmap's unit.
@@ -197,14 +196,9 @@ def import_session(
     pressures = np.column_stack(
         [_column(pressure_log, header, rows, c) * factor for c in pressure_columns]
     )
-    if pressures.min() < -1.0 or pressures.max() > valve_full_scale_kpa:
-        warnings.warn(
-            f"{pressure_log}: pressures span {pressures.min():.3g}-{pressures.max():.3g} kPa after "
-            f"converting from {pressure_unit}: is the unit right?",
-            UnitsWarning,
-            stacklevel=2,
-        )
+    pressures = _checked_pressures(pressure_log, pressures, pressure_unit, valve_full_scale_kpa)
     frames = [(f.frame_number, f.timestamp_ms / 1e3) for f in play_recording(recording)]
+    _check_clocks(recording, pressure_log, np.array([t for _, t in frames]), times, time_unit)
     if folder.exists():
         raise FileExistsError(f"{folder}: already exists; import into a new folder")
     # built aside and renamed into place: the folder appears whole, or not at all
@@ -214,11 +208,13 @@ def import_session(
         Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.importing-")),
     )
     try:
-        kept = [(n, t) for n, t in frames if times[0] <= t <= times[-1]]
+        gap_s = max(0.5, 3.0 * float(np.median(np.diff(times))))
+        kept = [(n, t) for n, t in frames if _covered(times, t, gap_s)]
         if len(kept) < len(frames):
             warnings.warn(
                 f"{recording}: {len(frames) - len(kept)} of {len(frames)} frames lie outside the "
-                f"pressure log's time span {times[0]:.3f}-{times[-1]:.3f} s: left out",
+                f"pressure log's time span {times[0]:.3f}-{times[-1]:.3f} s or in a gap of the log "
+                f"longer than {gap_s:.2f} s: left out (never interpolated across)",
                 session.RecordingWarning,
                 stacklevel=2,
             )
@@ -270,6 +266,7 @@ def import_session(
                 "pressure_unit": pressure_unit,
             },
             "n_samples": len(kept),
+            "frames_without_log": sorted({n for n, _ in frames} - {n for n, _ in kept}),
             "finished": datetime.now(UTC).isoformat(timespec="seconds"),
             "files": {
                 name: session.sha256(folder / name)
@@ -277,6 +274,7 @@ def import_session(
             },
         }
         atomic.write_json(folder / session.META_FILE, meta)
+        session.load_recording(folder)  # what the import wrote, its own loader reads
         os.rename(folder, final)  # fails, leaving nothing, if the target appeared meanwhile
     except BaseException:
         shutil.rmtree(
@@ -284,6 +282,48 @@ def import_session(
         )  # a half-imported folder would look like a session
         raise
     return final
+
+
+def _checked_pressures(
+    path: Path, pressures: NDArray, unit: str, full_scale_kpa: float
+) -> NDArray[np.float64]:
+    """The log's pressures in kPa, checked: implausible for kPa (a unit given wrong) warns,
+    sensor noise just below 0 (down to -1 kPa) becomes 0, anything else outside the valve's
+    range is an error naming the row."""
+    names = ("p1_kpa", "p2_kpa", "p3_kpa")
+    Schema.from_names(names).check(pressures, f"{path} (read as {unit})")
+    bad = np.argwhere((pressures < -1.0) | (pressures > full_scale_kpa))
+    if bad.size:
+        row, c = bad[0]
+        raise ValueError(
+            f"{path}, row {row + 2}: chamber {c + 1} at {pressures[row, c]:.4g} kPa is outside the "
+            f"valve's 0-{full_scale_kpa:g} kPa (is the pressure unit {unit!r} right?)"
+        )
+    return np.clip(pressures, 0.0, None)
+
+
+def _check_clocks(
+    recording: Path, log: Path, frame_times_s: NDArray, log_times_s: NDArray, unit: str
+) -> None:
+    """Refuse a log whose clock cannot be the camera's: spans a factor of 3 apart (a time
+    unit given wrong: ms read as s spans 1000 times longer)."""
+    frame_span = float(np.ptp(frame_times_s)) if len(frame_times_s) > 1 else 0.0
+    log_span = float(np.ptp(log_times_s))
+    if frame_span > 0 and not 1 / 3 <= log_span / frame_span <= 3:
+        raise ValueError(
+            f"{log}: the log spans {log_span:.4g} s, the camera's frames in {recording} "
+            f"{frame_span:.4g} s: the clocks disagree {log_span / frame_span:.3g}-fold "
+            f"(is the time unit {unit!r} right?)"
+        )
+
+
+def _covered(times: NDArray, t: float, gap_s: float) -> bool:
+    """Whether the log has samples around t no more than ``gap_s`` apart (no interpolation
+    across a gap or beyond the log's ends)."""
+    if not times[0] <= t <= times[-1]:
+        return False
+    k = int(np.searchsorted(times, t))
+    return k == 0 or times[min(k, len(times) - 1)] - times[k - 1] <= gap_s
 
 
 def _plain(value: Any) -> Any:

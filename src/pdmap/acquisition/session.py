@@ -285,11 +285,18 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
                 f"{folder / LOG_FILE}: {n} rows, but {meta_path} records "
                 f"{meta.get('n_samples')} samples"
             )
+        # an imported session may hold frames its pressure log does not cover, listed
+        unlogged = meta.get("frames_without_log", [])
         for stream, count in frames.items():
-            if count != n:
+            if count != n + len(unlogged):
                 raise RecordingError(
                     f"{folder / CAMERA_FILE}: {count} {stream} frames, but "
                     f"{folder / LOG_FILE} has {n} rows"
+                    + (
+                        f" and {meta_path} lists {len(unlogged)} frames without one"
+                        if unlogged
+                        else ""
+                    )
                 )
         if verify_checksums:
             for name, expected in meta.get("files", {}).items():
