@@ -103,3 +103,32 @@ def test_the_fitted_arc_runs_from_the_base_to_the_tip_marker():
     # the arc's drawn length in pixels is λ over the scale, up to the polyline's chords
     drawn = np.linalg.norm(np.diff(m.arc_px, axis=0), axis=1).sum() * SCENE.distance_mm / 615.0
     assert drawn == pytest.approx(m.lambda_mm, rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("depth_factor", "fx_factor"), [(2.0, 1.0), (0.5, 1.0), (1.0, 1.5), (3.0, 1.0)]
+)
+def test_a_wrong_depth_scale_or_focal_length_is_caught_by_the_bodys_diameter(
+    depth_factor, fx_factor
+):
+    checked = vision.Calibration(
+        base_px=SCENE.base_pixel, body_diameter_mm=2 * SCENE.body_radius_mm
+    )
+    good = frame_of(130.0, 0.004, noise_seed=1)
+    right = vision.measure(good, checked)
+    assert right.found
+    assert right.lambda_mm == pytest.approx(130.0, abs=2.0)
+    k = SCENE.intrinsics
+    wrong = Frameset(
+        1,
+        0.0,
+        good.color_bgr,
+        (good.depth_raw * depth_factor).astype(good.depth_raw.dtype),
+        type(k)(k.width, k.height, k.fx * fx_factor, k.fy * fx_factor, k.ppx, k.ppy),
+    )
+    unchecked = vision.measure(wrong, CALIBRATION)
+    caught = vision.measure(wrong, checked)
+    if unchecked.found:  # without the diameter, a wrong λ would be reported as found
+        assert abs(unchecked.lambda_mm - 130.0) > 20.0
+    assert not caught.found
+    assert "is the depth scale or focal length right?" in caught.reason

@@ -74,6 +74,10 @@ class Segmentation:
                 )
 
 
+#: How far the body's apparent width may stray from its diameter (relative).
+WIDTH_TOLERANCE = 0.25
+
+
 @dataclass(frozen=True)
 class Calibration:
     """Where the robot's base is in the image, which way is 'right' (κ > 0), and what
@@ -86,6 +90,9 @@ class Calibration:
     lambda_range_mm: tuple[float, float] = (30.0, 500.0)  # plausible backbone lengths
     max_abs_kappa_per_mm: float = 0.05  # plausible curvature (a 20 mm bend radius)
     segmentation: Segmentation = field(default_factory=Segmentation)
+    #: The body's outer diameter; when given, the body's apparent width at the measured
+    #: scale must match it within WIDTH_TOLERANCE (a depth scale or focal length gone wrong)
+    body_diameter_mm: float | None = None
 
     def __post_init__(self) -> None:
         t, n = np.asarray(self.tangent, float), np.asarray(self.normal, float)
@@ -100,8 +107,10 @@ class Calibration:
             raise ValueError(
                 f"max_abs_kappa_per_mm must be positive, got {self.max_abs_kappa_per_mm}"
             )
-        if self.mm_per_px is not None and not (np.isfinite(self.mm_per_px) and self.mm_per_px > 0):
-            raise ValueError(f"mm_per_px must be positive, got {self.mm_per_px}")
+        for name in ("mm_per_px", "body_diameter_mm"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive, got {value}")
 
 
 @dataclass(frozen=True)
@@ -212,6 +221,17 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     if np.hypot(*d) < 1.0:  # a tip on its own base: no arc to fit
         return Measurement(False, tip_px=tip, reason="the tip marker sits on the calibrated base")
     length, kappa = arc_from_tip(d, calibration)
+    if calibration.body_diameter_mm is not None:
+        # area / length in pixels is the apparent width, whatever the scale; at the scale
+        # measured it must be the body's known diameter
+        width_mm = body.sum() * mm_per_px**2 / length
+        if abs(width_mm / calibration.body_diameter_mm - 1.0) > WIDTH_TOLERANCE:
+            return Measurement(
+                False,
+                tip_px=tip,
+                reason=f"the body looks {width_mm:.1f} mm wide at this scale, not its "
+                f"{calibration.body_diameter_mm:g} mm (is the depth scale or focal length right?)",
+            )
     lo, hi = calibration.lambda_range_mm
     if not lo <= length <= hi:
         return Measurement(

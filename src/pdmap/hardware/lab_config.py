@@ -168,6 +168,7 @@ class CalibrationSection(_Section):
     mm_per_px: Positive | None = None
     lambda_range_mm: Pair = (30.0, 500.0)
     max_abs_kappa_per_mm: Positive = 0.05
+    body_diameter_mm: Positive | None = None
 
 
 class VisionSection(_Section):
@@ -324,6 +325,7 @@ def _calibration(parsed: LabFile) -> Calibration:
         lambda_range_mm=cal.lambda_range_mm,
         max_abs_kappa_per_mm=cal.max_abs_kappa_per_mm,
         segmentation=segmentation,
+        body_diameter_mm=cal.body_diameter_mm,
     )
 
 

@@ -104,7 +104,9 @@ class SimulatedRig(Rig):
         self.dynamics = dynamics or Dynamics()
         self.scene = scene or render.Scene()
         self.max_pressure_kpa = self.segment.params.max_pressure_kpa
-        self.calibration = Calibration(base_px=self.scene.base_pixel)
+        self.calibration = Calibration(
+            base_px=self.scene.base_pixel, body_diameter_mm=2.0 * self.scene.body_radius_mm
+        )
         self.substep_s = substep_s
         self._sim = SegmentSimulation(self.segment, self.dynamics)
         self._command = np.zeros(3)
