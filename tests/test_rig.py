@@ -110,6 +110,7 @@ def test_the_toml_template_loads_as_its_json_equivalent(tmp_path):
     equivalent = json.loads(json.dumps(GOOD))
     equivalent["failsafe_ms"] = 1000
     equivalent["vision"] = {"marker_green_margin": 80}
+    equivalent["calibration"]["body_diameter_mm"] = 30
     assert load_lab_config(write(tmp_path, equivalent)) == template
 
 
