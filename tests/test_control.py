@@ -118,6 +118,9 @@ def test_a_span_given_as_kappa_lambda_or_in_other_units_is_refused():
             MapController(som, rig, span[::-1])
         with pytest.raises(ValueError, match="swapped, or in other units"):
             MapController(som, rig, [span[0], 1e3 * span[1]])  # κ range in 1/m
+        controller = MapController(som, rig, span)
+        with pytest.raises(ValueError, match=r"target kappa_per_mm = 4 lies .* other units\?"):
+            controller.reach([130.0, 4.0])  # κ = 4 1/m given as 4 1/mm
 
 
 def test_new_samples_in_other_units_warn():

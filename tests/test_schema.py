@@ -89,3 +89,20 @@ def test_history_by_hand_on_a_small_table():
 def test_history_refuses_bad_arguments(kwargs, error, match):
     with pytest.raises(error, match=match):
         with_history(np.zeros((5, 2)), **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("factor", "column", "match"),
+    [
+        (0.1, 2, r"lambda_mm never exceeds 14: lengths in m, cm or inches"),  # cm
+        (1 / 25.4, 2, r"lambda_mm never exceeds 5.51\d*: lengths in m, cm or inches"),  # inches
+        (10.0, 3, r"kappa_per_mm reaches 0.08, a bend radius of 12 mm: curvature in 1/cm"),
+        (1000.0, 3, r"kappa_per_mm reaches 8: curvature in 1/m"),
+    ],
+)
+def test_lengths_and_curvatures_in_other_units_warn(factor, column, match):
+    X = np.array([[10.0, 20.0, 120.0, 0.008], [30.0, 0.0, 140.0, -0.004]])
+    X[:, column] *= factor
+    with pytest.warns(UnitsWarning, match=match):
+        PLANAR.check(X, "data")
+    assert PLANAR.check(np.array([[10.0, 20.0, 120.0, 0.008], [30.0, 0.0, 140.0, -0.004]])) == []

@@ -110,6 +110,9 @@ class Controller:
         self.last_sample: live.Sample | None = None  # the newest camera sample, for logging
         self.measure = live.frame_measurer(rig, noise_seed)
 
+    def check_target(self, target: NDArray) -> None:
+        """Refuse a target that cannot be meant in pdmap's units (the default accepts all)."""
+
     # what a controller knows about the robot
     def feedforward(self, target: NDArray) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -158,6 +161,7 @@ class Controller:
         target = np.asarray(target, dtype=float)
         if target.shape != (2,) or not np.all(np.isfinite(target)):
             raise ValueError(f"target must be a finite (λ, κ) pair, got {target}")
+        self.check_target(target)
         pressures = self._clamp(
             self.feedforward(target) if start_kpa is None else np.asarray(start_kpa, dtype=float)
         )
@@ -214,6 +218,18 @@ class MapController(Controller):
             raise ValueError(
                 f"span {self.span.tolist()} is not the ranges of (λ [mm], κ [1/mm]) the map "
                 f"learned, {learned.tolist()}: swapped, or in other units?"
+            )
+
+    def check_target(self, target: NDArray) -> None:
+        """A target more than 10 of the map's ranges from every shape it learned is in other
+        units (κ in 1/m, λ in cm), not merely unreachable: refused, naming the coordinate."""
+        low, span = self.som.offset_[self._q], self.som.scale_[self._q]
+        away = np.maximum(low - target, target - (low + span)) / span
+        if np.any(away > 10.0):
+            k = int(np.argmax(away))
+            raise ValueError(
+                f"target {PLANAR.shape[k]} = {target[k]:g} lies {away[k]:.0f} of the map's ranges "
+                f"from the shapes it learned ({low[k]:g} .. {low[k] + span[k]:g}): other units?"
             )
 
     def _row(self, pressures: ArrayLike | None, shape: ArrayLike | None) -> NDArray:

@@ -90,7 +90,10 @@ def shape(name: str, label: str, plausible: tuple[float, float] | None = None) -
     return Column(name, "shape", label, plausible=plausible)
 
 
-LAMBDA = shape("lambda_mm", "λ [mm]", plausible=(5.0, 2000.0))
+#: A backbone shorter than 2 cm is more likely a length in cm or inches than a soft segment.
+LAMBDA = shape("lambda_mm", "λ [mm]", plausible=(20.0, 2000.0))
+#: Bending tighter than a 20 mm radius is more likely a curvature in 1/cm (warned, not refused).
+TIGHT_BEND_PER_MM = 0.05
 
 
 @dataclass(frozen=True)
@@ -324,9 +327,10 @@ def _findings(
             )
     elif unit == "mm":
         top = float(np.abs(finite).max())
-        if top < 5.0:
+        if top < max(lo, 5.0):  # a backbone's lower bound, or a few mm for any length
             found.append(
-                f"{source}: {name} never exceeds {top:g}: lengths in m or cm? ({name} is in mm)"
+                f"{source}: {name} never exceeds {top:g}: lengths in m, cm or inches? "
+                f"({name} is in mm)"
             )
         elif top > max(abs(lo), abs(hi)):
             found.append(
@@ -339,6 +343,11 @@ def _findings(
         if top > hi:
             found.append(
                 f"{source}: {name} reaches {top:g}: curvature in 1/m? ({name} is in 1/mm; 1/m = 0.001 1/mm)"
+            )
+        elif top > TIGHT_BEND_PER_MM:
+            found.append(
+                f"{source}: {name} reaches {top:g}, a bend radius of {1 / top:.0f} mm: curvature "
+                f"in 1/cm? ({name} is in 1/mm; 1/cm = 0.1 1/mm)"
             )
     elif low < lo or high > hi:
         found.append(
