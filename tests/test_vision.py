@@ -1,5 +1,7 @@
 """Vision: λ and signed κ measured back from rendered frames, and frames it must refuse."""
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -132,3 +134,22 @@ def test_a_wrong_depth_scale_or_focal_length_is_caught_by_the_bodys_diameter(
         assert abs(unchecked.lambda_mm - 130.0) > 20.0
     assert not caught.found
     assert "is the depth scale or focal length right?" in caught.reason
+
+
+def test_a_base_calibrated_beside_the_body_is_flagged():
+    frames = frame_of(130.0, 0.004, noise_seed=2)
+    u, v = SCENE.base_pixel
+    assert vision.measure(frames, vision.Calibration(base_px=(u, v))).found
+    beside = vision.measure(frames, vision.Calibration(base_px=(u + 15.0, v)))
+    assert not beside.found
+    assert re.search(r"1[4-6] px beside the calibrated base", beside.reason)
+
+
+def test_a_body_rule_that_matches_the_background_is_flagged():
+    frames = frame_of(130.0, 0.0, noise_seed=3)
+    loose = vision.Segmentation(body_red_minus_blue=-255, body_red_min=-255)
+    flagged = vision.measure(
+        frames, vision.Calibration(base_px=SCENE.base_pixel, segmentation=loose)
+    )
+    assert not flagged.found
+    assert "matches 100% of the image" in flagged.reason

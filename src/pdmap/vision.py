@@ -76,6 +76,10 @@ class Segmentation:
 
 #: How far the body's apparent width may stray from its diameter (relative).
 WIDTH_TOLERANCE = 0.25
+#: How far from the calibrated base the body's middle may begin, in body widths.
+BASE_TOLERANCE = 0.25
+#: A body rule that matches more of the image than this has found the background.
+MAX_BODY_SHARE = 0.4
 
 
 @dataclass(frozen=True)
@@ -205,6 +209,12 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     body = body_mask(color, rules)
     if body.sum() < 20 * min_pixels:
         return Measurement(False, reason="robot body not found")
+    if body.mean() > MAX_BODY_SHARE:
+        return Measurement(
+            False,
+            reason=f"the body's colour rule matches {body.mean():.0%} of the image: the "
+            "background, not the robot (tighten the vision rules)",
+        )
     _, areas, centroids = _blobs(marker_mask(color, rules), min_pixels)
     if len(areas) == 0:
         return Measurement(False, reason="tip marker not found")
@@ -277,6 +287,16 @@ def _body_problem(
     width = stats[main, cv2.CC_STAT_AREA] / max(1.0, float(np.ptp(along)))  # body diameter [px]
     if np.hypot(pixels[:, 0], pixels[:, 1]).min() > 3.0 * width + 5.0:
         return "the body does not start at the calibrated base"
+    # where the body begins, its middle must be the calibrated base (a base a few pixels off
+    # bends every arc fitted from it)
+    start = (along >= 0) & (along <= width)
+    if start.sum() > 10:
+        lateral = float(np.median(pixels[start] @ np.asarray(calibration.normal)))
+        if abs(lateral) > BASE_TOLERANCE * width:
+            return (
+                f"the body begins {abs(lateral):.0f} px beside the calibrated base "
+                "(recalibrate base_px)"
+            )
     if along.max() - tip_offset @ np.asarray(calibration.tangent) > width:
         return "the body goes on past the green marker: the marker is not at the tip"
     return ""
