@@ -46,10 +46,10 @@ from pdmap.acquisition.datasets import (
     run_ids_at_gaps,
     write_dataset,
 )
+from pdmap.acquisition.measuring import ExampleFrames, noisy_measure
 from pdmap.acquisition.schema import PLANAR
 from pdmap.acquisition.tabular import numeric_rows
 from pdmap.errors import RecordingError, RecordingWarning
-from pdmap.hardware import render
 from pdmap.hardware.camera import Frameset, play_recording, recorded_frame_counts
 from pdmap.hardware.rig import Capture, Rig
 from pdmap.vision import Calibration, Measurement
@@ -70,12 +70,14 @@ LOG_COLUMNS = (
     "true_kappa_per_mm",
 )
 DATASET_COLUMNS = PLANAR.names
-__all__ = [  # the datasets' names, kept here for scripts written against earlier releases
+__all__ = [  # names that moved out, kept here for scripts written against earlier releases
     "Dataset",
+    "ExampleFrames",
     "RecordingError",
     "RecordingWarning",
     "frames_sidecar",
     "load_dataset",
+    "noisy_measure",
     "write_dataset",
 ]
 
@@ -401,34 +403,3 @@ def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
     ``<recording>_noise<k>.csv`` otherwise, so that a replay with other settings never
     replaces the shipped dataset by accident."""
     return f"{recording}.csv" if noise_seed == 0 else f"{recording}_noise{noise_seed}.csv"
-
-
-def noisy_measure(
-    calibration: Calibration, seed: int, grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0
-) -> Callable[[Frameset], Measurement]:
-    """A frame measurer that first adds seeded camera noise (for noise-free recordings).
-
-    The noise of each frame is drawn from (seed, frame number), so a replay
-    gives the same dataset whatever order or subset of frames it sees.
-    """
-
-    def measure(frames: Frameset) -> Measurement:
-        rng = np.random.default_rng([seed, frames.frame_number])
-        frames.color_bgr, frames.depth_raw = render.add_camera_noise(
-            frames.color_bgr, frames.depth_raw, rng, grey_sigma, depth_sigma_mm
-        )
-        return vision.measure(frames, calibration)
-
-    return measure
-
-
-class ExampleFrames:
-    """Keeps copies of a few chosen frames (and their measurements) during a replay."""
-
-    def __init__(self, rows: ArrayLike) -> None:
-        self.rows = {int(r) for r in np.asarray(rows).ravel()}
-        self.frames: dict[int, tuple[Frameset, Measurement]] = {}
-
-    def __call__(self, row: int, frames: Frameset, measurement: Measurement) -> None:
-        if row in self.rows:
-            self.frames[row] = (frames, measurement)

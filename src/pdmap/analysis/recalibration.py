@@ -1,69 +1,39 @@
-"""When the robot changes after training: the changes, two ways to adapt a map, and a drift alarm.
+"""When the robot changes after training: two ways to adapt a map, and the reference.
 
 The paper's discussion says the map "can be re-trained when necessary ... by
 reinitializing the parameters in Equation 8 or by using dynamic SOMs
-(Rougier and Boniface, 2011)". Both are here, with what tells that it is
-necessary:
+(Rougier and Boniface, 2011)". Both are here:
 
-* :func:`changed_segment`: the simulated segment after a partial blockage of
-  chamber 1, a stiffer elastomer, or a payload at the tip;
 * restarting equation 8 is :meth:`pdmap.SOM.partial_fit` with ``sigma`` and
   ``gamma`` (the plasticity to restart from);
 * :func:`dynamic_som_update`: the dynamic SOM, whose plasticity follows the
   error of each sample instead of a decaying schedule;
-* :class:`DriftDetector`: an online alarm on the quantization error of
-  incoming samples.
+* :func:`recalibrate`: either, or a new map from scratch, on a copy.
+
+The changes themselves are :mod:`pdmap.analysis.changes`, and what tells that
+recalibrating is necessary is :mod:`pdmap.analysis.drift`; both are importable
+from here too.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import replace
-
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from pdmap import checks
-from pdmap.physics.robot import Fabrication, SimulatedSegment
+from pdmap.analysis.changes import CHANGES, changed_segment
+from pdmap.analysis.drift import DriftDetector
 from pdmap.som import SOM
 
-#: The changes of notebook 06, by name: what happens to the robot after training.
-CHANGES = {
-    "chamber 1 blocked by 15 %": {"chamber1_area_factor": 0.85},
-    "elastomer 20 % stiffer": {"stiffness_factor": 1.2},
-    "30 g payload at the tip": {"tip_mass_g": 30.0},
-}
-
-
-def changed_segment(
-    segment: SimulatedSegment,
-    chamber1_area_factor: float = 1.0,
-    stiffness_factor: float = 1.0,
-    tip_mass_g: float | None = None,
-) -> SimulatedSegment:
-    """The same segment (same fabrication errors) after a change.
-
-    ``chamber1_area_factor`` scales chamber 1's effective area A_1 (its
-    pneumatic work p_1 A_1 l_1), ``stiffness_factor`` the elastomer's Young's
-    modulus, ``tip_mass_g`` replaces the mass at the tip.
-    """
-    checks.positive("chamber1_area_factor", chamber1_area_factor)
-    checks.positive("stiffness_factor", stiffness_factor)
-    if tip_mass_g is not None and not (
-        checks.number("tip_mass_g", tip_mass_g) >= 0 and np.isfinite(tip_mass_g)
-    ):
-        raise ValueError(f"tip_mass_g must be non-negative, got {tip_mass_g}")
-    params = replace(
-        segment.params,
-        youngs_modulus_kpa=segment.params.youngs_modulus_kpa * stiffness_factor,
-        tip_mass_g=segment.params.tip_mass_g if tip_mass_g is None else tip_mass_g,
-    )
-    fab = segment.fabrication
-    areas = fab.areas_mm2.copy()
-    areas[0] *= chamber1_area_factor
-    return SimulatedSegment(
-        params, Fabrication(areas, fab.offsets_mm, fab.angles_rad, fab.rest_curvature_per_mm)
-    )
+__all__ = [
+    "CHANGES",
+    "METHODS",
+    "OPTIONS",
+    "DriftDetector",
+    "changed_segment",
+    "dynamic_som_update",
+    "recalibrate",
+]
 
 
 def dynamic_som_update(
@@ -118,78 +88,6 @@ def dynamic_som_update(
             h = np.exp(-lattice_sq / width**2)
             w += np.minimum(learning_rate * dist * h, 1.0)[:, None] * diff
     return som.set_weights(w.reshape(som.weights_.shape), scaled)
-
-
-class DriftDetector:
-    """An online alarm: the robot no longer matches the map.
-
-    The signal is the median quantization error (distance of a sample to its
-    best-matching unit, the map's scaled units) over the last ``window``
-    samples. :meth:`calibrate` sets the threshold from samples of the
-    unchanged robot that the map was **not** trained on (a validation run:
-    training samples sit closer to the map than any new sample will), as
-    ``margin`` times the largest windowed signal seen on them. :meth:`update`
-    takes samples as they arrive and says, per sample, whether the alarm is on.
-    """
-
-    def __init__(self, som: SOM, window: int = 25, margin: float = 1.5) -> None:
-        checks.integer("window", window, 1)
-        if not (np.isfinite(checks.number("margin", margin)) and margin >= 1):
-            raise ValueError(f"margin must be at least 1, got {margin}")
-        self.som, self.window, self.margin = som, int(window), float(margin)
-        self.threshold: float | None = None
-        self._calibrated_weights: NDArray | None = None  # the map the threshold belongs to
-        self._recent: deque[float] = deque(maxlen=self.window)
-
-    def errors(self, X: ArrayLike) -> NDArray[np.float64]:
-        """Quantization error of each sample, ``(n,)``."""
-        data = self.som.to_scaled(X)
-        nodes = self.som.weights_.reshape(-1, data.shape[1])
-        return np.linalg.norm(data - nodes[self.som.bmu(X)], axis=1)
-
-    def windowed(self, errors: ArrayLike) -> NDArray[np.float64]:
-        """The signal over a sequence: median of the last ``window`` errors (fewer at the start)."""
-        errors = np.asarray(errors, dtype=float)
-        return np.array(
-            [np.median(errors[max(0, k - self.window + 1) : k + 1]) for k in range(len(errors))]
-        )
-
-    def calibrate(self, X_unchanged: ArrayLike) -> float:
-        """Set and return the threshold from a validation run of the unchanged robot."""
-        X_unchanged = np.asarray(X_unchanged, dtype=float)
-        if len(X_unchanged) < self.window:
-            raise ValueError(
-                f"calibration needs at least window = {self.window} samples, got {len(X_unchanged)}"
-            )
-        signal = self.windowed(self.errors(X_unchanged))[self.window - 1 :]
-        self.threshold = self.margin * float(signal.max())
-        self._calibrated_weights = self.som.weights_
-        return self.threshold
-
-    def reset(self) -> None:
-        self._recent.clear()
-
-    def update(self, X: ArrayLike) -> NDArray[np.bool_]:
-        """Feed samples in arrival order; whether the alarm is on after each, ``(n,)``.
-
-        The alarm needs a full window: it stays off for the first ``window - 1``
-        samples after a reset.
-        """
-        if self.threshold is None:
-            raise RuntimeError(
-                "calibrate the detector on a validation run of the unchanged robot first"
-            )
-        if self.som.weights_ is not self._calibrated_weights:  # fit, partial_fit, set_weights
-            raise RuntimeError(
-                "the map was retrained since the detector was calibrated: its threshold "
-                "belongs to the old map; calibrate again"
-            )
-        alarms = []
-        for error in self.errors(np.atleast_2d(X)):
-            self._recent.append(float(error))
-            full = len(self._recent) == self.window
-            alarms.append(full and float(np.median(self._recent)) > self.threshold)
-        return np.array(alarms, dtype=bool)
 
 
 #: The recalibration methods of :func:`recalibrate`.

@@ -1,0 +1,49 @@
+"""How recorded frames are measured: as they come from a camera, or with seeded camera noise.
+
+A simulated rig's frames are noise-free (so recordings stay small); their
+measurement adds the sensor noise first, drawn from (seed, frame number), so a
+replay gives the same dataset whatever order or subset of frames it sees.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pdmap import vision
+from pdmap.hardware import render
+from pdmap.hardware.camera import Frameset
+from pdmap.vision import Calibration, Measurement
+
+
+def noisy_measure(
+    calibration: Calibration, seed: int, grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0
+) -> Callable[[Frameset], Measurement]:
+    """A frame measurer that first adds seeded camera noise (for noise-free recordings).
+
+    The noise of each frame is drawn from (seed, frame number), so a replay
+    gives the same dataset whatever order or subset of frames it sees.
+    """
+
+    def measure(frames: Frameset) -> Measurement:
+        rng = np.random.default_rng([seed, frames.frame_number])
+        frames.color_bgr, frames.depth_raw = render.add_camera_noise(
+            frames.color_bgr, frames.depth_raw, rng, grey_sigma, depth_sigma_mm
+        )
+        return vision.measure(frames, calibration)
+
+    return measure
+
+
+class ExampleFrames:
+    """Keeps copies of a few chosen frames (and their measurements) during a replay."""
+
+    def __init__(self, rows: ArrayLike) -> None:
+        self.rows = {int(r) for r in np.asarray(rows).ravel()}
+        self.frames: dict[int, tuple[Frameset, Measurement]] = {}
+
+    def __call__(self, row: int, frames: Frameset, measurement: Measurement) -> None:
+        if row in self.rows:
+            self.frames[row] = (frames, measurement)
