@@ -174,3 +174,19 @@ def test_rows_of_maps_frame_numbers_to_log_rows(small_recording):
     np.testing.assert_array_equal(rec.rows_of([12, 1, 5]), [11, 0, 4])
     with pytest.raises(KeyError):
         rec.rows_of([99])
+
+
+def test_a_schedule_above_the_rigs_maximum_is_recorded_as_clamped(tmp_path):
+    from pdmap.hardware.rig import SimulatedRig
+
+    times = np.arange(3) * 0.25
+    commands = np.full((3, 3), 1000.0)  # "max_pressure_kpa 1000" asked of a 120 kPa rig
+    with pytest.warns(
+        UserWarning, match="asks up to 1000 kPa; the rig clamps every command at 120"
+    ):
+        folder = session.record(
+            lambda camera: SimulatedRig(record_to=camera), tmp_path / "s", times, commands, {}
+        )
+    rec = session.load_recording(folder)
+    assert rec.meta["max_commanded_kpa"] == 120.0
+    assert rec.log["p1_cmd_kpa"].max() == 120.0

@@ -209,10 +209,21 @@ def import_session(
     )
     try:
         gap_s = max(0.5, 3.0 * float(np.median(np.diff(times))))
-        kept = [(n, t) for n, t in frames if _covered(times, t, gap_s)]
-        if len(kept) < len(frames):
+        stamps = [t for _, t in frames]
+        repeated = [n for k, (n, t) in enumerate(frames) if k and t <= stamps[k - 1]]
+        if repeated:
             warnings.warn(
-                f"{recording}: {len(frames) - len(kept)} of {len(frames)} frames lie outside the "
+                f"{recording}: {len(repeated)} frames repeat an earlier time stamp (frames "
+                f"{repeated[:10]}): left out, one pressure sample per instant",
+                session.RecordingWarning,
+                stacklevel=2,
+            )
+        dropped = set(repeated)
+        kept = [(n, t) for n, t in frames if n not in dropped and _covered(times, t, gap_s)]
+        if len(kept) < len(frames) - len(repeated):
+            warnings.warn(
+                f"{recording}: {len(frames) - len(repeated) - len(kept)} of {len(frames)} frames "
+                "lie outside the "
                 f"pressure log's time span {times[0]:.3f}-{times[-1]:.3f} s or in a gap of the log "
                 f"longer than {gap_s:.2f} s: left out (never interpolated across)",
                 session.RecordingWarning,

@@ -142,6 +142,15 @@ def record(
     taken = 0
     with (folder / LOG_FILE).open("w", newline="") as log, rig_factory(folder / CAMERA_FILE) as rig:
         meta["rig"] = rig.describe()
+        # what the rig will really apply: the schedule's peak, clamped to the rig's maximum
+        meta["max_commanded_kpa"] = float(min(commands.max(), rig.max_pressure_kpa))
+        if commands.max() > rig.max_pressure_kpa:
+            warnings.warn(
+                f"the schedule asks up to {commands.max():g} kPa; the rig clamps every command "
+                f"at {rig.max_pressure_kpa:g} kPa (recorded as max_commanded_kpa)",
+                UserWarning,
+                stacklevel=2,
+            )
         atomic.write_json(folder / META_FILE, meta)
         writer = csv.writer(log)
         writer.writerow(LOG_COLUMNS)
