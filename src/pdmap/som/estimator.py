@@ -7,7 +7,7 @@ Training data are in physical units; the map scales each column to [0, 1]
 with the training data's range (saved with the map) and works in those units.
 
 Online training is the paper's algorithm exactly (see
-:func:`pdmap.kernels.online_epoch`); batch training is Kohonen's batch
+:func:`pdmap.som.kernels.online_epoch`); batch training is Kohonen's batch
 map with the same Gaussian and the same schedule for σ. ``complete`` is
 partial-vector prediction: the paper's nearest node (``method="bmu"``) or,
 by default, a local linear model over the nearest nodes
@@ -508,7 +508,7 @@ class SOM:
         self, neighbourhood: str | int = "edges", normalise: bool = False
     ) -> NDArray[np.float64]:
         """U-matrix, ``shape``: each node's mean weight distance, in scaled units, to its
-        lattice neighbours (:func:`pdmap.quality.umatrix`).
+        lattice neighbours (:func:`pdmap.som.quality.umatrix`).
 
         ``neighbourhood="edges"`` (or 4): the edge neighbours, pdmap's default and the
         one its figures use; ``"all"`` (or 8) adds the diagonal ones, as MiniSom's
@@ -557,13 +557,13 @@ class SOM:
 
     def save(self, path: str | Path) -> Path:
         """Write the map to an ``.npz`` (no pickle) with its metadata as JSON inside,
-        atomically (:func:`pdmap.files.save`)."""
+        atomically (:func:`pdmap.som.files.save`)."""
         return files.save(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> SOM:
         """Read a map written by :meth:`save`; a damaged file or unknown version fails clearly
-        (:func:`pdmap.files.load`)."""
+        (:func:`pdmap.som.files.load`)."""
         return files.load(path, cls)
 
     # -- helpers --------------------------------------------------------------------------
