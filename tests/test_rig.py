@@ -111,6 +111,7 @@ def test_the_toml_template_loads_as_its_json_equivalent(tmp_path):
     equivalent["failsafe_ms"] = 1000
     equivalent["vision"] = {"marker_green_margin": 80}
     equivalent["calibration"]["body_diameter_mm"] = 30
+    equivalent["calibration"]["marker_diameter_mm"] = 14
     assert load_lab_config(write(tmp_path, equivalent)) == template
 
 

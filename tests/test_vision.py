@@ -153,3 +153,26 @@ def test_a_body_rule_that_matches_the_background_is_flagged():
     )
     assert not flagged.found
     assert "matches 100% of the image" in flagged.reason
+
+
+def test_a_half_hidden_or_enlarged_marker_is_caught_by_its_diameter():
+    checked = vision.Calibration(
+        base_px=SCENE.base_pixel, marker_diameter_mm=2 * SCENE.marker_radius_mm
+    )
+    frames = frame_of(130.0, 0.004, noise_seed=4)
+    assert vision.measure(frames, checked).found
+    tip = vision.measure(frames, checked).tip_px
+    green = vision.marker_mask(frames.color_bgr)
+    ys, xs = np.nonzero(green)
+    half = frames.color_bgr.copy()
+    hidden = xs > tip[0]  # the right half of the marker behind something grey
+    half[ys[hidden], xs[hidden]] = (90, 90, 90)
+    covered = vision.measure(Frameset(1, 0.0, half, frames.depth_raw, frames.intrinsics), checked)
+    assert not covered.found
+    assert "of its expected area" in covered.reason
+    grown = frames.color_bgr.copy()
+    cv2.circle(
+        grown, (int(tip[0]) + 12, int(tip[1])), 10, (0, 255, 0), -1
+    )  # a green patch touching it
+    merged = vision.measure(Frameset(1, 0.0, grown, frames.depth_raw, frames.intrinsics), checked)
+    assert not merged.found

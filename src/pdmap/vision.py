@@ -76,6 +76,8 @@ class Segmentation:
 
 #: How far the body's apparent width may stray from its diameter (relative).
 WIDTH_TOLERANCE = 0.25
+#: How far the marker's area may stray from a disk of its diameter (relative).
+MARKER_AREA_TOLERANCE = 0.35
 #: How far from the calibrated base the body's middle may begin, in body widths.
 BASE_TOLERANCE = 0.25
 #: A body rule that matches more of the image than this has found the background.
@@ -97,6 +99,9 @@ class Calibration:
     #: The body's outer diameter; when given, the body's apparent width at the measured
     #: scale must match it within WIDTH_TOLERANCE (a depth scale or focal length gone wrong)
     body_diameter_mm: float | None = None
+    #: The tip marker's diameter; when given, the marker's area at the measured scale must
+    #: match it within MARKER_AREA_TOLERANCE (a half-hidden marker, a green patch merged in)
+    marker_diameter_mm: float | None = None
 
     def __post_init__(self) -> None:
         t, n = np.asarray(self.tangent, float), np.asarray(self.normal, float)
@@ -111,7 +116,7 @@ class Calibration:
             raise ValueError(
                 f"max_abs_kappa_per_mm must be positive, got {self.max_abs_kappa_per_mm}"
             )
-        for name in ("mm_per_px", "body_diameter_mm"):
+        for name in ("mm_per_px", "body_diameter_mm", "marker_diameter_mm"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive, got {value}")
@@ -224,6 +229,15 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     mm_per_px = scale_mm_per_px(frames, body, calibration)
     if not np.isfinite(mm_per_px) or mm_per_px <= 0:
         return Measurement(False, tip_px=tip, reason="no valid depth over the body")
+    if calibration.marker_diameter_mm is not None:
+        expected_px = np.pi * (calibration.marker_diameter_mm / 2.0) ** 2 / mm_per_px**2
+        if abs(areas[0] / expected_px - 1.0) > MARKER_AREA_TOLERANCE:
+            return Measurement(
+                False,
+                tip_px=tip,
+                reason=f"the tip marker covers {areas[0] / expected_px:.0%} of its expected area "
+                "(half hidden, or another green patch merged into it)",
+            )
     problem = _body_problem(body, tip, calibration)
     if problem:
         return Measurement(False, tip_px=tip, reason=problem)

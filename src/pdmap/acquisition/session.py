@@ -207,8 +207,9 @@ class Recording:
             optional["lambda_range_mm"] = tuple(cal["lambda_range_mm"])
         if "max_abs_kappa_per_mm" in cal:
             optional["max_abs_kappa_per_mm"] = cal["max_abs_kappa_per_mm"]
-        if cal.get("body_diameter_mm") is not None:
-            optional["body_diameter_mm"] = cal["body_diameter_mm"]
+        for name in ("body_diameter_mm", "marker_diameter_mm"):
+            if cal.get(name) is not None:
+                optional[name] = cal[name]
         if "segmentation" in cal:
             rules = {
                 k: tuple(v) if isinstance(v, list) else v for k, v in cal["segmentation"].items()

@@ -19,6 +19,7 @@ import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
 from pdmap import atomic
+from pdmap.acquisition.schema import PLANAR
 from pdmap.acquisition.session import Recording
 from pdmap.hardware.camera import Frameset
 from pdmap.physics import kinematics
@@ -283,8 +284,11 @@ class ControlLog(_RrdFile):
         """An ``on_step`` callback for :meth:`pdmap.control.Controller.reach` logging every
         iteration towards ``target`` with the reached shape's best-matching unit on ``som``."""
 
+        names = list(som.feature_names or PLANAR.names)  # the map's own column order
+
         def on_step(step: Any, sample: Any) -> None:
-            node = som.lattice_position(som.bmu([[*step.pressures_kpa, *step.measured]]))[0]
+            values = dict(zip(PLANAR.names, [*step.pressures_kpa, *step.measured], strict=True))
+            node = som.lattice_position(som.bmu([[values[n] for n in names]]))[0]
             self.log_step(
                 sample.capture.frames.color_bgr,
                 target,

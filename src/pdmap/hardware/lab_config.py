@@ -169,6 +169,7 @@ class CalibrationSection(_Section):
     lambda_range_mm: Pair = (30.0, 500.0)
     max_abs_kappa_per_mm: Positive = 0.05
     body_diameter_mm: Positive | None = None
+    marker_diameter_mm: Positive | None = None
 
 
 class VisionSection(_Section):
@@ -326,6 +327,7 @@ def _calibration(parsed: LabFile) -> Calibration:
         max_abs_kappa_per_mm=cal.max_abs_kappa_per_mm,
         segmentation=segmentation,
         body_diameter_mm=cal.body_diameter_mm,
+        marker_diameter_mm=cal.marker_diameter_mm,
     )
 
 

@@ -105,7 +105,9 @@ class SimulatedRig(Rig):
         self.scene = scene or render.Scene()
         self.max_pressure_kpa = self.segment.params.max_pressure_kpa
         self.calibration = Calibration(
-            base_px=self.scene.base_pixel, body_diameter_mm=2.0 * self.scene.body_radius_mm
+            base_px=self.scene.base_pixel,
+            body_diameter_mm=2.0 * self.scene.body_radius_mm,
+            marker_diameter_mm=2.0 * self.scene.marker_radius_mm,
         )
         self.substep_s = substep_s
         self._sim = SegmentSimulation(self.segment, self.dynamics)
