@@ -87,13 +87,13 @@ def test_a_three_chamber_map_on_a_3d_lattice_end_to_end(tmp_path):
     assert som.weights_.shape == (6, 6, 6, 6)
     assert som.umatrix().shape == (6, 6, 6)
     assert som.hits(X).sum() == len(X)
-    assert som.topographic_error(X) < 0.2
+    assert som.topographic_error(X) < 0.05
     # pressures for held-out shapes, by name
     held = three_chamber_dataset(50, seed=1)
     query = SPATIAL.query(**{n: SPATIAL.take(held, n) for n in SPATIAL.shape})
     predicted = SPATIAL.take(som.complete(query, on_outside="ignore"), SPATIAL.pressures)
     rms_pct = 100 * np.sqrt(np.mean((predicted - SPATIAL.take(held, SPATIAL.pressures)) ** 2)) / 100
-    assert rms_pct < 6.0
+    assert rms_pct < 3.0  # 1.4 % when written; an unordered lattice gives several times more
     back = SOM.load(som.save(tmp_path / "spatial"))
     assert back.lattice.shape == (6, 6, 6)
     assert back.feature_names == list(SPATIAL.names)
