@@ -165,3 +165,66 @@ def test_free_running_signal_storms_never_leave_pressure():
         stopped_by.append(outcome)
     # the storms did interrupt most runs, by both kinds of signal
     assert {"KeyboardInterrupt", "SystemExit"} <= set(stopped_by)
+
+
+CHILD = """
+import signal, sys
+sys.path.insert(0, sys.argv[1])
+signal.signal(signal.SIGINT, signal.default_int_handler)  # a terminal's Ctrl-C; SIGTERM: default
+from fake_devices import Board, FakeCamera, phidget_api
+from test_valves import lab_config
+from pdmap.hardware.rig import LabRig
+
+
+class Journal(list):
+    \"\"\"Every call the fake board accepts, written out at once: the parent reads what was
+    set even if the process is killed right after.\"\"\"
+
+    def append(self, call):
+        super().append(call)
+        serial, channel, method, args = call
+        if method == "setVoltage":
+            sys.stdout.write(f"set {channel} {args[0]}\\n")
+            sys.stdout.flush()
+
+
+board = Board()
+board.calls = Journal()
+with LabRig(lab_config(), valve_api=phidget_api(board), camera=FakeCamera()) as rig:
+    rig._valves.vent_settle_s = 0.0
+    print("running", flush=True)
+    while True:
+        rig.command([90.0, 40.0, 40.0])
+        rig.advance(0.005)
+"""
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_bursts_sent_from_another_process_leave_every_valve_at_zero(seed):
+    import os
+    import subprocess
+    from pathlib import Path
+
+    rng = np.random.default_rng(seed)
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(Path(__file__).parent)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        start_new_session=True,  # not in pytest's process group: only these signals reach it
+    )
+    for line in child.stdout:
+        if line.strip() == "running":
+            break
+    time.sleep(rng.uniform(0.0, 0.2))
+    for signum in rng.choice([signal.SIGINT, signal.SIGTERM], size=rng.integers(2, 8)):
+        os.kill(child.pid, int(signum))
+        time.sleep(rng.uniform(0.0, 0.003))
+    out, _ = child.communicate(timeout=60)
+    last = {}
+    for line in out.splitlines():
+        if line.startswith("set "):
+            _, channel, volts = line.split()
+            last[int(channel)] = float(volts)
+    assert last == {0: 0.0, 1: 0.0, 2: 0.0}, out[-500:]
+    assert child.returncode != 0  # the signals stopped it
