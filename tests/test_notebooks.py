@@ -106,6 +106,14 @@ def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
         assert rows.get("/camera/image", 0) > 0, rrd.name
         if datasets:  # nothing is flagged in the shipped recording: every frame was measured
             assert rows["/camera/image"] == rows["/robot/backbone"] == len(datasets[0].X)
+    # the figures show inside the executed notebook, not only as files
+    executed = json.loads((tmp_path / notebook.name).read_text())
+    shown = sum(
+        "image/png" in output.get("data", {})
+        for cell in executed["cells"]
+        for output in cell.get("outputs", [])
+    )
+    assert shown >= 1, "no figure is shown inside the executed notebook"
     # the source notebook is untouched: still without outputs
     source = json.loads(notebook.read_text())
     assert all(not c.get("outputs") for c in source["cells"] if c["cell_type"] == "code")

@@ -17,13 +17,21 @@ def use_style() -> None:
     plt.style.use(STYLE)
 
 
-def save(fig: mpl.figure.Figure, path: str | Path) -> Path:
+class SavedFigure(type(Path())):
+    """The path of a saved figure that a notebook shows as the figure itself (its PNG)."""
+
+    def _repr_png_(self) -> bytes:
+        return self.read_bytes()
+
+
+def save(fig: mpl.figure.Figure, path: str | Path) -> SavedFigure:
     """Write ``fig`` as a PNG at ``path`` and close it.
 
     The PNG carries no software or date metadata, so the same run writes the
     same bytes; the parent folder is created. The file is written beside its
     target and renamed over it, so two runs writing the same figure at once,
-    or an interrupted run, never leave a half-written PNG.
+    or an interrupted run, never leave a half-written PNG. The path returned is shown
+    as the figure when it ends a notebook cell.
     """
     path = Path(path).with_suffix(".png")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -32,4 +40,4 @@ def save(fig: mpl.figure.Figure, path: str | Path) -> Path:
             fig.savefig(stream, format="png", metadata={"Software": None})
     finally:
         plt.close(fig)
-    return path
+    return SavedFigure(path)
