@@ -136,3 +136,18 @@ def _umask():
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def test_every_import_path_of_the_last_release_is_the_moved_module():
+    import importlib
+    import re
+
+    moved = 0
+    for shim in sorted((paths.ROOT / "src" / "pdmap").glob("*.py")):
+        match = re.search(r"Moved to :mod:`(pdmap\.[\w.]+)`", shim.read_text())
+        if not match:
+            continue
+        old = importlib.import_module(f"pdmap.{shim.stem}")
+        assert old is importlib.import_module(match[1]), shim.name
+        moved += 1
+    assert moved == 25
