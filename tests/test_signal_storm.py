@@ -228,3 +228,22 @@ def test_bursts_sent_from_another_process_leave_every_valve_at_zero(seed):
             last[int(channel)] = float(volts)
     assert last == {0: 0.0, 1: 0.0, 2: 0.0}, out[-500:]
     assert child.returncode != 0  # the signals stopped it
+
+
+@pytest.mark.usefixtures("user_handlers")
+def test_a_watchdog_vent_overlapping_the_exit_leaves_signals_working():
+    board = Board(failsafe=False)  # the software watchdog vents when the loop stalls
+    rig = LabRig(lab_config(), valve_api=phidget_api(board), camera=FakeCamera())
+    rig._valves.failsafe_ms = 60
+    rig._valves.vent_settle_s = 0.5  # the main thread's vent waits on the watchdog's
+    with rig:
+        rig.command([90.0, 40.0, 40.0])
+        time.sleep(0.45)  # the loop stalls: the watchdog (waking every 0.33 s) starts venting
+    _assert_safe(board, rig)
+    time.sleep(0.5)
+    with pytest.raises(KeyboardInterrupt):
+        signal.raise_signal(signal.SIGINT)
+    with pytest.raises(SystemExit):
+        signal.raise_signal(signal.SIGTERM)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGTERM) is _terminate

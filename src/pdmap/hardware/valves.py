@@ -104,26 +104,34 @@ class _SignalGuard:
     A signal that arrives while no vent is under way vents the valves first
     and only then raises (``KeyboardInterrupt``, ``SystemExit(128 + signum)``,
     or the handler installed before), so no exception a signal causes can
-    leave a chamber pressurised. While a vent is under way (``holding``) a
-    signal is only recorded, and delivered once the vent is over. The
-    handler's first instruction records the signal: a burst that lands before
-    ``holding`` is set runs a complete vent of its own before it raises.
+    leave a chamber pressurised. While a vent is under way in any thread
+    (``venting``) a signal is only recorded, and delivered once the vent is
+    over. The handler's first instruction records the signal: a burst that
+    lands before a vent has marked itself runs a complete vent of its own
+    before it raises. A vent that ends in another thread (the software
+    watchdog's) re-raises what it held back, and the handler, finding the valves
+    closed, puts the previous handlers back and delivers it.
     Signals the process ignored before (``SIG_IGN``) stay ignored.
     """
 
     def __init__(self, vent) -> None:
         self._vent = vent
-        self.holding = False
+        self.venting: set[int] = set()  # the threads inside a vent now
         self.caught: list[int] = []
         self._previous: dict[int, object] = {}
-        if threading.current_thread() is threading.main_thread():
-            for signum in _GUARDED:
-                if signal.getsignal(signum) is not signal.SIG_IGN:
-                    self._previous[signum] = signal.signal(signum, self._handle)
+        if threading.current_thread() is not threading.main_thread():
+            log.warning(
+                "valves opened outside the main thread: SIGINT and SIGTERM cannot be guarded "
+                "(open them in the main thread, or vent them yourself on every exit path)"
+            )
+            return
+        for signum in _GUARDED:
+            if signal.getsignal(signum) is not signal.SIG_IGN:
+                self._previous[signum] = signal.signal(signum, self._handle)
 
     def _handle(self, signum: int, _frame: object) -> None:
         self.caught.append(signum)
-        if not self.holding:
+        if not self.venting:
             self._vent()  # vents, then delivers what was caught
 
     def release(self) -> None:
@@ -292,13 +300,13 @@ class ValveBank:
 
     def set_pressures(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
-        if self._closed or self._venting:
-            raise ValveError("the valves are vented and closed")
         self._raise_on_fault()
         volts = pressure_to_voltage(pressures_kpa, self.full_scale, self.max_pressure_kpa)
         if volts.shape != (len(self._outputs),):
             raise ValueError(f"expected {len(self._outputs)} pressures, got {volts.shape}")
-        with self._lock:
+        with self._lock:  # a vent (the watchdog's) cannot start between the check and the set
+            if self._closed or self._venting:
+                raise ValveError("the valves are vented and closed")
             for ch, v in zip(self._outputs, volts, strict=True):
                 ch.setVoltage(float(v))  # also resets the failsafe timer
             self._last_refresh = time.monotonic()
@@ -333,16 +341,18 @@ class ValveBank:
         first. A later ``vent()`` retries every channel not yet at 0 V; the
         software watchdog keeps running until all are.
         """
-        # Each step below is a single load or store, so a signal between any two of them
-        # either finds `holding` set (recorded, delivered at the end) or runs a whole
-        # vent of its own before it raises.
-        guard = self._guard
-        outer = guard.holding
-        guard.holding = True  # signals are only recorded from here
+        # Each step below is a single operation, so a signal between any two of them either
+        # finds a vent under way (recorded, delivered at the end) or runs a whole vent of
+        # its own before it raises. Each thread marks only its own vent (the watchdog's and
+        # the main thread's may overlap).
+        guard, me = self._guard, threading.get_ident()
+        outer = me in guard.venting
+        guard.venting.add(me)  # signals are only recorded from here
         try:
             pending = self._vent_channels()
         finally:
-            guard.holding = outer
+            if not outer:
+                guard.venting.discard(me)
         if outer:  # a vent inside a vent: the outer one delivers
             if pending is not None:
                 raise pending
