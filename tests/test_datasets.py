@@ -5,7 +5,7 @@ import pytest
 
 from pdmap.acquisition import datasets
 from pdmap.acquisition.datasets import Dataset, load_dataset, run_ids_at_gaps, write_dataset
-from pdmap.acquisition.schema import PLANAR, SPATIAL
+from pdmap.acquisition.schema import PLANAR, SPATIAL, Schema
 from pdmap.errors import RecordingError, UnitsWarning
 
 X = np.array([[10.0, 20.0, 125.5, 0.00123], [0.0, 99.5, 134.25, -0.0071], [5.0, 5.0, 130.0, 0.0]])
@@ -126,3 +126,21 @@ def test_a_dataset_in_memory_checks_its_shapes():
         Dataset(np.zeros((3, 6)))
     with pytest.raises(ValueError, match=r"run_id must be \(3,\)"):
         Dataset(X, run_id=np.zeros(2))
+
+
+def test_a_dataset_refuses_what_it_could_not_read_back(tmp_path):
+    with pytest.raises(ValueError, match=r"row 1, column p23_kpa: nan"):
+        write_dataset(
+            tmp_path / "n.csv", Dataset(np.array([[1.0, 2.0, 130, 0.0], [1.0, np.nan, 130, 0.0]]))
+        )
+    with pytest.raises(ValueError, match="comes back after another id"):
+        write_dataset(tmp_path / "r.csv", Dataset(X, run_id=np.array([0, 1, 0])))
+    with pytest.raises(ValueError, match="frame_numbers must hold whole numbers"):
+        Dataset(X, frame_numbers=np.array([1.7, 2.2, 3.9]))
+    assert not list(tmp_path.iterdir())
+    lab = Schema.from_names(["pa_kpa", "tip_mm"], name="my lab v1.2")
+    path = write_dataset(
+        tmp_path / "lab.csv", Dataset(np.array([[10.0, 12.0], [20.0, 14.0]]), schema=lab)
+    )
+    assert path.read_text().splitlines()[0] == "# pdmap dataset, format 2"
+    assert load_dataset(path).schema.names == ("pa_kpa", "tip_mm")

@@ -143,3 +143,9 @@ def test_a_folder_or_a_binary_file_is_not_a_configuration(tmp_path):
     (tmp_path / "lab.json").write_bytes(b"\xff\xfe{}")
     with pytest.raises(ValueError, match=r"lab\.json: not a text \(UTF-8\) file"):
         load_lab_config(tmp_path / "lab.json")
+
+
+def test_a_key_given_twice_in_json_is_refused(tmp_path):
+    text = json.dumps(GOOD)[:-1] + ', "robot": {"max_pressure_kpa": 190}}'
+    with pytest.raises(ValueError, match=r"lab\.json: \(file\): key 'robot' is given twice"):
+        load_lab_config(write(tmp_path, text))

@@ -106,3 +106,17 @@ def test_lengths_and_curvatures_in_other_units_warn(factor, column, match):
     with pytest.warns(UnitsWarning, match=match):
         PLANAR.check(X, "data")
     assert PLANAR.check(np.array([[10.0, 20.0, 120.0, 0.008], [30.0, 0.0, 140.0, -0.004]])) == []
+
+
+def test_shapes_given_transposed_and_a_labs_chambers_are_not_guessed():
+    with pytest.raises(ValueError, match=r"shapes \(n, 2\).*got \(2, 3\) and \(2, 3\)"):
+        PLANAR.vector(np.zeros((2, 3)), np.zeros((2, 3)))  # (2, n) shapes for n = 3
+    with pytest.raises(ValueError, match=r"got .* and \(3, 2\)"):
+        PLANAR.vector(np.zeros((2, 3)), np.zeros((3, 2)))  # one row too many
+    mixed = Schema.from_names(["p1_kpa", "p23_kpa", "p4_kpa", "lambda_mm"])
+    assert mixed["p4_kpa"].chambers == (3,)  # chambers 0-2 are p1's and p23's
+    with pytest.raises(ValueError, match="drives 4 chambers, not 3"):
+        mixed.chamber_command([[10.0, 20.0, 30.0]])
+    assert Schema.from_names(["lagoon_depth_mm"])["lagoon_depth_mm"].role == "shape"
+    with pytest.raises(ValueError, match="lag must be an integer of at least 1"):
+        PLANAR.with_history([0], ["p1_kpa"])

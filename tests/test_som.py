@@ -432,3 +432,19 @@ def test_load_or_fit_reuses_a_map_only_for_the_same_data_parameters_and_options(
         lambda: load_or_fit(path, SOM(6, 6, seed=1), X, epochs=5),
     ):
         assert other()[1] is False  # another parameter, other data, another option: retrained
+
+
+def test_a_lattice_changed_on_a_fitted_map_unfits_it_and_load_finds_npz(tmp_path):
+    X = planar_dataset(60)
+    som = SOM(shape=(4, 6), seed=0).fit(X, epochs=2)
+    som.save(tmp_path / "model")
+    assert SOM.load(tmp_path / "model").lattice.shape == (4, 6)  # .npz added as save adds it
+    som.set_params(shape=(6, 4))
+    with pytest.raises(RuntimeError, match="not trained yet"):
+        som.hits(X)
+    from pdmap.som.files import load_or_fit
+
+    assert load_or_fit(tmp_path / "m3", SOM(shape=[3, 4], seed=0), X, epochs=1)[1] is False
+    assert load_or_fit(tmp_path / "m3", SOM(shape=(3, 4), seed=0), X, epochs=1)[1] is True
+    with pytest.raises(ValueError, match="offset_ and scale_ must hold 4 values"):
+        SOM.from_state({**som.clone().fit(X, epochs=1).state(), "offset_": np.zeros(3)})

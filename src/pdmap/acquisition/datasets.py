@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import atomic
+from pdmap.acquisition.history import series_starts
 from pdmap.acquisition.schema import KNOWN, PLANAR, SPATIAL, Schema
 from pdmap.acquisition.tabular import numeric_rows
 from pdmap.errors import RecordingError
@@ -75,6 +76,8 @@ class Dataset:
             value = np.full(n, default, dtypes[name]) if value is None else np.asarray(value)
             if value.shape != (n,):
                 raise ValueError(f"{name} must be ({n},) like X's rows, got {value.shape}")
+            if dtypes[name] is np.int64 and not _whole(value):
+                raise ValueError(f"{name} must hold whole numbers below 2**53, got {value[:5]}...")
             setattr(self, name, value.astype(dtypes[name]))
 
     def __len__(self) -> int:
@@ -83,6 +86,14 @@ class Dataset:
     def column(self, name: str) -> NDArray[np.float64]:
         """One column by name, ``(n,)``."""
         return self.schema.take(self.X, name)
+
+
+def _whole(values: NDArray) -> bool:
+    """Whether every value is a whole number small enough to be exact in a float."""
+    numbers = np.asarray(values, dtype=float)
+    return bool(
+        np.all(np.isfinite(numbers) & (numbers == np.round(numbers)) & (np.abs(numbers) < 2**53))
+    )
 
 
 def run_ids_at_gaps(positions: ArrayLike) -> NDArray[np.int64]:
@@ -100,8 +111,18 @@ def run_ids_at_gaps(positions: ArrayLike) -> NDArray[np.int64]:
 def write_dataset(path: str | Path, dataset: Dataset) -> Path:
     """Write a dataset in format 2, atomically: one file, the old one or the whole new one."""
     path = Path(path)
+    bad = np.argwhere(~np.isfinite(dataset.X))
+    if bad.size:
+        row, col = bad[0]
+        raise ValueError(
+            f"{path}: row {row}, column {dataset.schema.names[col]}: {dataset.X[row, col]} "
+            "(a dataset holds measured values only)"
+        )
+    series_starts(dataset.run_id)  # each run one block of rows, as history needs
     body = io.StringIO()
-    body.write(f"# pdmap dataset, format {FORMAT_VERSION}, schema {dataset.schema.name}\r\n")
+    # the schema by name only where the name means one schema to a reader (planar, spatial)
+    named = f", schema {dataset.schema.name}" if dataset.schema in _SCHEMAS.values() else ""
+    body.write(f"# pdmap dataset, format {FORMAT_VERSION}{named}\r\n")
     writer = csv.writer(body, lineterminator="\r\n")
     writer.writerow(INDEX_COLUMNS + dataset.schema.names)
     formats = [_FORMATS.get(c.unit, "{:.9g}") for c in dataset.schema.columns]
@@ -155,7 +176,7 @@ def _load_v2(path: Path, first: str) -> Dataset:
         if not all(map(math.isfinite, values[3:])):
             raise RecordingError(f"{path}, row {line}: values must be finite, got {values[3:]}")
         for name, value in zip(INDEX_COLUMNS[1:], values[1:3], strict=True):
-            if not value.is_integer():
+            if not (value.is_integer() and abs(value) < 2**53):
                 raise RecordingError(f"{path}, row {line}: {name} must be an integer, got {value}")
         if rows and values[1] == rows[-1][1] and values[0] < rows[-1][0]:
             raise RecordingError(
@@ -165,6 +186,10 @@ def _load_v2(path: Path, first: str) -> Dataset:
     if not rows:
         raise RecordingError(f"{path}: no samples")
     table = np.array(rows)
+    try:
+        series_starts(table[:, 1])
+    except ValueError as error:
+        raise RecordingError(f"{path}: run_id: {error}") from None
     return Dataset(table[:, 3:], table[:, 2], table[:, 0], table[:, 1], schema)
 
 

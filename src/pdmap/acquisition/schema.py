@@ -21,6 +21,7 @@ pressures of chambers 2 and 3**, on every rig, live and replayed
 
 from __future__ import annotations
 
+import re
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -28,6 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pdmap import checks
 from pdmap.errors import UnitsWarning
 
 #: What a column is: a commanded or a measured pressure, a shape coordinate, or a
@@ -175,12 +177,13 @@ class Schema:
         columns are built with :meth:`with_history` from vectors without them.
         """
         p = np.atleast_2d(np.asarray(chamber_kpa, dtype=float))
-        q = np.asarray(shape, dtype=float).reshape(len(p), -1)
+        q = np.asarray(shape, dtype=float)
         if any(c.role == "history" for c in self.columns):
             raise ValueError("build the vector without history, then add it (with_history)")
-        if q.shape[1] != len(self.shape):
+        if p.ndim != 2 or q.shape != (len(p), len(self.shape)):
             raise ValueError(
-                f"expected {len(self.shape)} shape columns {self.shape}, got {q.shape[1]}"
+                f"expected chamber pressures (n, chambers) and shapes (n, {len(self.shape)}) "
+                f"{self.shape}, one row per sample; got {p.shape} and {q.shape}"
             )
         out = np.empty((len(p), len(self)))
         shapes = iter(range(q.shape[1]))
@@ -207,6 +210,9 @@ class Schema:
             raise ValueError(
                 f"expected {len(self.pressures)} pressures {self.pressures}, got {values.shape[1]}"
             )
+        needed = 1 + max(max(self[n].chambers, default=-1) for n in self.pressures)
+        if checks.integer("n_chambers", n_chambers, least=1) < needed:
+            raise ValueError(f"schema {self.name!r} drives {needed} chambers, not {n_chambers}")
         out = np.full((len(values), n_chambers), np.nan)
         for j, name in enumerate(self.pressures):
             for chamber in self[name].chambers:
@@ -248,6 +254,7 @@ class Schema:
         """This schema followed by, for each lag l and column c, ``lag<l>_<c>`` (see
         :func:`pdmap.acquisition.history.with_history` for the values)."""
         self.index(list(columns))
+        lags = [checks.integer("lag", lag, least=1) for lag in lags]
         extra = tuple(
             replace(
                 self[c],
@@ -267,27 +274,28 @@ class Schema:
         """The schema of a table with these column names: pdmap's own columns as
         :data:`KNOWN` defines them, a lab's own (``tip_y_mm``) by their suffix (pressures,
         ``_kpa``, stand for chambers in the order they come; the rest are shape)."""
-        columns, n_pressures = [], 0
+        if any(not isinstance(n, str) or not n.strip() for n in names):
+            raise ValueError(f"column names must be non-empty text, got {list(names)}")
+        # chambers: pdmap's own pressure columns say theirs; a lab's own take the next free one
+        taken = {c for n in names if n in KNOWN for c in KNOWN[n].chambers}
+        free = (k for k in range(len(names) + len(taken) + 1) if k not in taken)
+        columns = []
         for column_name in names:
+            history = re.fullmatch(r"lag(\d+)_(.+)", column_name)
             if column_name in KNOWN:
                 column = KNOWN[column_name]
-            elif column_name.startswith("lag") and "_" in column_name:
-                lag, _, base = column_name[3:].partition("_")
+            elif history:
+                base = history[2]
                 template = KNOWN.get(base) or Column(base, "shape", base)
                 column = replace(
-                    template,
-                    name=column_name,
-                    role="history",
-                    lag=int(lag) if lag.isdigit() else 0,
-                    source=base,
+                    template, name=column_name, role="history", lag=int(history[1]), source=base
                 )
             elif unit_of(column_name) == "kPa":
-                column = pressure(column_name, (n_pressures,), f"{column_name[:-4]} [kPa]")
+                column = pressure(column_name, (next(free),), f"{column_name[:-4]} [kPa]")
             else:
                 unit = unit_of(column_name)
                 label = f"{column_name} [{unit}]" if unit else column_name
                 column = Column(column_name, "shape", label)
-            n_pressures += column.role in ("command", "pressure")
             columns.append(column)
         return cls(tuple(columns), name)
 

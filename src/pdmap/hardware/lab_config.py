@@ -99,6 +99,7 @@ def _text(value: Any) -> str:
 
 
 Integer = Annotated[int, _integer(0)]
+Channel3 = Annotated[int, _integer(0, 2)]  # a colour channel of a BGR image
 Positive = Annotated[float, _number(positive=True)]
 Finite = Annotated[float, _number(positive=False)]
 Pair = Annotated[tuple[Finite, Finite], BeforeValidator(_pair)]
@@ -179,8 +180,8 @@ class VisionSection(_Section):
     body_red_min: Annotated[int, _integer(-255, 255)] = 150
     marker_green_margin: Annotated[int, _integer(-255, 255)] = 80
     marker_green_min: Annotated[int, _integer(-255, 255)] = 120
-    body_channels: tuple[int, int, int] = (0, 1, 2)
-    marker_channels: tuple[int, int, int] = (0, 1, 2)
+    body_channels: tuple[Channel3, Channel3, Channel3] = (0, 1, 2)
+    marker_channels: tuple[Channel3, Channel3, Channel3] = (0, 1, 2)
 
 
 class LabFile(_Section):
@@ -301,15 +302,27 @@ def _read(path: Path) -> Any:
         raise ValueError(f"{path}: is a folder, not a lab configuration file") from None
     except UnicodeDecodeError as error:
         raise ValueError(f"{path}: not a text (UTF-8) file ({error})") from None
-    if path.suffix == ".toml":
-        try:
-            return tomllib.loads(text)
-        except tomllib.TOMLDecodeError as error:
-            raise ValueError(f"{path}: (file): not valid TOML ({error})") from None
     try:
-        return json.loads(text)
+        if path.suffix.lower() == ".toml":
+            return tomllib.loads(text)  # refuses a key given twice
+        return json.loads(text, object_pairs_hook=_unique_keys)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"{path}: (file): not valid TOML ({error})") from None
     except json.JSONDecodeError as error:
         raise ValueError(f"{path}: (file): not valid JSON ({error})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: (file): nested too deeply to be a lab configuration") from None
+    except ValueError as error:  # a key given twice
+        raise ValueError(f"{path}: (file): {error}") from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object whose keys are all different (JSON would keep the last silently)."""
+    keys = [key for key, _ in pairs]
+    twice = sorted({key for key in keys if keys.count(key) > 1})
+    if twice:
+        raise ValueError(f"key {twice[0]!r} is given twice in one object")
+    return dict(pairs)
 
 
 def _calibration(parsed: LabFile) -> Calibration:

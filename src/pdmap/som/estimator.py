@@ -135,7 +135,8 @@ class SOM:
         eta: float | None = None,
         init: str | ArrayLike = "pca",
     ) -> None:
-        self.rows, self.cols, self.seed, self.shape = rows, cols, seed, shape
+        self.rows, self.cols, self.seed = rows, cols, seed
+        self.shape = _as_shape(shape)
         self.sigma, self.sigma_final = sigma, sigma_final
         self.gamma, self.gamma_final, self.eta = gamma, gamma_final, eta
         self.init = init if isinstance(init, str) else np.array(init, dtype=float)
@@ -150,23 +151,27 @@ class SOM:
         return {name: getattr(self, name) for name in PARAMETERS}
 
     def set_params(self, **params: Any) -> SOM:
-        """Change parameters (checked at once); a fitted map keeps its weights until the next fit."""
+        """Change parameters (checked at once). A fitted map keeps its weights until the next
+        fit, unless its lattice changed: then it is unfitted (the weights belong to the old one)."""
         unknown = sorted(set(params) - set(PARAMETERS))
         if unknown:
             raise ValueError(f"unknown SOM parameter {unknown[0]!r}; valid: {list(PARAMETERS)}")
         previous = self.get_params()
+        if "shape" in params:
+            params["shape"] = _as_shape(params["shape"])
         for name, value in params.items():
-            setattr(
-                self,
-                name,
-                value if name != "init" or isinstance(value, str) else np.array(value, dtype=float),
-            )
+            is_array = name == "init" and not isinstance(value, str)
+            setattr(self, name, np.array(value, dtype=float) if is_array else value)
         try:
             self._check_parameters()
         except (TypeError, ValueError):
             for name, value in previous.items():
                 setattr(self, name, value)
             raise
+        if self.weights_ is not None and self.lattice.shape != self.weights_.shape[:-1]:
+            for name in FITTED:  # weights of another lattice mean nothing on this one
+                setattr(self, name, None)
+            self.n_updates_ = 0
         return self
 
     def clone(self) -> SOM:
@@ -543,14 +548,44 @@ class SOM:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> SOM:
-        """The map a :meth:`state` describes (parameters checked, weights' shape too)."""
+        """The map a :meth:`state` describes; every part is checked against the others."""
+        if not isinstance(state, dict) or not isinstance(state.get("params"), dict):
+            raise TypeError("a map's state is a dict with 'params' (see SOM.state)")
+        unknown = sorted(set(state["params"]) - set(PARAMETERS))
+        if unknown:
+            raise ValueError(
+                f"unknown SOM parameter {unknown[0]!r} in the state; valid: {list(PARAMETERS)}"
+            )
         som = cls(**state["params"])
-        weights = np.asarray(state["weights_"], dtype=float)
+        arrays = {}
+        for name in ("weights_", "offset_", "scale_"):
+            if state.get(name) is None:
+                raise ValueError(f"the state has no {name}")
+            arrays[name] = np.asarray(state[name], dtype=float)
+            if not np.all(np.isfinite(arrays[name])):
+                raise ValueError(f"{name} holds values that are not finite")
+        weights, dim = arrays["weights_"], arrays["weights_"].shape[-1]
         if weights.shape[:-1] != som.lattice.shape:
             raise ValueError(f"weights {weights.shape} do not fit the lattice {som.lattice.shape}")
+        if arrays["offset_"].shape != (dim,) or arrays["scale_"].shape != (dim,):
+            raise ValueError(f"offset_ and scale_ must hold {dim} values, one per column")
+        if not np.all(arrays["scale_"] > 0):
+            raise ValueError("scale_ must be positive")
+        support = state.get("support_")
+        if support is not None and (np.ndim(support) != 2 or np.shape(support)[1] != dim):
+            raise ValueError(f"support_ must be (n, {dim}), got {np.shape(support)}")
+        rng = state.get("rng_")
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng_ must be a numpy Generator, got {type(rng).__name__}")
+        names = state.get("feature_names")
+        if names is not None and len(names) != dim:
+            raise ValueError(f"{len(names)} feature names for {dim} columns")
         for name in FITTED:
             setattr(som, name, state.get(name))
-        som.weights_ = weights
+        som.weights_, som.offset_, som.scale_ = weights, arrays["offset_"], arrays["scale_"]
+        som.n_updates_ = int(state.get("n_updates_") or 0)
+        som.sigma_ = som.initial_sigma() if state.get("sigma_") is None else float(state["sigma_"])
+        som.gamma_ = float(som.gamma) if state.get("gamma_") is None else float(state["gamma_"])
         if som.rng_ is None:
             som.rng_ = np.random.default_rng(som.seed)
         return som
@@ -607,6 +642,11 @@ _DEFAULTS = {
     for name, p in inspect.signature(SOM.__init__).parameters.items()
     if p.default is not inspect.Parameter.empty
 }
+
+
+def _as_shape(shape: object) -> tuple[int, ...] | None:
+    """A lattice shape as a tuple (a list read back from a file compares equal to it)."""
+    return tuple(shape) if isinstance(shape, list | tuple) else shape
 
 
 def _rows(X: ArrayLike, allow_nan: bool) -> NDArray:

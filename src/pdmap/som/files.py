@@ -77,8 +77,11 @@ def load(path: str | Path, cls: type[SOM]) -> SOM:
 
     Initial weights given as an array are not saved: such a map reloads with
     ``init="pca"`` for any later ``fit`` (``partial_fit`` continues from its weights).
+    ``path`` may omit ``.npz``, as for :func:`save`.
     """
     path = Path(path)
+    if not path.exists() and map_path(path).exists():
+        path = map_path(path)
     try:
         with path.open("rb") as handle:
             archive = np.load(handle, allow_pickle=False)
