@@ -15,11 +15,6 @@ def _cell(value: object, digits: int) -> str:
     return str(value)
 
 
-def _write_atomically(path: Path, text: str) -> None:
-    with atomic.replacing(path, "w") as stream:
-        stream.write(text)
-
-
 def _columns_and_cells(rows: Sequence[dict], path: str | Path, digits: int) -> tuple[list, list]:
     if not rows:
         raise ValueError(f"{path}: no rows to write")
@@ -38,7 +33,7 @@ def write(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
     """
     path = Path(path).with_suffix(".csv")
     columns, body = _columns_and_cells(rows, path, digits)
-    _write_atomically(path, "\n".join(",".join(r) for r in [columns, *body]) + "\n")
+    atomic.write_text(path, "\n".join(",".join(r) for r in [columns, *body]) + "\n")
     return path
 
 
@@ -48,5 +43,5 @@ def write_markdown(rows: Sequence[dict], path: str | Path, digits: int = 2) -> P
     columns, body = _columns_and_cells(rows, path, digits)
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(r) + " |" for r in body]
-    _write_atomically(path, "\n".join(lines) + "\n")
+    atomic.write_text(path, "\n".join(lines) + "\n")
     return path

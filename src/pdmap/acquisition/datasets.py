@@ -131,9 +131,7 @@ def write_dataset(path: str | Path, dataset: Dataset) -> Path:
     ):
         values = [f.format(v) for f, v in zip(formats, row, strict=True)]
         writer.writerow([f"{t:.6f}", int(run), int(frame), *values])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic.replacing(path, "w", newline="") as stream:
-        stream.write(body.getvalue())
+    atomic.write_text(path, body.getvalue())
     return path
 
 

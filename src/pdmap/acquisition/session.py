@@ -201,27 +201,7 @@ class Recording:
 
     @property
     def calibration(self) -> Calibration:
-        cal = self.meta["rig"]["calibration"]
-        optional = {}
-        if "lambda_range_mm" in cal:
-            optional["lambda_range_mm"] = tuple(cal["lambda_range_mm"])
-        if "max_abs_kappa_per_mm" in cal:
-            optional["max_abs_kappa_per_mm"] = cal["max_abs_kappa_per_mm"]
-        for name in ("body_diameter_mm", "marker_diameter_mm"):
-            if cal.get(name) is not None:
-                optional[name] = cal[name]
-        if "segmentation" in cal:
-            rules = {
-                k: tuple(v) if isinstance(v, list) else v for k, v in cal["segmentation"].items()
-            }
-            optional["segmentation"] = vision.Segmentation(**rules)
-        return Calibration(
-            tuple(cal["base_px"]),
-            tuple(cal["tangent"]),
-            tuple(cal["normal"]),
-            cal.get("mm_per_px"),
-            **optional,
-        )
+        return calibration_from(self.meta["rig"]["calibration"])
 
     def __len__(self) -> int:
         return len(self.log["sample"])
@@ -257,6 +237,28 @@ class Recording:
         return lambda frames: vision.measure(frames, self.calibration)
 
 
+def calibration_from(cal: dict[str, Any]) -> Calibration:
+    """The camera calibration a recording's ``rig.calibration`` describes."""
+    optional: dict[str, Any] = {}
+    if "lambda_range_mm" in cal:
+        optional["lambda_range_mm"] = tuple(cal["lambda_range_mm"])
+    if "max_abs_kappa_per_mm" in cal:
+        optional["max_abs_kappa_per_mm"] = cal["max_abs_kappa_per_mm"]
+    for name in ("body_diameter_mm", "marker_diameter_mm"):
+        if cal.get(name) is not None:
+            optional[name] = cal[name]
+    if "segmentation" in cal:
+        rules = {k: tuple(v) if isinstance(v, list) else v for k, v in cal["segmentation"].items()}
+        optional["segmentation"] = vision.Segmentation(**rules)
+    return Calibration(
+        tuple(cal["base_px"]),
+        tuple(cal["tangent"]),
+        tuple(cal["normal"]),
+        cal.get("mm_per_px"),
+        **optional,
+    )
+
+
 def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recording:
     """Read and validate a recording folder; errors name the file, the row and the problem."""
     folder = Path(folder)
@@ -285,7 +287,7 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
         raise RecordingError(f"{meta_path}: rig: must be an object with a calibration object")
     try:
         full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
-        Recording(folder, meta, {}).calibration  # noqa: B018 (built once here, to check it)
+        calibration_from(meta["rig"]["calibration"])  # a clear error now, not at replay
     except (KeyError, TypeError, ValueError) as error:
         raise RecordingError(
             f"{meta_path}: rig: unusable calibration or valve range ({type(error).__name__}: {error})"

@@ -182,18 +182,12 @@ class SOM:
         return type(self)(**params)
 
     def __repr__(self) -> str:
-        changed = {
-            k: v
+        extra = "".join(  # the parameters set away from their defaults (arrays left out)
+            f", {k}={v!r}"
             for k, v in self.get_params().items()
             if k not in ("rows", "cols", "shape")
-            and not (
-                isinstance(v, str | float | int | type(None)) and v == _DEFAULTS.get(k, object())
-            )
-        }
-        extra = "".join(
-            f", {k}={v!r}"
-            for k, v in changed.items()
-            if isinstance(v, str | float | int | type(None))
+            and isinstance(v, str | float | int | type(None))
+            and v != _DEFAULTS[k]
         )
         return f"SOM(shape={self.lattice.shape}{extra})"
 
