@@ -45,6 +45,8 @@ def user_handlers():
     yield
     for signum, handler in previous.items():
         signal.signal(signum, handler)
+    # nothing left blocked: a blocked signal never arrives, here or in a child process
+    assert not set(signal.pthread_sigmask(signal.SIG_BLOCK, ())) & {signal.SIGINT, signal.SIGTERM}
 
 
 def _pressurised_rig():

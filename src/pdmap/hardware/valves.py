@@ -96,6 +96,7 @@ FAILSAFE_RANGE_MS = (500, 30000)
 #: The shortest period of the software watchdog that stands in on boards without failsafe [ms].
 WATCHDOG_MIN_MS = 50
 _GUARDED = (signal.SIGINT, signal.SIGTERM)
+_MASK = getattr(signal, "pthread_sigmask", None)  # POSIX
 
 
 class _SignalGuard:
@@ -119,6 +120,7 @@ class _SignalGuard:
         self.venting: set[int] = set()  # the threads inside a vent now
         self.caught: list[int] = []
         self._previous: dict[int, object] = {}
+        self._mask_at_open = _MASK(signal.SIG_BLOCK, ()) if _MASK else None  # (reads it)
         if threading.current_thread() is not threading.main_thread():
             log.warning(
                 "valves opened outside the main thread: SIGINT and SIGTERM cannot be guarded "
@@ -140,14 +142,17 @@ class _SignalGuard:
             return
         # Blocked while the handlers change, so that no signal finds one restored and the
         # other not; what arrives meanwhile is delivered, to the restored handlers, after.
-        mask = getattr(signal, "pthread_sigmask", None)  # POSIX
-        blocked = mask(signal.SIG_BLOCK, _GUARDED) if mask else None
+        # The mask goes back to the one the bank opened with, inside `finally` from the
+        # first instruction: a handler that runs as the block returns (and raises) must not
+        # leave the signals blocked, for this process and every child it starts.
         try:
+            if _MASK:
+                _MASK(signal.SIG_BLOCK, _GUARDED)
             for signum in _GUARDED:
                 self._restore(signum)
         finally:
-            if mask:
-                mask(signal.SIG_SETMASK, blocked)
+            if _MASK:
+                _MASK(signal.SIG_SETMASK, self._mask_at_open)
 
     def _restore(self, signum: int) -> None:
         if signum in self._previous and signal.getsignal(signum) == self._handle:
