@@ -1,126 +1,301 @@
-"""The predictors notebook 05 compares: pdmap's map, MiniSom, a lookup table, RBF interpolation.
+"""The predictors notebook 05 compares with pdmap's map, each tuned fairly on its training samples.
 
-Each is a function ``(X, seed) -> complete``, where ``complete(rows)`` fills the
-NaN entries of rows in physical units, as :meth:`pdmap.SOM.complete` does.
+Each is a :data:`Predictor`: ``predictor(X, seed) -> complete``, where
+``complete(rows)`` fills the NaN entries of rows in physical units, as
+:meth:`pdmap.SOM.complete` does, for any pattern of known columns. The
+baselines work in scaled units (each column's training range mapped to
+[0, 1]) and choose their hyper-parameters per pattern of known columns, the
+first time they are asked for it, by cross-validation over contiguous blocks
+of the babbling (:mod:`pdmap.analysis.tuning`): never on the held-out targets.
+
+* RBF interpolation (SciPy's ``RBFInterpolator``): kernel, smoothing and, for
+  the kernels that have one, the shape parameter ε.
+* Polynomial least squares: degree 1-5 with a ridge (scikit-learn).
+* k nearest neighbours: k and the weighting (uniform or 1/distance); k = 1 is
+  a lookup table of the training samples.
+* A Gaussian process: a Matérn 5/2 kernel with one length scale per known
+  column plus white noise, every hyper-parameter by maximum marginal likelihood
+  on the training samples (scikit-learn).
+* MiniSom, the paper's nearest neuron on a map trained by a widely used SOM
+  library: its σ and learning rate by cross-validation.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import RBFInterpolator
-from scipy.spatial import cKDTree
 
 from pdmap.analysis.metrics import training_span
+from pdmap.analysis.tuning import Completer, Tuned, cross_validate
 from pdmap.som import SOM, local_linear
 
-#: A predictor is trained on X (n, 4) and returns complete(rows with NaN) -> filled rows.
+#: A predictor is trained on X (n, d) with a seed and returns complete(rows with NaN) -> filled rows.
 Predictor = Callable[[NDArray, int], Callable[[NDArray], NDArray]]
+#: A regression of unknown columns from known ones: (inputs, outputs, seed, **setting) ->
+#: (predict(inputs) -> outputs, a description of what it fitted, "" if the setting says it all).
+Regression = Callable[..., tuple[Callable[[NDArray], NDArray], str]]
 
 
-def _som_predictor(method: str, rows: int = 60, epochs: int = 100) -> Predictor:
+@dataclass(frozen=True)
+class Baseline:
+    """A model with the grid of settings its cross-validation chooses from."""
+
+    name: str
+    fit: Callable[..., Completer]  # (scaled training rows, seed, **setting) -> completer
+    grid: tuple[dict, ...]
+    n_folds: int = 5
+
+
+def by_pattern(regression: Regression) -> Callable[..., Completer]:
+    """A completer factory from a regression: one regression per pattern of known columns,
+    fitted the first time the pattern is asked. The completer's ``descriptions`` maps each
+    known-column mask (a tuple of bools) to what was fitted for it."""
+
+    def fit(scaled: NDArray, seed: int, **setting) -> Completer:
+        models: dict[tuple, Callable[[NDArray], NDArray]] = {}
+        descriptions: dict[tuple, str] = {}
+
+        def complete(query: NDArray) -> NDArray:
+            out = np.array(query, dtype=float)
+            for missing, index in local_linear.patterns_of(out):
+                if not missing.any():
+                    continue
+                key = tuple(~missing)
+                if key not in models:
+                    models[key], descriptions[key] = regression(
+                        scaled[:, ~missing], scaled[:, missing], seed, **setting
+                    )
+                predicted = models[key](query[np.ix_(index, ~missing)])
+                out[np.ix_(index, missing)] = np.reshape(predicted, (len(index), -1))
+            return out
+
+        complete.descriptions = descriptions
+        return complete
+
+    return fit
+
+
+def _rbf(x: NDArray, y: NDArray, seed: int, **setting) -> tuple[Callable, str]:  # noqa: ARG001
+    from scipy.interpolate import RBFInterpolator
+
+    return RBFInterpolator(x, y, **setting), ""
+
+
+def _polynomial(
+    x: NDArray,
+    y: NDArray,
+    seed: int,  # noqa: ARG001 (deterministic; the common signature)
+    degree: int,
+    ridge: float,
+) -> tuple[Callable, str]:
+    from sklearn.linear_model import Ridge
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import PolynomialFeatures
+
+    model = make_pipeline(PolynomialFeatures(degree), Ridge(alpha=ridge)).fit(x, y)
+    return model.predict, ""
+
+
+def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Callable, str]:  # noqa: ARG001
+    from sklearn.neighbors import KNeighborsRegressor
+
+    model = KNeighborsRegressor(n_neighbors=min(k, len(x)), weights=weights).fit(x, y)
+    return model.predict, ""
+
+
+def _gaussian_process(x: NDArray, y: NDArray, seed: int) -> tuple[Callable, str]:
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+    kernel = ConstantKernel() * Matern(length_scale=np.full(x.shape[1], 0.3), nu=2.5) + WhiteKernel(
+        1e-3
+    )
+    model = GaussianProcessRegressor(kernel, normalize_y=True, random_state=seed).fit(x, y)
+    fitted = model.kernel_.get_params()
+    scales = np.atleast_1d(fitted["k1__k2__length_scale"])
+    noise = fitted["k2__noise_level"]
+    description = (
+        "Matérn 5/2, length scales "
+        + ", ".join(f"{s:.2g}" for s in scales)
+        + f", noise {noise:.1g}"
+    )
+    return model.predict, description
+
+
+def _minisom(
+    scaled: NDArray, seed: int, sigma: float, learning_rate: float, rows: int = 60, epochs: int = 20
+) -> Completer:
+    """MiniSom (PCA start, asymptotic decay, ``epochs`` passes in random order) and the
+    paper's nearest neuron on the known columns."""
+    from minisom import MiniSom
+
+    som = MiniSom(
+        rows, rows, scaled.shape[1], sigma=sigma, learning_rate=learning_rate, random_seed=seed
+    )
+    som.pca_weights_init(scaled)
+    som.train(scaled, epochs * len(scaled), random_order=True)
+    codebook = som.get_weights().reshape(-1, scaled.shape[1])
+    return lambda query: local_linear.nearest_node(codebook, np.asarray(query, dtype=float))
+
+
+def _rbf_grid() -> tuple[dict, ...]:
+    smoothing = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
+    plain = [
+        {"kernel": kernel, "smoothing": s}
+        for kernel in ("thin_plate_spline", "cubic", "quintic")
+        for s in smoothing
+    ]
+    shaped = [
+        {"kernel": kernel, "epsilon": epsilon, "smoothing": s}
+        for kernel in ("multiquadric", "gaussian")
+        for epsilon in (1.0, 3.0)
+        for s in smoothing
+    ]
+    return tuple(plain + shaped)
+
+
+RBF = Baseline("RBF interpolation (tuned)", by_pattern(_rbf), _rbf_grid())
+POLYNOMIAL = Baseline(
+    "polynomial least squares (tuned)",
+    by_pattern(_polynomial),
+    tuple({"degree": d, "ridge": r} for d in range(1, 6) for r in (1e-8, 1e-6, 1e-4, 1e-2, 1.0)),
+)
+KNN = Baseline(
+    "k nearest neighbours (tuned)",
+    by_pattern(_knn),
+    tuple(
+        {"k": k, "weights": w}
+        for k in (1, 2, 3, 5, 8, 12, 20, 30, 50, 80, 120, 200)
+        for w in ("uniform", "distance")
+    ),
+)
+GAUSSIAN_PROCESS = Baseline(
+    "Gaussian process (marginal likelihood)", by_pattern(_gaussian_process), ({},)
+)
+
+
+def minisom_baseline(rows: int = 60, epochs: int = 10, n_folds: int = 3) -> Baseline:
+    """MiniSom on a ``rows`` x ``rows`` map, σ and learning rate by ``n_folds``-fold
+    cross-validation (MiniSom trains for seconds: fewer folds than the others)."""
+    grid = tuple(
+        {"sigma": s, "learning_rate": r, "rows": rows, "epochs": epochs}
+        for s in (1.0, 2.0, 4.0)
+        for r in (0.1, 0.5)
+    )
+    return Baseline("MiniSom nearest neuron (tuned)", _minisom, grid, n_folds)
+
+
+def tuned(baseline: Baseline) -> Predictor:
+    """``baseline`` as a predictor that chooses its setting per pattern of known columns by
+    cross-validation on the training set, then refits on all of it.
+
+    The returned ``complete`` has ``hyperparameters(known)``: the chosen setting (and
+    what a model fitted beyond it, e.g. a Gaussian process's length scales) for a
+    known-column mask, as text; and ``tuning``: the :class:`~pdmap.analysis.tuning.Tuned`
+    result per mask.
+    """
+
     def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
-        som = SOM(rows, rows, seed=seed).fit(X, epochs=epochs)
-        return lambda query: som.complete(query, method=method, on_outside="ignore")
+        offset, span = X.min(axis=0), training_span(X)
+        scaled = (X - offset) / span
+        folds: dict = {}  # fitted completers by (setting, fold), shared by every pattern
+        tuning: dict[tuple, Tuned] = {}
+        final: dict[tuple, Completer] = {}
+
+        def model_for(known: tuple) -> Completer:
+            if known not in tuning:
+                tuning[known] = (
+                    Tuned(dict(baseline.grid[0]), float("nan"), ())
+                    if len(baseline.grid) == 1
+                    else cross_validate(
+                        baseline.fit,
+                        scaled,
+                        np.array(known),
+                        baseline.grid,
+                        seed,
+                        baseline.n_folds,
+                        folds,
+                    )
+                )
+            setting = tuple(sorted(tuning[known].params.items()))
+            if setting not in final:
+                final[setting] = baseline.fit(scaled, seed, **tuning[known].params)
+            return final[setting]
+
+        def complete(query: NDArray) -> NDArray:
+            rows = (np.asarray(query, dtype=float) - offset) / span
+            out = rows.copy()
+            for missing, index in local_linear.patterns_of(rows):
+                if missing.any():
+                    filled = model_for(tuple(~missing))(rows[index])
+                    out[np.ix_(index, missing)] = filled[:, missing]
+            return offset + span * out
+
+        def hyperparameters(known: NDArray) -> str:
+            key = tuple(bool(k) for k in known)
+            model = model_for(key)
+            fitted = getattr(model, "descriptions", {}).get(key, "")
+            setting = {k: v for k, v in tuning[key].params.items() if k not in ("rows", "epochs")}
+            return "; ".join(filter(None, (_describe(setting), fitted)))
+
+        complete.hyperparameters = hyperparameters
+        complete.tuning = tuning
+        return complete
 
     return train
 
 
-def _scaled_columns(X: NDArray) -> tuple[NDArray, NDArray]:
-    return X.min(axis=0), training_span(X)
+def _describe(setting: dict) -> str:
+    return ", ".join(
+        f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in setting.items()
+    )
 
 
-def lookup_table(X: NDArray, seed: int = 0) -> Callable[[NDArray], NDArray]:  # noqa: ARG001
-    """The nearest training sample on the known columns (scaled to [0, 1]); ``seed`` is unused."""
-    offset, span = _scaled_columns(X)
+def _som_predictor(method: str, rows: int = 60, smoothing: str | None = "cv") -> Predictor:
+    def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
+        som = SOM(rows, rows, seed=seed, smoothing=smoothing).fit(X)
 
-    def complete(query: NDArray) -> NDArray:
-        return offset + span * _fill_by(query, X, offset, span, _nearest)
+        def complete(query: NDArray) -> NDArray:
+            return som.complete(query, method=method, on_outside="ignore")
 
-    return complete
+        def hyperparameters(known: NDArray) -> str:  # noqa: ARG001 (one setting for every pattern)
+            if method == "bmu" or not som.smoothing_:
+                return ""
+            return f"smoothing λ {som.smoothing_:.3g} (cross-validated at fit)"
 
+        complete.hyperparameters = hyperparameters
+        return complete
 
-def _nearest(known: NDArray, unknown_cols: NDArray, data: NDArray) -> Callable[[NDArray], NDArray]:
-    tree = cKDTree(data[:, known])
-    return lambda q: data[np.ix_(tree.query(q)[1], unknown_cols)]
-
-
-def rbf_interpolation(
-    X: NDArray,
-    seed: int = 0,  # noqa: ARG001 (deterministic; the common signature)
-    smoothing: float = 1e-3,
-) -> Callable[[NDArray], NDArray]:
-    """Thin-plate-spline smoothing interpolation of the raw data (scipy's RBFInterpolator), scaled units."""
-    offset, span = _scaled_columns(X)
-
-    def fit(known: NDArray, unknown: NDArray, data: NDArray) -> Callable[[NDArray], NDArray]:
-        return RBFInterpolator(
-            data[:, known], data[:, unknown], smoothing=smoothing, kernel="thin_plate_spline"
-        )
-
-    def complete(query: NDArray) -> NDArray:
-        return offset + span * _fill_by(query, X, offset, span, fit)
-
-    return complete
+    return train
 
 
-def minisom_nearest_node(
-    X: NDArray, seed: int = 0, rows: int = 60, epochs: int = 20
-) -> Callable[[NDArray], NDArray]:
-    """MiniSom with its own defaults (σ = 1, learning rate 0.5, asymptotic decay), PCA start,
-    ``epochs`` passes in random order, and the paper's nearest-node prediction."""
-    from minisom import MiniSom
-
-    offset, span = _scaled_columns(X)
-    scaled = (X - offset) / span
-    som = MiniSom(rows, rows, X.shape[1], random_seed=seed)
-    som.pca_weights_init(scaled)
-    som.train(scaled, epochs * len(X), random_order=True)
-    codebook = som.get_weights().reshape(-1, X.shape[1])
-
-    def complete(query: NDArray) -> NDArray:
-        return offset + span * _fill_by(query, codebook, offset, span, _nearest, scaled_data=True)
-
-    return complete
-
-
-def _fill_by(query, data, offset, span, fit, scaled_data: bool = False) -> NDArray:
-    """Scaled query rows with NaN filled by ``fit(known, unknown, scaled data)(scaled known part)``."""
-    scaled_query = (np.asarray(query, dtype=float) - offset) / span
-    scaled = data if scaled_data else (data - offset) / span
-    out = scaled_query.copy()
-    for pattern, index in local_linear.patterns_of(scaled_query):
-        if not pattern.any():
-            continue
-        known, unknown = np.flatnonzero(~pattern), np.flatnonzero(pattern)
-        out[np.ix_(index, unknown)] = fit(known, unknown, scaled)(
-            scaled_query[np.ix_(index, known)]
-        )
-    return out
-
-
-#: The methods compared in notebook 05.
+#: The methods compared in notebook 05: pdmap's read-outs, then the tuned baselines.
 METHOD_NAMES = (
-    "pdmap local linear (default)",
+    "pdmap (default)",
     "pdmap nearest node (paper)",
-    "MiniSom nearest node",
-    "lookup table",
-    "RBF interpolation",
+    UNSMOOTHED_NAME := "pdmap local linear, unsmoothed (0.x default)",
+    MINISOM_NAME := "MiniSom nearest neuron (tuned)",
+    RBF.name,
+    POLYNOMIAL.name,
+    KNN.name,
+    GAUSSIAN_PROCESS.name,
 )
 
 
-def predictor_for(method: str, lattice: int = 60, minisom_epochs: int = 20) -> Predictor:
+def predictor_for(method: str, lattice: int = 60, minisom_epochs: int = 10) -> Predictor:
     """The predictor called ``method`` (one of :data:`METHOD_NAMES`); maps are lattice x lattice."""
     if method == METHOD_NAMES[0]:
         return _som_predictor("local", rows=lattice)
     if method == METHOD_NAMES[1]:
-        return _som_predictor("bmu", rows=lattice)
-    if method == METHOD_NAMES[2]:
-        return lambda X, seed: minisom_nearest_node(X, seed, rows=lattice, epochs=minisom_epochs)
-    if method == METHOD_NAMES[3]:
-        return lookup_table
-    if method == METHOD_NAMES[4]:
-        return rbf_interpolation
+        return _som_predictor("bmu", rows=lattice, smoothing=None)
+    if method == UNSMOOTHED_NAME:
+        return _som_predictor("local", rows=lattice, smoothing=None)
+    if method == MINISOM_NAME:
+        return tuned(minisom_baseline(lattice, minisom_epochs))
+    for baseline in (RBF, POLYNOMIAL, KNN, GAUSSIAN_PROCESS):
+        if method == baseline.name:
+            return tuned(baseline)
     raise ValueError(f"unknown method {method!r}; available: {METHOD_NAMES}")

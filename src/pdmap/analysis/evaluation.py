@@ -2,20 +2,35 @@
 
 One name for notebook 05 and for scripts of the last release; the parts live in
 :mod:`pdmap.analysis.metrics` (the metric and scoring), :mod:`pdmap.analysis.robots`
-(the unseen robots, their babbling and targets), :mod:`pdmap.analysis.baselines` (the
-predictors compared) and :mod:`pdmap.analysis.experiments` (cases run in parallel,
-aggregated, made readable).
+(the unseen robots, drawn robots, their babbling and targets),
+:mod:`pdmap.analysis.baselines` (the predictors compared, each tuned by
+:mod:`pdmap.analysis.tuning`) and :mod:`pdmap.analysis.experiments` (cases run in
+parallel, aggregated, summarised over robots, made readable).
 """
 
 from pdmap.analysis.baselines import (
+    GAUSSIAN_PROCESS,
+    KNN,
     METHOD_NAMES,
+    MINISOM_NAME,
+    POLYNOMIAL,
+    RBF,
+    Baseline,
     Predictor,
-    lookup_table,
-    minisom_nearest_node,
+    minisom_baseline,
     predictor_for,
-    rbf_interpolation,
+    tuned,
 )
-from pdmap.analysis.experiments import Case, aggregate, readable, run_case, run_cases
+from pdmap.analysis.experiments import (
+    Case,
+    aggregate,
+    over_robots,
+    readable,
+    readable_over_robots,
+    run_case,
+    run_cases,
+    worse_coordinate,
+)
 from pdmap.analysis.metrics import (
     PAPER_MAX_ERROR_PCT,
     P,
@@ -31,8 +46,10 @@ from pdmap.analysis.metrics import (
     training_span,
 )
 from pdmap.analysis.robots import (
+    ROBOT_DISTRIBUTION,
     VISION_NOISE_SD,
     UnseenRobot,
+    draw_robots,
     held_out_targets,
     measured,
     reached,
@@ -42,9 +59,16 @@ from pdmap.analysis.robots import (
 )
 
 __all__ = [
+    "GAUSSIAN_PROCESS",
+    "KNN",
     "METHOD_NAMES",
+    "MINISOM_NAME",
     "PAPER_MAX_ERROR_PCT",
+    "POLYNOMIAL",
+    "RBF",
+    "ROBOT_DISTRIBUTION",
     "VISION_NOISE_SD",
+    "Baseline",
     "Case",
     "P",
     "Predictor",
@@ -52,18 +76,19 @@ __all__ = [
     "Score",
     "UnseenRobot",
     "aggregate",
+    "draw_robots",
     "forward_query",
     "held_out_targets",
     "inverse_query",
     "inverse_rms_pct",
-    "lookup_table",
     "measured",
-    "minisom_nearest_node",
+    "minisom_baseline",
+    "over_robots",
     "percent_of_range",
     "predictor_for",
-    "rbf_interpolation",
     "reached",
     "readable",
+    "readable_over_robots",
     "run_case",
     "run_cases",
     "score",
@@ -72,5 +97,7 @@ __all__ = [
     "split_held_out",
     "summarise",
     "training_span",
+    "tuned",
     "unseen_robots",
+    "worse_coordinate",
 ]

@@ -22,7 +22,7 @@ class Case:
     n_samples: int | None = None  # a seeded random subset of the training set
     lattice: int = 60  # the map's side, for the map methods
     with_reached: bool = False
-    minisom_epochs: int = 20
+    minisom_epochs: int = 10
 
 
 def _training_set(X: NDArray, n_samples: int | None, seed: int) -> NDArray:
@@ -54,6 +54,7 @@ def run_case(case: Case, data: dict) -> dict[str, float | str | int]:
         "n_samples": len(X),
         "lattice": case.lattice,
         **result.row(),
+        "hyperparameters": result.hyperparameters,
     }
 
 
@@ -64,8 +65,16 @@ def run_cases(cases: list[Case], data: dict, workers: int | None = None) -> list
 
     if workers == 1:
         return [run_case(case, data) for case in cases]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
         return list(pool.map(partial(run_case, data=data), cases, chunksize=1))
+
+
+def _one_blas_thread() -> None:
+    """Processes that share the cores each use one BLAS thread (spinning threads of several
+    processes on the same cores slow every solve many times over)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
 
 
 def aggregate(results: list[dict], by: tuple[str, ...], metrics: tuple[str, ...]) -> list[dict]:
@@ -78,6 +87,12 @@ def aggregate(results: list[dict], by: tuple[str, ...], metrics: tuple[str, ...]
     for key, rows in groups.items():
         entry: dict = dict(zip(by, key, strict=True))
         entry["seeds"] = len(rows)
+        chosen = list(dict.fromkeys(r.get("hyperparameters", "") for r in rows))
+        entry["hyperparameters"] = chosen[0] + (
+            f" (seed {rows[0]['seed']}; {len(chosen)} settings over the seeds)"
+            if len(chosen) > 1
+            else ""
+        )
         for metric in metrics:
             values = np.array([r[metric] for r in rows], dtype=float)
             finite = values[np.isfinite(values)]
@@ -85,6 +100,58 @@ def aggregate(results: list[dict], by: tuple[str, ...], metrics: tuple[str, ...]
             entry[f"{metric}_sd"] = float(finite.std()) if finite.size > 1 else float("nan")
         table.append(entry)
     return table
+
+
+def worse_coordinate(row: dict, prefix: str) -> float:
+    """The larger of a metric's two coordinates (p1/p23 or λ/κ) in a result row."""
+    coordinates = ("lambda", "kappa") if prefix.endswith("_q_max") else ("p1", "p23")
+    return max(row[f"{prefix}_{c}"] for c in coordinates)
+
+
+#: What the table over drawn robots reports, per method: (result prefix, heading).
+OVER_ROBOTS = (
+    ("heldout_p_rms", "p RMS"),
+    ("heldout_p_max", "p max"),
+    ("reached_q_max", "reached q max"),
+)
+
+
+def over_robots(results: list[dict], methods: tuple[str, ...]) -> list[dict]:
+    """Per method, the median and the worst over robots of each :data:`OVER_ROBOTS` metric
+    (the worse coordinate of each robot), and on how many robots it is the best method
+    or within 2 % of the best on held-out pressure RMS."""
+    by_robot: dict[str, dict[str, dict]] = {}
+    for row in results:
+        by_robot.setdefault(row["robot"], {})[row["method"]] = row
+    table = []
+    for method in methods:
+        entry: dict = {"method": method, "robots": 0}
+        for prefix, _ in OVER_ROBOTS:
+            values = np.array(
+                [worse_coordinate(r[method], prefix) for r in by_robot.values() if method in r]
+            )
+            entry["robots"] = len(values)
+            entry[f"{prefix}_median"] = float(np.median(values))
+            entry[f"{prefix}_worst"] = float(values.max())
+        entry["best_rms_on"] = sum(
+            worse_coordinate(r[method], "heldout_p_rms")
+            <= 1.02 * min(worse_coordinate(r[m], "heldout_p_rms") for m in methods if m in r)
+            for r in by_robot.values()
+            if method in r
+        )
+        table.append(entry)
+    return table
+
+
+def readable_over_robots(row: dict) -> dict[str, str]:
+    """One :func:`over_robots` row as the README's columns."""
+    out = {"method": row["method"]}
+    for prefix, heading in OVER_ROBOTS:
+        out[f"{heading} [%], median / worst"] = (
+            f"{row[f'{prefix}_median']:.2f} / {row[f'{prefix}_worst']:.2f}"
+        )
+    out["best p RMS (within 2 %) on"] = f"{row['best_rms_on']} of {row['robots']}"
+    return out
 
 
 def readable(row: dict) -> dict[str, str]:

@@ -80,6 +80,7 @@ class Score:
     heldout_pressure: dict
     heldout_forward: dict
     reached: dict | None
+    hyperparameters: str = ""  # what the method chose for the inverse query, if it says
 
     def row(self) -> dict[str, float]:
         """Flat columns: <set>_<stat>_<coordinate>."""
@@ -110,7 +111,8 @@ def score(
     """Train ``predictor`` on X and score it on the training samples and the held-out targets.
 
     ``segment`` (optional, slow) also scores the deformation reached under the
-    predicted pressures.
+    predicted pressures. A predictor whose ``complete`` has ``hyperparameters(known)``
+    (the tuned baselines, pdmap's map) reports what it chose for the inverse query.
     """
     complete = predictor(X, seed)
     span = training_span(X)
@@ -125,7 +127,17 @@ def score(
         summarise(percent_of_range(held_p, pressures, span[P])),
         summarise(percent_of_range(held_q, states, span[Q])),
         reach,
+        _chosen(complete, X.shape[1]),
     )
+
+
+def _chosen(complete: object, width: int) -> str:
+    """What ``complete`` chose for the inverse query (shape known, pressures not), if it says."""
+    if not hasattr(complete, "hyperparameters"):
+        return ""
+    known = np.zeros(width, dtype=bool)
+    known[Q] = True
+    return complete.hyperparameters(known)
 
 
 def inverse_rms_pct(som: SOM, pressures: NDArray, states: NDArray, span: NDArray) -> float:

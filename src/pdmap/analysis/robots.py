@@ -12,11 +12,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from pdmap import checks
 from pdmap.acquisition import babbling
 from pdmap.acquisition.schema import PLANAR
 from pdmap.physics import kinematics
 from pdmap.physics.dynamics import Dynamics, SegmentSimulation
-from pdmap.physics.robot import SegmentParameters, SimulatedSegment
+from pdmap.physics.robot import Fabrication, SegmentParameters, SimulatedSegment
 
 #: Where the planar pressures (p1, p23) and shapes (λ, κ) are in a training vector, by name.
 P, Q = PLANAR.index(PLANAR.pressures), PLANAR.index(PLANAR.shape)
@@ -89,6 +90,99 @@ def unseen_robots() -> list[UnseenRobot]:
             description="horizontal mount, 20 g at the tip",
         ),
     ]
+
+
+#: The distribution :func:`draw_robots` samples from: (low, high) of a uniform draw, or, for
+#: the keys ending in ``_log``, of a log-uniform one. Hysteresis goes up to the shipped
+#: robot's 3 kPa (larger belongs to maps with memory); the noise from half to five times
+#: the shipped replay's vision noise.
+ROBOT_DISTRIBUTION: dict[str, tuple[float, float]] = {
+    "youngs_modulus_kpa_log": (100.0, 400.0),
+    "stretch_limit": (1.4, 2.0),
+    "rest_length_mm": (90.0, 150.0),
+    "outer_radius_mm": (13.0, 17.0),
+    "chamber_radius_mm": (3.5, 5.0),
+    "chamber_offset_fraction": (0.45, 0.65),  # r / R, kept so that a + r < R - 1 mm
+    "area_error": (0.0, 0.12),
+    "offset_error": (0.0, 0.06),
+    "angle_error_deg": (0.0, 6.0),
+    "rest_curvature_per_mm": (0.0, 1.5e-3),
+    "tip_mass_g": (0.0, 30.0),
+    "noise_scale_log": (0.5, 5.0),
+    "hysteresis_half_width_kpa": (0.0, 3.0),
+    "creep_fraction": (0.0, 0.15),
+    "creep_time_constant_s": (1.0, 4.0),
+    "valve_time_constant_s": (0.05, 0.2),
+}
+
+
+#: The share of drawn robots mounted horizontally (gravity in the bending plane); the rest hang.
+HORIZONTAL_MOUNT_PROBABILITY = 0.35
+
+
+def draw_robots(n_robots: int, seed: int) -> list[UnseenRobot]:
+    """``n_robots`` segments drawn at random from :data:`ROBOT_DISTRIBUTION` (seeded).
+
+    Each robot draws its elastomer (stiffness, braid lock), its geometry (length,
+    body and chamber radii, chamber offset), its fabrication errors (chamber areas,
+    offsets, angles, rest curvature), its mount (hanging, or horizontal so that
+    gravity acts in the bending plane) and tip mass, its measurement noise, and its
+    rig effects (hysteresis, creep, valve lag). Robot ``k`` of seed ``s`` is the
+    same whatever ``n_robots`` is. pdmap's defaults were chosen on seed 1; the
+    reported table uses seed 2020, which no default was chosen on.
+    """
+    checks.integer("n_robots", n_robots, 1)
+    checks.integer("seed", seed, 0)
+    return [
+        _drawn_robot(np.random.default_rng([seed, k]), f"drawn-{seed}-{k:02d}")
+        for k in range(n_robots)
+    ]
+
+
+def _drawn_robot(rng: np.random.Generator, name: str) -> UnseenRobot:
+    d = ROBOT_DISTRIBUTION
+
+    def draw(key: str) -> float:
+        low, high = d[key]
+        if key.endswith("_log"):
+            return float(np.exp(rng.uniform(np.log(low), np.log(high))))
+        return float(rng.uniform(low, high))
+
+    outer = draw("outer_radius_mm")
+    chamber = min(draw("chamber_radius_mm"), 0.3 * outer)
+    offset = min(draw("chamber_offset_fraction") * outer, outer - chamber - 1.0)
+    horizontal = rng.uniform() < HORIZONTAL_MOUNT_PROBABILITY
+    params = SegmentParameters(
+        rest_length_mm=draw("rest_length_mm"),
+        outer_radius_mm=outer,
+        chamber_radius_mm=chamber,
+        chamber_offset_mm=offset,
+        youngs_modulus_kpa=draw("youngs_modulus_kpa_log"),
+        stretch_limit=draw("stretch_limit"),
+        tip_mass_g=draw("tip_mass_g"),
+        mount="horizontal" if horizontal else "hanging",
+    )
+    fabrication = Fabrication.draw(
+        params,
+        int(rng.integers(2**31)),
+        area_error=draw("area_error"),
+        offset_error=draw("offset_error"),
+        angle_error_deg=draw("angle_error_deg"),
+        rest_curvature_per_mm=draw("rest_curvature_per_mm"),
+    )
+    dynamics = Dynamics(
+        hysteresis_half_width_kpa=draw("hysteresis_half_width_kpa"),
+        creep_fraction=draw("creep_fraction"),
+        creep_time_constant_s=draw("creep_time_constant_s"),
+        valve_time_constant_s=draw("valve_time_constant_s"),
+    )
+    noise = draw("noise_scale_log")
+    description = (
+        f"E {params.youngs_modulus_kpa:.0f} kPa, lock {params.stretch_limit:.2f}, "
+        f"L {params.rest_length_mm:.0f} mm, {params.mount}, tip {params.tip_mass_g:.0f} g, "
+        f"hysteresis {dynamics.hysteresis_half_width_kpa:.1f} kPa, noise {noise:.1f}x"
+    )
+    return UnseenRobot(name, SimulatedSegment(params, fabrication), dynamics, noise, description)
 
 
 def simulate_babbling(

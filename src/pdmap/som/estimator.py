@@ -11,7 +11,8 @@ Online training is the paper's algorithm exactly (see
 map with the same Gaussian and the same schedule for σ. ``complete`` is
 partial-vector prediction: the paper's nearest node (``method="bmu"``) or,
 by default, a local linear model over the nearest nodes
-(:mod:`pdmap.som.local_linear`); rows outside what the map learned are flagged.
+(:mod:`pdmap.som.local_linear`) of the map smoothed over its lattice
+(:mod:`pdmap.som.smoothing`); rows outside what the map learned are flagged.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from pdmap import checks
 from pdmap.acquisition.schema import Schema
 from pdmap.errors import UnitsWarning
-from pdmap.som import files, kernels, local_linear, prediction, quality, training
+from pdmap.som import files, kernels, local_linear, prediction, quality, smoothing, training
 from pdmap.som.grid import Lattice
 from pdmap.som.init import INITS, initial_weights
 
@@ -49,6 +50,7 @@ PARAMETERS = (
     "gamma_final",
     "eta",
     "init",
+    "smoothing",
 )
 #: Fitted attributes: the map's state, saved with it (pdmap.som.files) and replaced as a whole.
 FITTED = (
@@ -62,6 +64,8 @@ FITTED = (
     "feature_names",
     "rng_",
     "trained_on_",
+    "hits_",
+    "smoothing_",
 )
 
 
@@ -102,6 +106,15 @@ class SOM:
         weights are training samples drawn with ``seed``; or an array
         ``(*shape, d)`` of initial weights in physical units (e.g. a map of a
         similar robot).
+    smoothing
+        λ of the thin-plate smoothing over the lattice that the default
+        read-out uses (:mod:`pdmap.som.smoothing`): ``"cv"`` (default) chooses
+        it at each ``fit`` by cross-validation over contiguous blocks of the
+        training samples (give them in time order, as recorded); a number
+        fixes it; ``None`` or 0 reads the trained weights as they are (the
+        read-out of pdmap 0.x). Training, the weights and everything drawn
+        from them (U-matrix, hit map, the paper's nearest node) never change
+        with it.
     seed
         Seeds the sample order of every epoch and the random initialisation;
         it is resolved in ``fit``, so fitting twice gives the same map.
@@ -115,8 +128,10 @@ class SOM:
     values of eq. 8), ``n_updates_``, ``support_`` (scaled residuals of
     training samples to their winners, used by :meth:`outside`),
     ``feature_names``, ``rng_`` (the generator of the sample order, where the
-    next ``partial_fit`` continues) and ``trained_on_`` (a key of the data and
-    options of the last ``fit``: :func:`pdmap.som.files.load_or_fit`).
+    next ``partial_fit`` continues), ``trained_on_`` (a key of the data and
+    options of the last ``fit``: :func:`pdmap.som.files.load_or_fit`),
+    ``hits_`` (how many training samples each node won, flat) and
+    ``smoothing_`` (the λ in use; 0 for none).
     Training is transactional: a ``fit`` or ``partial_fit`` that fails or is
     interrupted leaves the map as it was.
     """
@@ -134,12 +149,14 @@ class SOM:
         gamma_final: float = 0.01,
         eta: float | None = None,
         init: str | ArrayLike = "pca",
+        smoothing: float | str | None = "cv",
     ) -> None:
         self.rows, self.cols, self.seed = rows, cols, seed
         self.shape = _as_shape(shape)
         self.sigma, self.sigma_final = sigma, sigma_final
         self.gamma, self.gamma_final, self.eta = gamma, gamma_final, eta
         self.init = init if isinstance(init, str) else np.array(init, dtype=float)
+        self.smoothing = smoothing
         self._check_parameters()
         for name in FITTED:
             setattr(self, name, None)
@@ -228,6 +245,16 @@ class SOM:
         if self.sigma is not None:
             checks.positive("sigma", self.sigma)
         checks.positive("sigma_final", self.sigma_final)
+        if not (self.smoothing is None or self.smoothing == "cv"):
+            if isinstance(self.smoothing, str | bool):
+                raise ValueError(
+                    f"smoothing must be 'cv', None or a number, got {self.smoothing!r}"
+                )
+            value = checks.number("smoothing", self.smoothing)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(
+                    f"smoothing must be 'cv', None or a finite number >= 0, got {value}"
+                )
         training.check_gain("gamma", self.gamma)
         training.check_gain("gamma_final", self.gamma_final)
         training.check_eta(self.eta)
@@ -281,6 +308,11 @@ class SOM:
         new.sigma_, new.gamma_, new.n_updates_ = self.initial_sigma(), float(self.gamma), 0
         new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
         new.support_ = new._residuals(scaled)
+        new.hits_ = new._hits(scaled)
+        if self.smoothing == "cv":
+            new.smoothing_, _ = smoothing.choose_smoothing(new._flat(), scaled, self.lattice.shape)
+        else:
+            new.smoothing_ = float(self.smoothing or 0.0)
         new.trained_on_ = files.training_key(
             data, mode=mode, epochs=int(epochs), shuffle=shuffle, feature_names=new.feature_names
         )
@@ -325,6 +357,7 @@ class SOM:
             on_epoch,
         )
         new.extend_support(new._residuals(scaled))
+        new.hits_ = new._hits(scaled, new.hits_)
         new.trained_on_ = None  # no longer the map of one fit
         return self._adopt(new)
 
@@ -339,7 +372,9 @@ class SOM:
             )
         new = self._copy()
         new.weights_ = w
-        new.extend_support(new._residuals(np.asarray(samples_scaled, dtype=float)))
+        samples = np.asarray(samples_scaled, dtype=float)
+        new.extend_support(new._residuals(samples))
+        new.hits_ = new._hits(samples, new.hits_)
         new.trained_on_ = None
         return self._adopt(new)
 
@@ -366,6 +401,25 @@ class SOM:
         flat = self._flat()
         winners = kernels.nearest_nodes(flat, scaled)[1]
         return self._subsample(scaled - flat[winners])
+
+    def _hits(self, scaled: NDArray, before: NDArray | None = None) -> NDArray:
+        """How many of ``scaled`` each node wins, added to ``before`` (flat, float)."""
+        flat = self._flat()
+        counts = np.bincount(kernels.nearest_nodes(flat, scaled)[1], minlength=len(flat))
+        return counts.astype(float) + (0.0 if before is None else before)
+
+    def readout_weights(self) -> NDArray[np.float64]:
+        """The codebook the default read-out uses, flat ``(n_nodes, d)`` in scaled units: the
+        weights smoothed over the lattice with λ = ``smoothing_`` and the hit counts
+        (:func:`pdmap.som.smoothing.smooth`), or the weights as trained when λ is 0."""
+        flat = self._flat()
+        if not self.smoothing_ or self.hits_ is None:
+            return flat
+        key = (hash(flat.tobytes()), hash(self.hits_.tobytes()), float(self.smoothing_))
+        if getattr(self, "_readout", (None,))[0] != key:
+            readout = smoothing.smooth(flat, self.hits_, self.lattice.shape, self.smoothing_)
+            self._readout = (key, readout)
+        return self._readout[1]
 
     def _subsample(self, residuals: NDArray) -> NDArray:
         if len(residuals) <= SUPPORT_ROWS:
@@ -454,8 +508,10 @@ class SOM:
 
         ``method="local"`` (default): a ridge-regularised local linear model
         over the ``neighbours`` nodes nearest on the known columns
-        (:func:`pdmap.som.local_linear.local_linear`): it interpolates between
-        nodes instead of snapping to one. ``method="bmu"``: the paper's
+        (:func:`pdmap.som.local_linear.local_linear`) of the map smoothed over
+        its lattice (:meth:`readout_weights`): it interpolates between nodes
+        instead of snapping to one, and between the babbled ramps along the
+        thin-plate interpolation of the nodes on them. ``method="bmu"``: the paper's
         nearest node, the unknown columns read off the best-matching unit
         found on the known columns (ties to the lowest index, as :meth:`bmu`).
 
@@ -467,7 +523,7 @@ class SOM:
         """
         prediction.check_options(method, on_outside, neighbours, ridge)
         data = self._validate_partial(X)
-        flat, support = self._flat(), self.support_
+        flat, support = self.readout_weights() if method == "local" else self._flat(), self.support_
         return prediction.complete(
             flat, self.offset_, self.scale_, support, data, method, neighbours, ridge, on_outside
         )
@@ -488,7 +544,9 @@ class SOM:
         """
         prediction.check_options("local", "warn", neighbours, ridge)
         data = self._validate_partial(X)
-        return prediction.jacobian(self._flat(), self.offset_, self.scale_, data, neighbours, ridge)
+        return prediction.jacobian(
+            self.readout_weights(), self.offset_, self.scale_, data, neighbours, ridge
+        )
 
     def outside(self, X: ArrayLike) -> NDArray[np.bool_]:
         """Whether each row's known part lies outside what the map learned, ``(n,)``.
@@ -568,6 +626,14 @@ class SOM:
         support = state.get("support_")
         if support is not None and (np.ndim(support) != 2 or np.shape(support)[1] != dim):
             raise ValueError(f"support_ must be (n, {dim}), got {np.shape(support)}")
+        hits = state.get("hits_")
+        if hits is not None:
+            hits = np.asarray(hits, dtype=float)
+            if hits.shape != (som.lattice.n_nodes,) or not np.all(np.isfinite(hits) & (hits >= 0)):
+                raise ValueError(f"hits_ must be {som.lattice.n_nodes} counts >= 0, one per node")
+        level = state.get("smoothing_")
+        if level is not None and not (np.isfinite(float(level)) and float(level) >= 0):
+            raise ValueError(f"smoothing_ must be a finite number >= 0, got {level!r}")
         rng = state.get("rng_")
         if rng is not None and not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng_ must be a numpy Generator, got {type(rng).__name__}")
@@ -578,6 +644,8 @@ class SOM:
             setattr(som, name, state.get(name))
         som.weights_, som.offset_, som.scale_ = weights, arrays["offset_"], arrays["scale_"]
         som.n_updates_ = int(state.get("n_updates_") or 0)
+        som.hits_ = hits
+        som.smoothing_ = float(level or 0.0)  # maps of an older pdmap read out unsmoothed
         som.sigma_ = som.initial_sigma() if state.get("sigma_") is None else float(state["sigma_"])
         som.gamma_ = float(som.gamma) if state.get("gamma_") is None else float(state["gamma_"])
         if som.rng_ is None:

@@ -23,11 +23,18 @@ from pdmap import atomic
 if TYPE_CHECKING:
     from pdmap.som.estimator import SOM
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 #: Versions :func:`load` reads (version 1 files carry no training support; versions 1 and 2
-#: hold 2-D lattices as rows and cols).
-READABLE_VERSIONS = (1, 2, 3)
-_ARRAYS = {"weights": "weights_", "offset": "offset_", "scale": "scale_", "support": "support_"}
+#: hold 2-D lattices as rows and cols; before version 4 no hit counts and no smoothing, so
+#: such maps read out their weights unsmoothed).
+READABLE_VERSIONS = (1, 2, 3, 4)
+_ARRAYS = {
+    "weights": "weights_",
+    "offset": "offset_",
+    "scale": "scale_",
+    "support": "support_",
+    "hits": "hits_",
+}
 
 
 def map_path(path: str | Path) -> Path:
@@ -55,6 +62,7 @@ def save(som: SOM, path: str | Path) -> Path:
         "feature_names": state["feature_names"],
         "rng_state": state["rng_"].bit_generator.state if state["rng_"] is not None else None,
         "trained_on": state["trained_on_"],
+        "smoothing_current": state["smoothing_"],
     }
     support = state["support_"] if state["support_"] is not None else np.zeros((0, metadata["dim"]))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -66,6 +74,7 @@ def save(som: SOM, path: str | Path) -> Path:
             offset=state["offset_"],
             scale=state["scale_"],
             support=support,
+            hits=state["hits_"] if state["hits_"] is not None else np.zeros(0),
             metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
         )
     return path
@@ -89,7 +98,8 @@ def load(path: str | Path, cls: type[SOM]) -> SOM:
                 raise TypeError(f"a single array ({type(archive).__name__}), not a map archive")
             with archive:
                 arrays = {key: archive[key] for key in ("weights", "offset", "scale", "metadata")}
-                arrays["support"] = archive["support"] if "support" in archive.files else None
+                for key in ("support", "hits"):
+                    arrays[key] = archive[key] if key in archive.files else None
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: map file not found") from None
     except (zipfile.BadZipFile, KeyError, TypeError, ValueError, OSError, EOFError) as error:
@@ -144,6 +154,7 @@ def _state(meta: dict, arrays: dict) -> dict:
         feature_names=meta["feature_names"],
         rng_=_generator(meta.get("rng_state")),
         trained_on_=meta.get("trained_on"),
+        smoothing_=meta.get("smoothing_current"),
     )
     return state
 
@@ -160,9 +171,11 @@ def _generator(saved: dict | None) -> np.random.Generator | None:
 
 
 def training_key(X: NDArray, **fit_options: object) -> str:
-    """A key of training data ``(n, d)`` and ``fit`` options: equal keys, equal training."""
+    """A key of training data ``(n, d)``, ``fit`` options and the file format: equal keys,
+    equal training."""
     digest = hashlib.sha256(np.ascontiguousarray(X, dtype=np.float64).tobytes())
     digest.update(str(np.shape(X)).encode())
+    digest.update(f"format {FORMAT_VERSION}".encode())  # a map of an older format is retrained
     digest.update(json.dumps(fit_options, sort_keys=True, default=str).encode())
     return digest.hexdigest()
 

@@ -1,0 +1,192 @@
+"""Thin-plate smoothing of a trained map over its lattice: the read-out's codebook.
+
+Babbling covers the pressure space along a few ramps. The nodes that win
+samples sit on the ramps; the nodes between them (about half of a 60x60 map)
+hold whatever the neighbourhood left there, close to a straight interpolation
+along the lattice, while the robot bends along a curve. Reading a map out
+between ramps then inherits that bias; reading it out on the ramps inherits
+the measurement noise of the few samples each node won.
+
+The read-out codebook W̃ (n_nodes, d) solves the penalised least squares
+
+    min_W̃  Σ_j h_j ‖w̃_j - w_j‖² + λ E(W̃) + ε ‖W̃ - W‖²,
+
+with h_j the number of training samples node j won, w_j its trained weights
+(for a node that won samples, their running mean), and E the thin-plate
+energy on the lattice, the discrete form of ∫ Σ_ab (∂²w/∂u_a∂u_b)² du:
+squared second differences along each lattice axis plus twice the squared
+mixed differences of each pair of axes. E is zero for a map that is affine
+over the lattice, so smoothing never pulls the border in (where a Gaussian
+neighbourhood does), and nodes between the ramps take the thin-plate
+interpolation of the nodes on them. ε (1e-6 of the mean hit count) keeps the
+system definite on a map with too few nodes hit; it changes nothing else.
+
+λ is chosen when the map is fitted (:func:`choose_smoothing`) by
+cross-validation over contiguous blocks of the training samples: for each
+block left out, the map is smoothed from the other blocks' samples, and the
+error is how well the local linear read-out of that map predicts each column
+of the left-out samples from their other columns (the pattern a query will
+have is not known when the map is fitted; every single-column pattern stands
+in for it). A block of babbling left out is a stretch of ramp the read-out
+has to interpolate, so the error measures exactly what smoothing is for. (The
+distance of left-out samples to the nearest smoothed node, tried first, let a
+rough map that wanders towards noisy samples win.)
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.linalg import solveh_banded
+from threadpoolctl import ThreadpoolController
+
+from pdmap.acquisition.folds import contiguous_folds
+from pdmap.som.kernels import nearest_nodes
+from pdmap.som.local_linear import local_linear
+
+#: λ tried by :func:`choose_smoothing`: decades first, then the half decades beside the best.
+DECADES = tuple(10.0**k for k in range(8))
+#: Folds of the cross-validation that chooses λ.
+N_FOLDS = 5
+#: ε, relative to the mean hit count.
+DEFINITE = 1e-6
+
+
+@lru_cache(maxsize=8)
+def thin_plate_energy(shape: tuple[int, ...]) -> sp.csr_matrix:
+    """The thin-plate energy on a lattice of ``shape`` as a sparse form E = Wᵀ Q W, ``Q``
+    (n_nodes, n_nodes): Σ over axes of squared second differences, plus twice the squared
+    mixed differences of every pair of axes. Affine functions of the lattice position
+    have zero energy."""
+    index = np.arange(int(np.prod(shape))).reshape(shape)
+    blocks = []
+    for a in range(len(shape)):
+        if shape[a] >= 3:
+            blocks.append(_difference(index, {a: (1.0, -2.0, 1.0)}))
+        for b in range(a + 1, len(shape)):
+            if shape[a] >= 2 and shape[b] >= 2:
+                blocks.append(np.sqrt(2.0) * _difference(index, {a: (-1.0, 1.0), b: (-1.0, 1.0)}))
+    n = index.size
+    if not blocks:
+        return sp.csr_matrix((n, n))
+    D = sp.vstack(blocks).tocsr()
+    return (D.T @ D).tocsr()
+
+
+def _difference(index: NDArray, stencils: dict[int, tuple[float, ...]]) -> sp.csr_matrix:
+    """Rows of a finite-difference operator: the product of 1-D ``stencils`` along their
+    axes, at every lattice position where the whole stencil fits."""
+    shape = index.shape
+    terms = [((), 1.0)]
+    for axis, stencil in stencils.items():
+        terms = [
+            ((*offset, (axis, k)), c * s) for offset, c in terms for k, s in enumerate(stencil)
+        ]
+    base = tuple(
+        slice(0, shape[a] - len(stencils[a]) + 1) if a in stencils else slice(None)
+        for a in range(len(shape))
+    )
+    anchors = index[base].ravel()
+    columns, values = [], []
+    for offset, coefficient in terms:
+        shift = sum(k * int(np.prod(shape[a + 1 :])) for a, k in offset)
+        columns.append(anchors + shift)
+        values.append(np.full(anchors.size, coefficient))
+    rows = np.tile(np.arange(anchors.size), len(terms))
+    return sp.csr_matrix(
+        (np.concatenate(values), (rows, np.concatenate(columns))), shape=(anchors.size, index.size)
+    )
+
+
+def smooth(
+    weights: NDArray,
+    hits: NDArray,
+    shape: tuple[int, ...],
+    smoothing: float,
+    targets: NDArray | None = None,
+) -> NDArray[np.float64]:
+    """The read-out codebook W̃ ``(n_nodes, d)``: the solution of the module's least squares
+    for trained ``weights`` (n_nodes, d) on a lattice of ``shape``, ``hits`` (n_nodes,)
+    and λ = ``smoothing``: (H + λ Q + ε I) W̃ = H W + ε W, H = diag(hits).
+
+    ``targets`` (optional, (n_nodes, d)): the sums of the samples each node won, in place
+    of H W (the cross-validation smooths from a subset of the samples).
+    """
+    hits = np.asarray(hits, dtype=float)
+    epsilon = DEFINITE * max(hits.mean(), 1e-12)
+    rhs = (hits[:, None] * weights if targets is None else targets) + epsilon * weights
+    system = smoothing * _banded_energy(tuple(shape))
+    system[-1] += hits + epsilon
+    with _blas().limit(limits=1, user_api="blas"):
+        return solveh_banded(system, rhs, check_finite=False)
+
+
+@lru_cache(maxsize=1)
+def _blas() -> ThreadpoolController:
+    """One BLAS thread for the banded solve: as fast as several at this size, and OpenBLAS
+    threads spinning in processes that share the cores (notebook 05's pool) slowed a fit
+    thirtyfold."""
+    return ThreadpoolController()
+
+
+@lru_cache(maxsize=8)
+def _banded_energy(shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """:func:`thin_plate_energy` in the upper banded form of ``scipy.linalg.solveh_banded``
+    (returned as a fresh copy's source: callers scale it, which copies)."""
+    energy = thin_plate_energy(shape).tocoo()
+    upper = energy.col >= energy.row
+    rows, cols, values = energy.row[upper], energy.col[upper], energy.data[upper]
+    bandwidth = int((cols - rows).max(initial=0))
+    banded = np.zeros((bandwidth + 1, energy.shape[0]))
+    banded[bandwidth + rows - cols, cols] = values
+    banded.flags.writeable = False
+    return banded
+
+
+def node_counts(winners: NDArray, samples: NDArray, n_nodes: int) -> tuple[NDArray, NDArray]:
+    """How many samples each node won ``(n_nodes,)`` and their sums ``(n_nodes, d)``."""
+    hits = np.bincount(winners, minlength=n_nodes).astype(float)
+    sums = np.zeros((n_nodes, samples.shape[1]))
+    np.add.at(sums, winners, samples)
+    return hits, sums
+
+
+def choose_smoothing(
+    weights: NDArray, samples: NDArray, shape: tuple[int, ...], n_folds: int = N_FOLDS
+) -> tuple[float, dict[float, float]]:
+    """λ by cross-validation over ``n_folds`` contiguous blocks of ``samples`` (time order,
+    scaled units): the λ whose smoothed map, read out as :meth:`pdmap.SOM.complete`
+    reads it, predicts each column of the left-out samples from their other columns
+    best, in RMS over samples and columns.
+
+    Returns λ and the RMS error (scaled units) of every λ tried. Decades of
+    :data:`DECADES` first, then the half decades on each side of the best. With fewer
+    than two samples per fold there is nothing to validate on: λ = 0 (no smoothing).
+    """
+    if len(samples) < 2 * n_folds:
+        return 0.0, {}
+    winners = nearest_nodes(weights, samples)[1]
+    folds = [
+        (node_counts(winners[~test], samples[~test], len(weights)), samples[test])
+        for test in contiguous_folds(len(samples), n_folds)
+    ]
+
+    def error(smoothing: float) -> float:
+        squared = 0.0
+        for (hits, sums), held in folds:
+            codebook = smooth(weights, hits, shape, smoothing, targets=sums)
+            for column in range(held.shape[1]):  # each column from the others
+                query = held.copy()
+                query[:, column] = np.nan
+                miss = local_linear(codebook, query)[:, column] - held[:, column]
+                squared += float(miss @ miss) / held.shape[1]
+        return float(np.sqrt(squared / len(samples)))
+
+    errors = {s: error(s) for s in DECADES}
+    best = min(errors, key=errors.get)
+    for s in (best / np.sqrt(10.0), best * np.sqrt(10.0)):
+        errors[s] = error(s)
+    return min(errors, key=errors.get), errors
