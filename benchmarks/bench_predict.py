@@ -1,11 +1,12 @@
-"""Speed of partial-vector prediction (``SOM.complete``) against peers run in the same process.
+"""Speed of prediction: pdmap's map against every baseline of notebook 05, in one process.
 
-Workloads of the prediction issue: 10,000 inverse queries [NaN, NaN, λ, κ] on
-a 60x60 map, and training plus prediction on 35,000 five-column samples
-(batch mode). Peers: the paper's nearest node (``method="bmu"``), a KD-tree
-lookup of the raw data and SciPy's RBFInterpolator on 2,000 of the samples
-(it is cubic in the sample count). Prints a Markdown table; times are medians
-of 3 runs, speed-ups are peer time / pdmap time.
+Each method is trained on the shipped babbling (734 samples, 60x60 maps) and
+then answers 10,000 inverse queries [NaN, NaN, λ, κ] drawn inside the
+workspace. "fit" includes what each method does to choose its settings (the
+map's smoothing λ; the baselines' cross-validation over contiguous blocks),
+the first query of a pattern included, since the baselines tune lazily per
+pattern. Prints a Markdown table; query times are medians of 3 runs, ratios
+are method time / pdmap default time.
 """
 
 from __future__ import annotations
@@ -14,10 +15,11 @@ import statistics
 import time
 
 import numpy as np
-from scipy.interpolate import RBFInterpolator
-from scipy.spatial import cKDTree
 
-from pdmap import SOM
+from pdmap import PLANAR
+from pdmap._repo import paths
+from pdmap.acquisition.session import load_dataset
+from pdmap.analysis import evaluation
 
 
 def timed(call, runs=3):
@@ -29,54 +31,29 @@ def timed(call, runs=3):
     return statistics.median(times)
 
 
-def smooth(n, dim, seed=0):
-    x = np.random.default_rng(seed).uniform(0, 1, (n, 2))
-    extra = [np.sin(3 * x[:, 0]) * x[:, 1], x[:, 0] * x[:, 1], x[:, 0] ** 2 + x[:, 1]][: dim - 2]
-    return np.column_stack([x, *extra])
-
-
 def main() -> None:
-    X = smooth(734, 4)
-    som = SOM(60, 60, seed=0).fit(X)
-    queries = smooth(10_000, 4, seed=1)
-    queries[:, :2] = np.nan
-    som.complete(queries[:10], on_outside="ignore")  # warm up
-    local = timed(lambda: som.complete(queries, on_outside="ignore"))
-    bmu = timed(lambda: som.complete(queries, method="bmu", on_outside="ignore"))
-    tree = cKDTree(X[:, 2:])
-    lookup = timed(lambda: X[tree.query(queries[:, 2:])[1], :2])
-    rbf_model = RBFInterpolator(X[:, 2:], X[:, :2], smoothing=1e-3)
-    rbf = timed(lambda: rbf_model(queries[:, 2:]))
-    big = smooth(35_000, 5)
-    query5 = big[:10_000].copy()
-    query5[:, :2] = np.nan
-    train_predict = timed(
-        lambda: (
-            SOM(60, 60, seed=0)
-            .fit(big, mode="batch", epochs=10)
-            .complete(query5, on_outside="ignore")
-        ),
-        runs=1,
-    )
-    rbf_fit = timed(
-        lambda: RBFInterpolator(big[:2000, 2:], big[:2000, :2], smoothing=1e-3)(query5[:, 2:]),
-        runs=1,
-    )
-    rows = [
-        ("10,000 inverse queries, 60x60 map", local, 'nearest node (`method="bmu"`)', bmu),
-        ("10,000 inverse queries, 60x60 map", local, "KD-tree lookup of the 734 samples", lookup),
-        ("10,000 inverse queries, 60x60 map", local, "RBFInterpolator on the 734 samples", rbf),
-        (
-            "fit (batch, 10 epochs) + 10,000 queries, 35,000 x 5",
-            train_predict,
-            "RBFInterpolator fit + query on 2,000 of them",
-            rbf_fit,
-        ),
-    ]
-    print("| workload | pdmap s | peer | peer s | peer / pdmap |")
+    X = load_dataset(paths.PROCESSED / "babbling_planar.csv").X
+    rng = np.random.default_rng(1)
+    shapes = X[rng.integers(len(X), size=10_000)][:, evaluation.Q]
+    shapes += 0.01 * np.ptp(X[:, evaluation.Q], axis=0) * rng.standard_normal(shapes.shape)
+    queries = evaluation.inverse_query(shapes)
+    rows = []
+    for method in evaluation.METHOD_NAMES:
+        predictor = evaluation.predictor_for(method)
+        start = time.perf_counter()
+        complete = predictor(X, 0)
+        complete(queries[:1])  # the baselines choose their settings for the pattern here
+        fit = time.perf_counter() - start
+        rows.append((method, fit, timed(lambda c=complete: c(queries))))
+    _, default_fit, default_query = rows[0]
+    print(f"{len(X)} training samples ({', '.join(PLANAR.names)}), 10,000 inverse queries\n")
+    print("| method | fit s | fit / default | 10,000 queries s | queries / default |")
     print("|---|---|---|---|---|")
-    for workload, ours, peer, theirs in rows:
-        print(f"| {workload} | {ours:.3f} | {peer} | {theirs:.3f} | {theirs / ours:.2f} |")
+    for method, fit, query in rows:
+        print(
+            f"| {method} | {fit:.2f} | {fit / default_fit:.2f} | {query:.3f} "
+            f"| {query / default_query:.2f} |"
+        )
 
 
 if __name__ == "__main__":

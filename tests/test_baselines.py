@@ -151,3 +151,26 @@ def test_over_robots_gives_median_worst_and_wins_by_hand():
     assert (b["heldout_p_max_median"], b["heldout_p_max_worst"]) == (5.0, 9.0)
     assert a["reached_q_max_median"] == 3.0
     assert (a["best_rms_on"], b["best_rms_on"]) == (2, 2)  # r3: b is within 2 % of a
+
+
+def test_the_default_against_the_tuned_baselines_on_a_drawn_robot():
+    """A robot drawn from a seed no default was chosen on (5), at small size (400 babbling
+    samples, 30x30 maps, 100 held-out targets). The smoothed read-out beats the paper's
+    nearest node and pdmap's previous default by a margin; it does not beat a tuned
+    regression, and the README says so: here it must stay within 20 % of the best one's
+    held-out pressure RMS (measured: 2.55 % against 2.24 % for the tuned polynomial)."""
+    robot = evaluation.draw_robots(1, seed=5)[0]
+    X = evaluation.measured(robot, evaluation.simulate_babbling(robot, 400), seed=0)
+    pressures, states = evaluation.held_out_targets(robot.segment, 100, 100.0, seed=1)
+
+    def rms(method):
+        predictor = evaluation.predictor_for(method, lattice=30)
+        return evaluation.score(predictor, X, pressures, states).heldout_pressure["rms"].max()
+
+    default, paper, unsmoothed = (rms(m) for m in evaluation.METHOD_NAMES[:3])
+    best_baseline = min(
+        rms(b.name) for b in (evaluation.RBF, evaluation.POLYNOMIAL, evaluation.KNN)
+    )
+    assert default < 0.9 * unsmoothed
+    assert default < 0.7 * paper
+    assert default <= 1.2 * best_baseline

@@ -24,10 +24,14 @@ SMALL = {
     "05_prediction_error": {
         "n_targets": 30,
         "n_seeds": 2,
+        "sweep_seeds": 1,
+        "unseen_seeds": 1,
+        "unseen_samples": 150,
         "map_side": 12,
         "lattice_sizes": [6, 12],
         "sample_counts": [150, 300],
         "minisom_epochs": 1,
+        "n_drawn": 2,
         "workers": 2,
     },
     "06_recalibration": {

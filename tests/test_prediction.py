@@ -1,6 +1,7 @@
 """Partial-vector prediction: the metric, the local linear read-out, outside-the-map flags."""
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -141,14 +142,21 @@ def test_vectorised_completion_of_many_queries_on_a_60x60_map():
     assert np.isfinite(out).all()
 
 
-def test_default_map_nearest_node_is_no_worse_than_minisom_held_out():
-    """The issue's claim at the defaults: 60x60, a full babbling run, held-out targets."""
+def test_default_map_nearest_node_is_no_worse_than_minisom_at_its_defaults_held_out():
+    """The paper's nearest node on pdmap's map against MiniSom's, both at their own defaults
+    (MiniSom: σ = 1, learning rate 0.5, 20 passes): 60x60, a full babbling run, held-out
+    targets. (Tuned by cross-validation, MiniSom does better: notebook 05's table.)"""
     robot = evaluation.unseen_robots()[0]
     X = evaluation.measured(robot, evaluation.simulate_babbling(robot), seed=0)
     pressures, states = evaluation.held_out_targets(robot.segment, 100, 100.0, seed=1)
-    nearest, minisom = evaluation.METHOD_NAMES[1], evaluation.METHOD_NAMES[2]
-    ours = evaluation.score(evaluation.predictor_for(nearest), X, pressures, states)
-    theirs = evaluation.score(evaluation.predictor_for(minisom), X, pressures, states)
+    at_defaults = replace(
+        evaluation.minisom_baseline(),
+        grid=({"sigma": 1.0, "learning_rate": 0.5, "rows": 60, "epochs": 20},),
+    )
+    ours = evaluation.score(
+        evaluation.predictor_for(evaluation.METHOD_NAMES[1]), X, pressures, states
+    )
+    theirs = evaluation.score(evaluation.tuned(at_defaults), X, pressures, states)
     assert ours.heldout_pressure["rms"].mean() <= theirs.heldout_pressure["rms"].mean()
     assert ours.heldout_pressure["max"].max() <= theirs.heldout_pressure["max"].max()
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,11 +31,13 @@ def write(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
     """Write ``rows`` (dicts with the same keys, in column order) as CSV at ``path`` (.csv).
 
     Floats get ``digits`` decimals (NaN: empty), so the same numbers give the
-    same bytes.
+    same bytes; a cell holding a comma or a quote is quoted (RFC 4180).
     """
     path = Path(path).with_suffix(".csv")
     columns, body = _columns_and_cells(rows, path, digits)
-    atomic.write_text(path, "\n".join(",".join(r) for r in [columns, *body]) + "\n")
+    text = io.StringIO()
+    csv.writer(text, lineterminator="\n").writerows([columns, *body])
+    atomic.write_text(path, text.getvalue())
     return path
 
 
@@ -42,6 +46,6 @@ def write_markdown(rows: Sequence[dict], path: str | Path, digits: int = 2) -> P
     path = Path(path).with_suffix(".md")
     columns, body = _columns_and_cells(rows, path, digits)
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
+    lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in r) + " |" for r in body]
     atomic.write_text(path, "\n".join(lines) + "\n")
     return path

@@ -15,7 +15,7 @@ of the babbling (:mod:`pdmap.analysis.tuning`): never on the held-out targets.
   a lookup table of the training samples.
 * A Gaussian process: a Matérn 5/2 kernel with one length scale per known
   column plus white noise, every hyper-parameter by maximum marginal likelihood
-  on the training samples (scikit-learn).
+  on the training samples (scikit-learn; at most :data:`GP_MAX_SAMPLES` of them).
 * MiniSom, the paper's nearest neuron on a map trained by a widely used SOM
   library: its σ and learning rate by cross-validation.
 """
@@ -106,9 +106,18 @@ def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Calla
     return model.predict, ""
 
 
+#: The Gaussian process is fitted on at most this many training samples, drawn with the seed
+#: (its cost is cubic in the count: 734 samples took 10-60 s a fit on two shared cores).
+GP_MAX_SAMPLES = 400
+
+
 def _gaussian_process(x: NDArray, y: NDArray, seed: int) -> tuple[Callable, str]:
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+    if len(x) > GP_MAX_SAMPLES:
+        keep = np.sort(np.random.default_rng(seed).choice(len(x), GP_MAX_SAMPLES, replace=False))
+        x, y = x[keep], y[keep]
 
     kernel = ConstantKernel() * Matern(length_scale=np.full(x.shape[1], 0.3), nu=2.5) + WhiteKernel(
         1e-3

@@ -6,6 +6,7 @@
 * :mod:`pdmap.som.kernels`: the compiled training loops (equations 5-8) and batch epochs;
 * :mod:`pdmap.som.init`: where training starts (principal components, samples, given);
 * :mod:`pdmap.som.local_linear`: partial-vector prediction from the codebook;
+* :mod:`pdmap.som.smoothing`: the thin-plate smoothing of the codebook the read-out uses;
 * :mod:`pdmap.som.quality`: U-matrix, quantization and topographic error;
 * :mod:`pdmap.som.files`: map files (``.npz``, no pickle, versioned).
 """

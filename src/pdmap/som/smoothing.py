@@ -48,7 +48,7 @@ from pdmap.som.kernels import nearest_nodes
 from pdmap.som.local_linear import local_linear
 
 #: λ tried by :func:`choose_smoothing`: decades first, then the half decades beside the best.
-DECADES = tuple(10.0**k for k in range(8))
+DECADES = tuple(10.0**k for k in range(10))
 #: Folds of the cross-validation that chooses λ.
 N_FOLDS = 5
 #: ε, relative to the mean hit count.

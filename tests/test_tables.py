@@ -1,0 +1,28 @@
+"""Tables the notebooks write: CSV that reads back as written, Markdown that keeps its columns."""
+
+import csv
+
+from pdmap._repo import tables
+
+
+def test_csv_cells_with_commas_and_quotes_read_back_as_written(tmp_path):
+    rows = [
+        {
+            "method": "pdmap local linear, unsmoothed",
+            "chosen": 'kernel "cubic", smoothing 10',
+            "x": 1.234,
+        },
+        {"method": "plain", "chosen": "", "x": float("nan")},
+    ]
+    path = tables.write(rows, tmp_path / "t")
+    with path.open(newline="") as handle:
+        back = list(csv.DictReader(handle))
+    assert [r["method"] for r in back] == [r["method"] for r in rows]
+    assert back[0]["chosen"] == rows[0]["chosen"]
+    assert [r["x"] for r in back] == ["1.23", ""]
+    assert path.read_text().splitlines()[2] == "plain,,"  # plain cells stay unquoted
+
+
+def test_markdown_escapes_a_bar_inside_a_cell(tmp_path):
+    path = tables.write_markdown([{"a": "x | y", "b": 2}], tmp_path / "t")
+    assert path.read_text().splitlines()[2] == "| x \\| y | 2 |"
