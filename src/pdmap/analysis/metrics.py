@@ -121,7 +121,7 @@ def score(
     held_q = complete(forward_query(pressures))[:, Q]
     reach = None
     if segment is not None:
-        reach = summarise(percent_of_range(reached(segment, held_p), states, span[Q]))
+        reach = summarise(percent_of_range(reached(segment, held_p, states), states, span[Q]))
     return Score(
         summarise(percent_of_range(train_p, X[:, P], span[P])),
         summarise(percent_of_range(held_p, pressures, span[P])),

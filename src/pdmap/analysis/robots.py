@@ -229,14 +229,19 @@ def held_out_targets(
     return pressures, states
 
 
-def reached(segment: SimulatedSegment, pressures_kpa: NDArray) -> NDArray[np.float64]:
+def reached(
+    segment: SimulatedSegment, pressures_kpa: NDArray, near: NDArray | None = None
+) -> NDArray[np.float64]:
     """Steady states [λ, κ] ``(n, 2)`` under predicted pressures, clamped to the robot's range
-    as a rig would clamp them (NaN rows stay NaN)."""
+    as a rig would clamp them (NaN rows stay NaN). ``near`` (optional, (n, 2) [λ, κ]):
+    states each solve starts from, e.g. the targets the pressures were predicted for (the
+    answer is the same; it comes in fewer Newton steps)."""
     top = segment.params.max_pressure_kpa
     out = np.full((len(pressures_kpa), 2), np.nan)
     for i, (a, b) in enumerate(np.clip(pressures_kpa, 0.0, top)):
         if np.isfinite(a) and np.isfinite(b):
-            out[i] = segment.planar_equilibrium(a, b)
+            start = None if near is None else (near[i][0], -near[i][1], 0.0)  # κ_planar = -κx
+            out[i] = kinematics.planar_state(segment.equilibrium([a, b, b], start=start))
     return out
 
 

@@ -47,8 +47,9 @@ from pdmap.acquisition.folds import contiguous_folds
 from pdmap.som.kernels import nearest_nodes
 from pdmap.som.local_linear import local_linear
 
-#: λ tried by :func:`choose_smoothing`: decades first, then the half decades beside the best.
-DECADES = tuple(10.0**k for k in range(10))
+#: λ :func:`choose_smoothing` starts from: every third decade; it then refines around the best
+#: by a decade on each side, then by half a decade (8 settings in all, 1 to 10^9.5).
+COARSE = (1.0, 1e3, 1e6, 1e9)
 #: Folds of the cross-validation that chooses λ.
 N_FOLDS = 5
 #: ε, relative to the mean hit count.
@@ -162,8 +163,8 @@ def choose_smoothing(
     reads it, predicts each column of the left-out samples from their other columns
     best, in RMS over samples and columns.
 
-    Returns λ and the RMS error (scaled units) of every λ tried. Decades of
-    :data:`DECADES` first, then the half decades on each side of the best. With fewer
+    Returns λ and the RMS error (scaled units) of every λ tried: :data:`COARSE`, then
+    a decade on each side of the best, then half a decade on each side of the new best. With fewer
     than two samples per fold there is nothing to validate on: λ = 0 (no smoothing).
     """
     if len(samples) < 2 * n_folds:
@@ -185,8 +186,10 @@ def choose_smoothing(
                 squared += float(miss @ miss) / held.shape[1]
         return float(np.sqrt(squared / len(samples)))
 
-    errors = {s: error(s) for s in DECADES}
-    best = min(errors, key=errors.get)
-    for s in (best / np.sqrt(10.0), best * np.sqrt(10.0)):
-        errors[s] = error(s)
+    errors = {s: error(s) for s in COARSE}
+    for step in (10.0, np.sqrt(10.0)):
+        best = min(errors, key=errors.get)
+        for s in (best / step, best * step):
+            if s not in errors:
+                errors[s] = error(s)
     return min(errors, key=errors.get), errors
