@@ -7,6 +7,7 @@ the fake board accepted is journaled; each trial ends with every output's last
 setpoint at 0 V, the channel closed and the rig reporting itself vented.
 """
 
+import gc
 import signal
 import sys
 import threading
@@ -92,12 +93,19 @@ def _exit_with_burst_at(call_index, burst):
             calls[0] += 1
 
     escaped = None
+    # No garbage collection inside the traced path: a collection runs other libraries' gc
+    # callbacks (Hypothesis registers one once imported), whose calls would be counted as
+    # the exit path's and could take the burst, out of the path being tested (seen once).
+    collecting = gc.isenabled()
+    gc.disable()
     try:
         try:
             sys.setprofile(profile)
             rig.__exit__(None, None, None)
         finally:
             sys.setprofile(None)
+            if collecting:
+                gc.enable()
     except (KeyboardInterrupt, SystemExit) as error:
         escaped = type(error)
     if not sent:
