@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pdmap.analysis.metrics import training_span
-from pdmap.analysis.tuning import Completer, Tuned, cross_validate
+from pdmap.analysis.tuning import Completer, Tuned, cross_validate, setting_key
 from pdmap.som import SOM, local_linear
 
 #: A predictor is trained on X (n, d) with a seed and returns complete(rows with NaN) -> filled rows.
@@ -229,7 +229,7 @@ def tuned(baseline: Baseline) -> Predictor:
                         folds,
                     )
                 )
-            setting = tuple(sorted(tuning[known].params.items()))
+            setting = setting_key(tuning[known].params)
             if setting not in final:
                 final[setting] = baseline.fit(scaled, seed, **tuning[known].params)
             return final[setting]

@@ -62,7 +62,7 @@ def cross_validate(
     for setting in grid:
         squared, count = 0.0, 0
         for f, test in enumerate(contiguous_folds(len(scaled), n_folds)):
-            key = (_key(setting), f)
+            key = (setting_key(setting), f)
             if key not in cache:
                 cache[key] = fit(scaled[~test], seed, **setting)
             query = scaled[test].copy()
@@ -75,5 +75,6 @@ def cross_validate(
     return Tuned(dict(grid[best]), errors[best], tuple(errors))
 
 
-def _key(setting: dict) -> tuple:
+def setting_key(setting: dict) -> tuple:
+    """A hashable key of one setting of a grid (its items, sorted by name)."""
     return tuple(sorted(setting.items()))
