@@ -22,7 +22,7 @@ def frame_of(length_mm, kappa_planar, noise_seed=None, out_of_plane=0.0):
     backbone = kinematics.backbone(length_mm, np.hypot(kx, ky), np.arctan2(ky, kx), 80)
     color, depth = render.render(SCENE, backbone)
     if noise_seed is not None:
-        color, depth = render.add_camera_noise(color, depth, np.random.default_rng(noise_seed))
+        color, depth = render.CameraNoise(noise_seed)(color, depth, frame_number=1)
     return Frameset(1, 0.0, color, depth, SCENE.intrinsics)
 
 

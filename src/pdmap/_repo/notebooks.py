@@ -2,26 +2,32 @@
 
 What ``make reproduce`` runs. Each notebook executes in ``notebooks/`` with
 its parameters (defaults unless given), its executed copy goes to
-``results/notebooks/``, and one line per notebook says how long it took and
-what it wrote. The kernel talks to papermill over IPC sockets rather than
-TCP: nothing crosses the network, and the kernel has no transport warning to
-print.
+``results/notebooks/``, and one line per notebook says how long it took.
+Notebooks that do not depend on each other run at the same time
+(:data:`STAGES`), as many as there are cores. The kernel talks to papermill
+over IPC sockets rather than TCP: nothing crosses the network, and the kernel
+has no transport warning to print.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 from pdmap._repo import paths
 
 NOTEBOOK_DIR = paths.ROOT / "notebooks"
+#: What may run at the same time, by number: 02 writes the dataset 03 trains on, and 03
+#: saves the maps 04-07 load; the notebooks of one stage only read what earlier stages wrote.
+STAGES = (("00", "01", "02"), ("03",), ("04", "05", "06", "07", "08", "09"))
 
 
-def _ipc_kernel_manager():
+def ipc_kernel_manager():
     from jupyter_client.manager import AsyncKernelManager
     from traitlets import default
 
@@ -29,6 +35,12 @@ def _ipc_kernel_manager():
         @default("transport")
         def _default_transport(self) -> str:
             return "ipc"
+
+        async def _async_interrupt_kernel(self) -> None:
+            # jupyter_client sends SIGINT before every shutdown request, which the kernel
+            # logs as "KeyboardInterrupt caught in kernel"; a finished notebook needs none
+            if not self.shutting_down:
+                await super()._async_interrupt_kernel()
 
     return IPCKernelManager
 
@@ -64,9 +76,17 @@ def run(
         cwd=str(NOTEBOOK_DIR),
         execution_timeout=timeout_s,
         progress_bar=False,
-        kernel_manager_class=_ipc_kernel_manager(),
+        kernel_manager_class=ipc_kernel_manager(),
     )
     return time.perf_counter() - start
+
+
+def stages(chosen: list[Path]) -> list[list[Path]]:
+    """``chosen`` notebooks grouped by :data:`STAGES`, in order; a number no stage names
+    runs alone, after the rest."""
+    grouped = [[nb for nb in chosen if nb.name[:2] in stage] for stage in STAGES]
+    staged = {nb for group in grouped for nb in group}
+    return [group for group in grouped if group] + [[nb] for nb in chosen if nb not in staged]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +95,12 @@ def main(argv: list[str] | None = None) -> int:
         "names", nargs="*", help="notebook name prefixes (default: all), e.g. 04 05"
     )
     parser.add_argument("--timeout", type=int, default=3600, help="seconds per cell")
+    parser.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="notebooks at a time (default: cores)"
+    )
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     chosen = [nb for nb in notebooks() if not args.names or nb.name.startswith(tuple(args.names))]
     if not chosen:
         parser.error(
@@ -83,20 +108,35 @@ def main(argv: list[str] | None = None) -> int:
         )
     executed = paths.RESULTS / "notebooks"
     executed.mkdir(parents=True, exist_ok=True)
-    for nb in chosen:
-        before = _snapshot(paths.RESULTS)
-        seconds = run(nb, executed / nb.name, timeout_s=args.timeout)
-        after = _snapshot(paths.RESULTS)
-        written = [
-            p for p, t in after.items() if before.get(p) != t and p.parent.name != "notebooks"
-        ]
-        kinds = {}
-        for p in written:
-            kinds[p.parent.name] = kinds.get(p.parent.name, 0) + 1
-        summary = ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items())) or "nothing new"
-        print(f"{nb.stem:28s} {seconds:6.1f} s   wrote {summary}", flush=True)
-        for warning in warnings_in(executed / nb.name):
-            print(f"{'':28s} warning: {warning}", flush=True)
+    before = _snapshot(paths.RESULTS)
+    start = time.perf_counter()
+    failed = []
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        for stage in stages(chosen):
+            running = {
+                pool.submit(run, nb, executed / nb.name, None, args.timeout): nb for nb in stage
+            }
+            for done in as_completed(running):
+                nb = running[done]
+                try:
+                    seconds = done.result()
+                except Exception as error:  # noqa: BLE001 (papermill names the failing cell; the rest of the stage finishes)
+                    print(f"{nb.stem:28s} FAILED: {str(error).strip()}", flush=True)
+                    failed.append(nb.stem)
+                    continue
+                print(f"{nb.stem:28s} {seconds:6.1f} s", flush=True)
+                for warning in warnings_in(executed / nb.name):
+                    print(f"{'':28s} warning: {warning}", flush=True)
+            if failed:
+                print(f"stopped: {', '.join(failed)} failed; later notebooks need their results")
+                return 1
+    after = _snapshot(paths.RESULTS)
+    written = [p for p, t in after.items() if before.get(p) != t and p.parent.name != "notebooks"]
+    kinds: dict[str, int] = {}
+    for p in written:
+        kinds[p.parent.name] = kinds.get(p.parent.name, 0) + 1
+    summary = ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items())) or "nothing new"
+    print(f"{len(chosen)} notebooks in {time.perf_counter() - start:.0f} s; wrote {summary}")
     return 0
 
 

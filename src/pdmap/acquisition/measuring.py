@@ -23,14 +23,15 @@ def noisy_measure(
 ) -> Callable[[Frameset], Measurement]:
     """A frame measurer that first adds seeded camera noise (for noise-free recordings).
 
-    The noise of each frame is drawn from (seed, frame number), so a replay
-    gives the same dataset whatever order or subset of frames it sees.
+    The noise of each frame is set by (seed, frame number) (:class:`render.CameraNoise`),
+    so a replay gives the same dataset whatever order or subset of frames it sees.
     """
 
+    noise = render.CameraNoise(seed, grey_sigma, depth_sigma_mm)
+
     def measure(frames: Frameset) -> Measurement:
-        rng = np.random.default_rng([seed, frames.frame_number])
-        frames.color_bgr, frames.depth_raw = render.add_camera_noise(
-            frames.color_bgr, frames.depth_raw, rng, grey_sigma, depth_sigma_mm
+        frames.color_bgr, frames.depth_raw = noise(
+            frames.color_bgr, frames.depth_raw, frames.frame_number
         )
         return vision.measure(frames, calibration)
 

@@ -199,14 +199,8 @@ def simulate_babbling(
     measurement noise with :func:`measured`.
     """
     _, commands = babbling.planar_babbling(n_samples, sample_rate_hz, max_pressure_kpa)
-    sim = SegmentSimulation(robot.segment, robot.dynamics)
-    dt = 1.0 / sample_rate_hz
-    pressures, shapes = [], []
-    for command in commands:
-        p_valve, _, q = sim.step(command, dt)
-        pressures.append(p_valve)
-        shapes.append(kinematics.planar_state(q))
-    return PLANAR.vector(np.array(pressures), np.array(shapes))
+    ran = SegmentSimulation(robot.segment, robot.dynamics).run(commands, 1.0 / sample_rate_hz)
+    return PLANAR.vector(ran["p_valve_kpa"], np.column_stack(kinematics.planar_state(ran["q"])))
 
 
 def measured(robot: UnseenRobot, clean: NDArray, seed: int) -> NDArray[np.float64]:
@@ -225,8 +219,7 @@ def held_out_targets(
     if n_targets < 1:
         raise ValueError(f"n_targets must be at least 1, got {n_targets}")
     pressures = np.random.default_rng(seed).uniform(0.0, max_pressure_kpa, (n_targets, 2))
-    states = np.array([segment.planar_equilibrium(a, b) for a, b in pressures])
-    return pressures, states
+    return pressures, np.column_stack(segment.planar_equilibrium(pressures[:, 0], pressures[:, 1]))
 
 
 def reached(
@@ -236,12 +229,14 @@ def reached(
     as a rig would clamp them (NaN rows stay NaN). ``near`` (optional, (n, 2) [λ, κ]):
     states each solve starts from, e.g. the targets the pressures were predicted for (the
     answer is the same; it comes in fewer Newton steps)."""
-    top = segment.params.max_pressure_kpa
-    out = np.full((len(pressures_kpa), 2), np.nan)
-    for i, (a, b) in enumerate(np.clip(pressures_kpa, 0.0, top)):
-        if np.isfinite(a) and np.isfinite(b):
-            start = None if near is None else (near[i][0], -near[i][1], 0.0)  # κ_planar = -κx
-            out[i] = kinematics.planar_state(segment.equilibrium([a, b, b], start=start))
+    p = np.clip(np.asarray(pressures_kpa, dtype=float), 0.0, segment.params.max_pressure_kpa)
+    out = np.full((len(p), 2), np.nan)
+    ok = np.isfinite(p).all(axis=1)
+    start = None
+    if near is not None:  # κ_planar = -κx
+        start = np.column_stack([near[ok, 0], -near[ok, 1], np.zeros(ok.sum())])
+    q = segment.equilibrium(np.column_stack([p[ok, 0], p[ok, 1], p[ok, 1]]), start=start)
+    out[ok] = np.column_stack(kinematics.planar_state(q))
     return out
 
 

@@ -6,7 +6,7 @@ robot). The body is a filled polygon of ±R normal offsets around the
 projected centreline with a *flat* tip face, the mount a dark block over the
 base, and a green marker sits on the tip face. Depth is the robot at its
 distance in front of a background plane. Frames are noise-free: camera noise
-is added after playback (:func:`add_camera_noise`), so recordings stay small.
+is added after playback (:class:`CameraNoise`), so recordings stay small.
 """
 
 from __future__ import annotations
@@ -104,17 +104,55 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
     return color, depth_mm
 
 
-def add_camera_noise(
-    color: NDArray[np.uint8],
-    depth_mm: NDArray[np.uint16],
-    rng: np.random.Generator,
-    grey_sigma: float = 4.0,
-    depth_sigma_mm: float = 1.0,
-) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
-    """Seeded sensor noise: Gaussian grey-level noise on colour, Gaussian noise on depth."""
-    noisy = color.astype(np.float32) + rng.normal(0.0, grey_sigma, color.shape).astype(np.float32)
-    noisy_depth = depth_mm.astype(np.float32) + rng.normal(0.0, depth_sigma_mm, depth_mm.shape)
-    return (
-        np.clip(np.round(noisy), 0, 255).astype(np.uint8),
-        np.clip(np.round(noisy_depth), 0, 65535).astype(np.uint16),
-    )
+class CameraNoise:
+    """Seeded sensor noise for noise-free frames: Gaussian grey-level noise on colour,
+    Gaussian noise on depth, rounded to whole grey levels and millimetres.
+
+    The deviates are drawn once, from ``seed``, into banks twice a frame's size;
+    each frame's noise is the window of the banks at offsets drawn from
+    (seed, frame number). A frame then costs one integer addition per pixel,
+    not a million fresh Gaussian draws, and a replay gives the same noisy frame
+    whatever order or subset of frames it sees.
+    """
+
+    def __init__(self, seed: int, grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0) -> None:
+        if grey_sigma < 0 or depth_sigma_mm < 0:
+            raise ValueError(f"noise levels must be >= 0, got {grey_sigma}, {depth_sigma_mm}")
+        self.seed = seed
+        self.grey_sigma = grey_sigma
+        self.depth_sigma_mm = depth_sigma_mm
+        self._banks: dict[tuple[int, int], tuple[NDArray[np.int16], NDArray[np.int16]]] = {}
+
+    def _banks_for(self, color_size: int, depth_size: int) -> tuple[NDArray, NDArray]:
+        key = (color_size, depth_size)
+        if key not in self._banks:
+            rng = np.random.default_rng([self.seed, color_size, depth_size])
+            self._banks[key] = tuple(
+                np.round(rng.normal(0.0, sigma, 2 * size)).astype(np.int16)
+                for sigma, size in (
+                    (self.grey_sigma, color_size),
+                    (self.depth_sigma_mm, depth_size),
+                )
+            )
+        return self._banks[key]
+
+    def __call__(
+        self, color: NDArray[np.uint8], depth_mm: NDArray[np.uint16], frame_number: int
+    ) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
+        """The frame with its noise (new arrays; the inputs are left as they were)."""
+        color_bank, depth_bank = self._banks_for(color.size, depth_mm.size)
+        start_color, start_depth = np.random.default_rng([self.seed, frame_number]).integers(
+            0, (color.size + 1, depth_mm.size + 1)
+        )
+        noisy = np.add(color, _window(color_bank, start_color, color.shape), dtype=np.int16)
+        noisy_depth = np.add(
+            depth_mm, _window(depth_bank, start_depth, depth_mm.shape), dtype=np.int32
+        )
+        return (
+            np.clip(noisy, 0, 255, out=noisy).astype(np.uint8),
+            np.clip(noisy_depth, 0, 65535, out=noisy_depth).astype(np.uint16),
+        )
+
+
+def _window(bank: NDArray, start: int, shape: tuple[int, ...]) -> NDArray:
+    return bank[start : start + int(np.prod(shape))].reshape(shape)

@@ -123,8 +123,8 @@ class SimulatedRig(Rig):
 
     def advance(self, dt_s: float) -> None:
         steps = max(1, round(dt_s / self.substep_s))
-        for _ in range(steps):
-            self._p_valve, _, self._q = self._sim.step(self._command, dt_s / steps)
+        ran = self._sim.run(np.tile(self._command, (steps, 1)), dt_s / steps)
+        self._p_valve, self._q = ran["p_valve_kpa"][-1], ran["q"][-1]
         self._time_s += dt_s
 
     def capture(self) -> Capture:

@@ -93,23 +93,33 @@ class SegmentSimulation:
 
     def step(self, command_kpa: ArrayLike, dt_s: float) -> tuple[NDArray, NDArray, NDArray]:
         """Advance by dt_s under the commanded pressures; returns (p_valve, p_effective, q)."""
-        command = np.clip(np.asarray(command_kpa, dtype=float), 0.0, None)
-        p_valve = self.valve.step(command, dt_s) if self.valve else command
-        p_eff = self.play.step(p_valve) if self.play else p_valve
-        self._q_static = self.segment.equilibrium(p_eff, start=self._q_static)
-        if not self.dynamics.creep:
-            return p_valve, p_eff, self._q_static.copy()
-        decay = np.exp(-dt_s / self.dynamics.creep_time_constant_s)
-        self._q_slow = self._q_static + (self._q_slow - self._q_static) * decay
-        beta = self.dynamics.creep_fraction
-        return p_valve, p_eff, (1 - beta) * self._q_static + beta * self._q_slow
+        ran = self.run(np.reshape(command_kpa, (1, -1)), dt_s)
+        return ran["p_valve_kpa"][0], ran["p_effective_kpa"][0], ran["q"][0]
 
     def run(self, commands_kpa: ArrayLike, dt_s: float) -> dict[str, NDArray]:
-        """Step through a whole schedule ``(n, 3)``; arrays of p_valve, p_effective and q."""
-        rows = [self.step(c, dt_s) for c in np.asarray(commands_kpa, dtype=float)]
-        p_valve, p_eff, q = (np.array(col) for col in zip(*rows, strict=True))
+        """Step through a whole schedule ``(n, 3)``, one command per ``dt_s``; arrays of
+        p_valve, p_effective and q, and the times from this call's start.
+
+        The valve and the play operator are stepped in order (they are cheap); the
+        steady states q*(p_effective) of every step are then solved at once, each
+        started from the state before the schedule, and creep filters them in order.
+        """
+        commands = np.clip(np.atleast_2d(np.asarray(commands_kpa, dtype=float)), 0.0, None)
+        p_valve, p_eff = np.empty_like(commands), np.empty_like(commands)
+        for i, command in enumerate(commands):
+            p_valve[i] = self.valve.step(command, dt_s) if self.valve else command
+            p_eff[i] = self.play.step(p_valve[i]) if self.play else p_valve[i]
+        q_static = self.segment.equilibrium(p_eff, start=self._q_static)
+        self._q_static = q_static[-1].copy()
+        q = q_static.copy()
+        if self.dynamics.creep:
+            decay = np.exp(-dt_s / self.dynamics.creep_time_constant_s)
+            beta = self.dynamics.creep_fraction
+            for i, target in enumerate(q_static):
+                self._q_slow = target + (self._q_slow - target) * decay
+                q[i] = (1 - beta) * target + beta * self._q_slow
         return {
-            "time_s": dt_s * np.arange(1, len(rows) + 1),
+            "time_s": dt_s * np.arange(1, len(commands) + 1),
             "p_valve_kpa": p_valve,
             "p_effective_kpa": p_eff,
             "q": q,

@@ -149,35 +149,66 @@ def _series_coefficients(start: int, terms: int = 10) -> tuple[float, ...]:
     return tuple((-1.0) ** n / math.factorial(2 * n + start) for n in range(terms))
 
 
-_SERIES = {start: _series_coefficients(start) for start in (1, 2, 3)}
+#: Rows: the series of G0, G1, G2 (start 1, 2, 3); columns: the power of -u.
+_SERIES = np.array([_series_coefficients(start) for start in (1, 2, 3)])
 
 
-def _series(u: float, start: int) -> tuple[float, float]:
-    """Σ_n (-u)^n / (2n + start)! and its u-derivative (Horner), accurate for u < 0.25."""
-    value = slope = 0.0
-    for n, coef in reversed(list(enumerate(_SERIES[start]))):
-        slope = slope * u + n * coef if n else slope
+def _series(u: NDArray) -> tuple[NDArray, NDArray]:
+    """Σ_n (-u)^n / (2n + start)! for start 1, 2, 3 and their u-derivatives, each ``(3, *u.shape)``
+    (Horner, the three at once); accurate for u < 0.25."""
+    value = np.zeros((3, *u.shape))
+    slope = np.zeros_like(value)
+    for n in reversed(range(_SERIES.shape[1])):
+        coef = _SERIES[:, n].reshape(3, *[1] * u.ndim)
+        if n:
+            slope = slope * u + n * coef
         value = value * u + coef
     return value, slope
 
 
-def arc_shape_functions(u: float) -> tuple[tuple[float, float], ...]:
-    """G0, G1, G2 of u = c² (c = κλ, the bend angle [rad]) with their u-derivatives.
+def _closed_forms(u: NDArray) -> tuple[NDArray, NDArray]:
+    """G0, G1, G2 and their u-derivatives in closed form, each ``(3, *u.shape)``; for u > 0."""
+    c = np.sqrt(u)
+    sin, cos = np.sin(c), np.cos(c)
+    value = np.stack([sin / c, (1 - cos) / c**2, (c - sin) / c**3])
+    slope = np.stack(
+        [
+            (c * cos - sin) / (2 * c**3),
+            (c * sin - 2 * (1 - cos)) / (2 * c**4),
+            (c * (1 - cos) - 3 * (c - sin)) / (2 * c**5),
+        ]
+    )
+    return value, slope
+
+
+def arc_shape_functions(u: ArrayLike) -> tuple[tuple[NDArray, NDArray], ...]:
+    """G0, G1, G2 of u = c² (c = κλ, the bend angle [rad]) with their u-derivatives, elementwise.
 
     G0 = sin c / c, G1 = (1 - cos c)/c², G2 = (c - sin c)/c³, so that for a
     constant-curvature arc, in (across, along) the base tangent,
     tip = (k λ² G1, λ G0) and mean point = (k λ² G2, λ G1).
     Series below c = 0.5 (no cancellation), closed forms above.
     """
-    if u < 0.25:
-        return _series(u, 1), _series(u, 2), _series(u, 3)
-    c = math.sqrt(u)
-    sin, cos = math.sin(c), math.cos(c)
-    return (
-        (sin / c, (c * cos - sin) / (2 * c**3)),
-        ((1 - cos) / c**2, (c * sin - 2 * (1 - cos)) / (2 * c**4)),
-        ((c - sin) / c**3, (c * (1 - cos) - 3 * (c - sin)) / (2 * c**5)),
-    )
+    u = np.asarray(u, dtype=float)
+    small = u < 0.25
+    if small.all():
+        value, slope = _series(u)
+    elif not small.any():
+        value, slope = _closed_forms(u)
+    else:
+        series, closed = _series(u), _closed_forms(np.where(small, 1.0, u))
+        value, slope = (np.where(small, a, b) for a, b in zip(series, closed, strict=True))
+    return tuple((value[i], slope[i]) for i in range(3))
+
+
+def _rows(x: ArrayLike) -> NDArray[np.float64]:
+    """Points as rows ``(n, 3)``: one state or pressure vector becomes one row."""
+    return np.atleast_2d(np.asarray(x, dtype=float))
+
+
+def _like(result: NDArray, x: ArrayLike) -> NDArray:
+    """The per-row ``result`` shaped as the input was: one row back to one point."""
+    return result[0] if np.ndim(x) == 1 else result
 
 
 class SimulatedSegment:
@@ -186,6 +217,9 @@ class SimulatedSegment:
     ``SimulatedSegment()`` is the ideal, symmetric segment;
     ``SimulatedSegment.with_fabrication_errors(seed)`` draws errors so that pure
     extension bends slightly, as in the paper's Figure 2J.
+
+    Every state and pressure argument is one point ``(3,)`` or many ``(n, 3)``;
+    the many are computed at once, as arrays (no loop over points).
     """
 
     def __init__(
@@ -218,183 +252,230 @@ class SimulatedSegment:
         return cls(params, fabrication)
 
     # -- the energy and its gradient -------------------------------------------------
-    def _gent_slack(self, stretch: float) -> float:
+    def _gent_slack(self, stretch: ArrayLike) -> NDArray[np.float64]:
         """1 - (I1 - 3)/J_m with I1 = s² + 2/s: positive inside the Gent law's domain."""
-        if stretch <= 0:
-            return -np.inf
-        return 1.0 - (stretch**2 + 2.0 / stretch - 3.0) / self._jm
+        s = np.asarray(stretch, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(s > 0, 1.0 - (s**2 + 2.0 / s - 3.0) / self._jm, -np.inf)
 
-    def _gent_slope(self, stretch: float) -> float:
+    def _gent_slope(self, stretch: ArrayLike) -> NDArray[np.float64]:
         """dW/ds of the Gent law per unit reference volume [kPa]; inf outside its domain."""
-        slack = self._gent_slack(stretch)
-        if slack <= 0:
-            return np.inf
-        return 0.5 * self._shear_modulus * (2.0 * stretch - 2.0 / stretch**2) / slack
+        s = np.asarray(stretch, dtype=float)
+        slack = self._gent_slack(s)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = 0.5 * self._shear_modulus * (2.0 * s - 2.0 / s**2) / slack
+        return np.where(slack > 0, slope, np.inf)
 
-    def in_domain(self, q: ArrayLike) -> bool:
+    def in_domain(self, q: ArrayLike) -> bool | NDArray[np.bool_]:
         """Whether the Gent energy is finite at q (the braid is not past locking)."""
-        return self._gent_slack(q[0] / self.params.rest_length_mm) > 0
+        inside = self._gent_slack(_rows(q)[:, 0] / self.params.rest_length_mm) > 0
+        return bool(inside[0]) if np.ndim(q) == 1 else inside
 
-    def mechanical_energy(self, q: ArrayLike) -> float:
+    def mechanical_energy(self, q: ArrayLike) -> float | NDArray[np.float64]:
         """U_axial + U_bend + U_gravity [µJ]."""
-        lam, kx, ky = q
+        energy = self._mechanical_energy(_rows(q))
+        return float(energy[0]) if np.ndim(q) == 1 else energy
+
+    def _mechanical_energy(self, q: NDArray) -> NDArray[np.float64]:
         p = self.params
-        slack = self._gent_slack(lam / p.rest_length_mm)
-        if slack <= 0:
-            return np.inf
-        axial = -0.5 * self._shear_modulus * self._jm * np.log(slack)
-        axial *= p.body_area_mm2 * p.rest_length_mm
-        dk = np.array([kx, ky]) - self.fabrication.rest_curvature_per_mm
-        bend = 0.5 * self._bending_stiffness * lam * (dk @ dk)
+        slack = self._gent_slack(q[:, 0] / p.rest_length_mm)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            axial = -0.5 * self._shear_modulus * self._jm * np.log(slack)
+        axial = np.where(slack > 0, axial * p.body_area_mm2 * p.rest_length_mm, np.inf)
+        dk = q[:, 1:] - self.fabrication.rest_curvature_per_mm
+        bend = 0.5 * self._bending_stiffness * q[:, 0] * np.einsum("ni,ni->n", dk, dk)
         com, tip = self._arc_points(q)
         gravity = -(p.weight_mn * com + p.tip_weight_mn * tip) @ self._gravity
-        return float(axial + bend + gravity)
+        return axial + bend + gravity
 
-    def _arc_points(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
-        """Mean point and tip of the arc in the base frame [mm]."""
-        lam, kx, ky = q
+    @staticmethod
+    def _arc_points(q: NDArray) -> tuple[NDArray, NDArray]:
+        """Mean points and tips of the arcs in the base frame ``(n, 3)`` [mm]."""
+        lam, kx, ky = q.T
         (g0, _), (g1, _), (g2, _) = arc_shape_functions(lam**2 * (kx**2 + ky**2))
-        com = np.array([kx * lam**2 * g2, ky * lam**2 * g2, lam * g1])
-        tip = np.array([kx * lam**2 * g1, ky * lam**2 * g1, lam * g0])
+        com = np.column_stack([kx * lam**2 * g2, ky * lam**2 * g2, lam * g1])
+        tip = np.column_stack([kx * lam**2 * g1, ky * lam**2 * g1, lam * g0])
         return com, tip
 
-    def _arc_point_jacobians(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
-        """∂(mean point)/∂q and ∂(tip)/∂q, each 3x3 (row: coordinate, column: λ, κx, κy)."""
-        lam, kx, ky = q
-        k2 = kx**2 + ky**2
+    @staticmethod
+    def _arc_point_jacobians(q: NDArray) -> tuple[NDArray, NDArray]:
+        """∂(mean point)/∂q and ∂(tip)/∂q, each ``(n, 3, 3)`` (row: coordinate, column: λ, κx, κy)."""
+        lam = q[:, 0]
+        k = q[:, 1:]
+        k2 = np.einsum("ni,ni->n", k, k)
         (g0, d0), (g1, d1), (g2, d2) = arc_shape_functions(lam**2 * k2)
-        du = np.array([2 * lam * k2, 2 * lam**2 * kx, 2 * lam**2 * ky])
+        du = np.column_stack([2 * lam * k2, 2 * lam**2 * k[:, 0], 2 * lam**2 * k[:, 1]])
 
-        def across(g: float, dg: float) -> NDArray:
-            # rows for k_x λ² G(u) and k_y λ² G(u)
-            rows = np.outer([kx, ky], lam**2 * dg * du)
-            rows[:, 0] += np.array([kx, ky]) * 2 * lam * g
-            rows[0, 1] += lam**2 * g
-            rows[1, 2] += lam**2 * g
-            return rows
+        def jacobian(g_across: NDArray, d_across: NDArray, g_along: NDArray, d_along: NDArray):
+            # rows for k_x λ² G(u) and k_y λ² G(u), then λ G'(u) along the tangent
+            across = k[:, :, None] * (lam**2 * d_across)[:, None, None] * du[:, None, :]
+            across[:, :, 0] += k * (2 * lam * g_across)[:, None]
+            across[:, 0, 1] += lam**2 * g_across
+            across[:, 1, 2] += lam**2 * g_across
+            along = (lam * d_along)[:, None] * du
+            along[:, 0] += g_along
+            return np.concatenate([across, along[:, None, :]], axis=1)
 
-        def along(g: float, dg: float) -> NDArray:
-            row = lam * dg * du
-            row[0] += g
-            return row
-
-        com = np.vstack([across(g2, d2), along(g1, d1)])
-        tip = np.vstack([across(g1, d1), along(g0, d0)])
-        return com, tip
+        return jacobian(g2, d2, g1, d1), jacobian(g1, d1, g0, d0)
 
     def mechanical_gradient(self, q: ArrayLike) -> NDArray[np.float64]:
         """∇_q (U_axial + U_bend + U_gravity): [mN, mN·mm, mN·mm]."""
-        lam, kx, ky = q
+        return _like(self._mechanical_gradient(_rows(q)), q)
+
+    def _mechanical_gradient(self, q: NDArray) -> NDArray[np.float64]:
         p = self.params
-        dk = np.array([kx, ky]) - self.fabrication.rest_curvature_per_mm
-        grad = np.empty(3)
-        grad[0] = p.body_area_mm2 * self._gent_slope(lam / p.rest_length_mm)
-        grad[0] += 0.5 * self._bending_stiffness * (dk @ dk)
-        grad[1:] = self._bending_stiffness * lam * dk
+        lam = q[:, 0]
+        dk = q[:, 1:] - self.fabrication.rest_curvature_per_mm
+        grad = np.empty_like(q)
+        grad[:, 0] = p.body_area_mm2 * self._gent_slope(lam / p.rest_length_mm)
+        grad[:, 0] += 0.5 * self._bending_stiffness * np.einsum("ni,ni->n", dk, dk)
+        grad[:, 1:] = self._bending_stiffness * lam[:, None] * dk
         jac_com, jac_tip = self._arc_point_jacobians(q)
-        grad -= (p.weight_mn * jac_com + p.tip_weight_mn * jac_tip).T @ self._gravity
+        grad -= np.einsum(
+            "nij,i->nj", p.weight_mn * jac_com + p.tip_weight_mn * jac_tip, self._gravity
+        )
         return grad
 
     def chamber_lengths(self, q: ArrayLike) -> NDArray[np.float64]:
         """l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)) [mm]."""
-        lam, kx, ky = q
+        return _like(self._chamber_lengths(_rows(q)), q)
+
+    def _chamber_lengths(self, q: NDArray) -> NDArray[np.float64]:
         f = self.fabrication
-        return lam * (1 - f.offsets_mm * (kx * np.cos(f.angles_rad) + ky * np.sin(f.angles_rad)))
+        bend = np.outer(q[:, 1], np.cos(f.angles_rad)) + np.outer(q[:, 2], np.sin(f.angles_rad))
+        return q[:, :1] * (1 - f.offsets_mm * bend)
 
     def input_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
         """B(q), B_ij = A_j ∂l_j/∂q_i: the generalised force of unit pressure in chamber j."""
-        lam, kx, ky = q
+        return _like(self._input_matrix(_rows(q)), q)
+
+    def _input_matrix(self, q: NDArray) -> NDArray[np.float64]:
         f = self.fabrication
         cos, sin = np.cos(f.angles_rad), np.sin(f.angles_rad)
-        dl = np.vstack(
+        lam = q[:, :1]
+        dl = np.stack(
             [
-                1 - f.offsets_mm * (kx * cos + ky * sin),
+                1 - f.offsets_mm * (q[:, 1:2] * cos + q[:, 2:3] * sin),
                 -lam * f.offsets_mm * cos,
                 -lam * f.offsets_mm * sin,
-            ]
+            ],
+            axis=1,
         )
         return dl * f.areas_mm2
 
-    def energy(self, q: ArrayLike, pressures_kpa: ArrayLike) -> float:
+    def energy(self, q: ArrayLike, pressures_kpa: ArrayLike) -> float | NDArray[np.float64]:
         """U(q; p) = U_mech(q) - Σ p_i A_i l_i(q) [µJ]."""
-        work = np.asarray(pressures_kpa) @ (self.fabrication.areas_mm2 * self.chamber_lengths(q))
-        return self.mechanical_energy(q) - float(work)
+        energy = self._energy(_rows(q), _rows(pressures_kpa))
+        return float(energy[0]) if np.ndim(q) == 1 else energy
+
+    def _energy(self, q: NDArray, p: NDArray) -> NDArray[np.float64]:
+        work = np.einsum("nj,nj->n", p * self.fabrication.areas_mm2, self._chamber_lengths(q))
+        return self._mechanical_energy(q) - work
 
     def gradient(self, q: ArrayLike, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """∇_q U(q; p) = ∇U_mech(q) - B(q) p; zero at equilibrium (equation 3)."""
-        return self.mechanical_gradient(q) - self.input_matrix(q) @ np.asarray(pressures_kpa)
+        return _like(self._gradient(_rows(q), _rows(pressures_kpa)), q)
+
+    def _gradient(self, q: NDArray, p: NDArray) -> NDArray[np.float64]:
+        return self._mechanical_gradient(q) - np.einsum("nij,nj->ni", self._input_matrix(q), p)
 
     # -- forward and inverse maps ----------------------------------------------------
     def equilibrium(
         self, pressures_kpa: ArrayLike, start: ArrayLike | None = None, tol: float = 1e-10
     ) -> NDArray[np.float64]:
-        """q*(p) = argmin_q U(q; p): damped Newton on ∇U, Hessian by central differences.
+        """q*(p) = argmin_q U(q; p) for one pressure vector ``(3,)`` or many ``(n, 3)``.
 
-        The Hessian is kept from one step to the next while the gradient keeps
-        shrinking at least tenfold, and recomputed otherwise (warm-started ramps
-        then cost one gradient per step). ``start`` warm-starts the search; by
-        default the rest shape. Converges when the Newton step is below ``tol``
-        relative to q's scale.
+        Damped Newton on ∇U with the Hessian by central differences, run on
+        every point at once; a point leaves the iteration when its Newton step
+        is below ``tol`` relative to q's scale. ``start`` (the same shape as
+        the pressures, or one state for all) warm-starts the search; by
+        default the rest shape.
         """
-        p = np.asarray(pressures_kpa, dtype=float)
-        q = (
-            np.array([self.params.rest_length_mm, *self.fabrication.rest_curvature_per_mm])
-            if start is None
-            else np.array(start, dtype=float)
-        )
+        p = _rows(pressures_kpa)
         lam0 = self.params.rest_length_mm
+        rest = np.array([lam0, *self.fabrication.rest_curvature_per_mm])
+        q = np.array(np.broadcast_to(rest if start is None else start, p.shape), dtype=float)
         scale = np.array([lam0, 1.0 / lam0, 1.0 / lam0])
-        energy = self.energy(q, p)
-        h, g_norm = None, np.inf
+        energy = self._energy(q, p)
+        active = np.arange(len(p))
         for _ in range(100):
-            g = self.gradient(q, p)
-            if h is None or np.linalg.norm(g * scale) > 0.1 * g_norm:
-                h = self._hessian(q, p, scale)
-            g_norm = np.linalg.norm(g * scale)
-            step = self._newton_step(h, g)
-            if np.all(np.abs(step) < tol * scale):
-                return q + step
-            t = 1.0
-            trial = q + step
-            e_trial = self.energy(trial, p)
-            # Armijo backtracking; near the minimum U is flat to rounding, which is allowed for
-            rounding = 1e-12 * abs(energy)
-            while e_trial > energy + 1e-4 * t * (g @ step) + rounding and t > 1e-6:
-                t *= 0.5
-                trial = q + t * step
-                e_trial = self.energy(trial, p)
-            if not np.isfinite(e_trial):
-                raise RuntimeError(f"equilibrium left the material's domain at p={p}")
-            q, energy = trial, e_trial
-        raise RuntimeError(f"equilibrium did not converge at p={p}")
+            if active.size == 0:
+                return _like(q, pressures_kpa)
+            qa, pa, ea = q[active], p[active], energy[active]
+            g = self._gradient(qa, pa)
+            step = self._newton_step(self._hessian(qa, pa, scale), g)
+            converged = np.all(np.abs(step) < tol * scale, axis=1)
+            q[active[converged]] = qa[converged] + step[converged]
+            moving = ~converged
+            active, qa, pa, ea, g, step = (a[moving] for a in (active, qa, pa, ea, g, step))
+            q[active], energy[active] = self._line_search(qa, pa, ea, g, step)
+        if active.size == 0:
+            return _like(q, pressures_kpa)
+        raise RuntimeError(f"equilibrium did not converge at p={p[active[0]]}")
+
+    def _line_search(
+        self, q: NDArray, p: NDArray, energy: NDArray, g: NDArray, step: NDArray
+    ) -> tuple[NDArray, NDArray]:
+        """Armijo backtracking along each Newton step; near the minimum U is flat to
+        rounding, which is allowed for."""
+        t = np.ones(len(q))
+        trial = q + step
+        e_trial = self._energy(trial, p)
+        slope = np.einsum("ni,ni->n", g, step)
+        rounding = 1e-12 * np.abs(energy)
+
+        def too_high() -> NDArray[np.bool_]:
+            return (e_trial > energy + 1e-4 * t * slope + rounding) & (t > 1e-6)
+
+        while (shrink := too_high()).any():
+            t[shrink] *= 0.5
+            trial[shrink] = q[shrink] + t[shrink, None] * step[shrink]
+            e_trial[shrink] = self._energy(trial[shrink], p[shrink])
+        if not np.all(np.isfinite(e_trial)):
+            bad = p[~np.isfinite(e_trial)][0]
+            raise RuntimeError(f"equilibrium left the material's domain at p={bad}")
+        return trial, e_trial
 
     def _hessian(self, q: NDArray, p: NDArray, scale: NDArray) -> NDArray:
-        h = np.empty((3, 3))
-        for i in range(3):
-            dq = np.zeros(3)
-            dq[i] = 1e-6 * scale[i]
-            h[:, i] = (self.gradient(q + dq, p) - self.gradient(q - dq, p)) / (2 * dq[i])
-        return 0.5 * (h + h.T)
+        """∂²U/∂q² ``(n, 3, 3)`` by central differences of the gradient, all six in one call."""
+        dq = np.diag(1e-6 * scale)  # row i: the step along coordinate i
+        shifted = np.concatenate([q + dq[i] for i in range(3)] + [q - dq[i] for i in range(3)])
+        grads = self._gradient(shifted, np.tile(p, (6, 1))).reshape(2, 3, len(q), 3)
+        h = ((grads[0] - grads[1]) / (2 * np.diag(dq))[:, None, None]).transpose(1, 2, 0)
+        return 0.5 * (h + h.transpose(0, 2, 1))
 
     @staticmethod
     def _newton_step(h: NDArray, g: NDArray) -> NDArray:
-        """Newton step, made a descent direction where the Hessian is not positive definite."""
+        """Newton steps, made descent directions where a Hessian is not positive definite."""
         values, vectors = np.linalg.eigh(h)
-        floor = 1e-8 * max(np.abs(values).max(), 1.0)
-        return -vectors @ ((vectors.T @ g) / np.maximum(np.abs(values), floor))
+        floor = 1e-8 * np.maximum(np.abs(values).max(axis=1), 1.0)
+        along = np.einsum("nji,nj->ni", vectors, g) / np.maximum(np.abs(values), floor[:, None])
+        return -np.einsum("nij,nj->ni", vectors, along)
 
     def pressures(self, q: ArrayLike) -> NDArray[np.float64]:
         """Exact inverse p = f(q) = B(q)⁻¹ ∇U_mech(q) of the hysteresis-free model [kPa].
 
         Valid as a physical pressure only where every p_i ≥ 0.
         """
-        return np.linalg.solve(self.input_matrix(q), self.mechanical_gradient(q))
+        rows = _rows(q)
+        solved = np.linalg.solve(
+            self._input_matrix(rows), self._mechanical_gradient(rows)[..., None]
+        )
+        return _like(solved[..., 0], q)
 
-    def planar_equilibrium(self, p1_kpa: float, p23_kpa: float) -> tuple[float, float]:
-        """(λ, κ_planar) under p = (p1, p23, p23); κ_planar = -κx, the curvature seen in the x-z plane."""
-        q = self.equilibrium([p1_kpa, p23_kpa, p23_kpa])
-        length, kappa = planar_state(q)
-        return float(length), float(kappa)
+    def planar_equilibrium(
+        self, p1_kpa: ArrayLike, p23_kpa: ArrayLike
+    ) -> tuple[float, float] | tuple[NDArray, NDArray]:
+        """(λ, κ_planar) under p = (p1, p23, p23); κ_planar = -κx, the curvature seen in the x-z plane.
+
+        Scalars give floats; arrays (broadcast together) give arrays of their shape.
+        """
+        p1, p23 = np.broadcast_arrays(np.asarray(p1_kpa, float), np.asarray(p23_kpa, float))
+        q = self.equilibrium(np.column_stack([p1.ravel(), p23.ravel(), p23.ravel()]))
+        length, kappa = (np.reshape(v, p1.shape) for v in planar_state(q))
+        if p1.ndim == 0:
+            return float(length), float(kappa)
+        return length, kappa
 
     def planar_pressures(
         self, length_mm: float, planar_curvature_per_mm: float
@@ -423,23 +504,9 @@ class SimulatedSegment:
 def planar_steady_state_map(
     segment: SimulatedSegment, p1_kpa: ArrayLike, p23_kpa: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """λ and κ_planar over the pressure square, arrays indexed [p23, p1].
-
-    Each solve warm-starts from its neighbour, so a fine grid costs a few
-    Newton steps per point.
-    """
-    p1 = np.asarray(p1_kpa, dtype=float)
-    p23 = np.asarray(p23_kpa, dtype=float)
-    length = np.empty((p23.size, p1.size))
-    kappa = np.empty_like(length)
-    row_start = None
-    for i, b in enumerate(p23):
-        q = row_start
-        for j, a in enumerate(p1):
-            q = segment.equilibrium([a, b, b], start=q)
-            row_start = q if j == 0 else row_start
-            length[i, j], kappa[i, j] = planar_state(q)
-    return length, kappa
+    """λ and κ_planar over the pressure square, arrays indexed [p23, p1] (one batched solve)."""
+    p1, p23 = np.meshgrid(np.asarray(p1_kpa, dtype=float), np.asarray(p23_kpa, dtype=float))
+    return segment.planar_equilibrium(p1, p23)
 
 
 def planar_inverse_map(

@@ -41,8 +41,17 @@ DEFAULT_RIDGE = 1e-2
 def patterns_of(rows: NDArray) -> list[tuple[NDArray[np.bool_], NDArray[np.int64]]]:
     """Group rows by which columns are NaN: [(missing mask (d,), row indices), ...]."""
     missing = np.isnan(rows)
-    patterns, inverse = np.unique(missing, axis=0, return_inverse=True)
-    return [(pattern, np.flatnonzero(inverse.ravel() == p)) for p, pattern in enumerate(patterns)]
+    if len(missing) == 0:
+        return []
+    if missing.shape[1] > 62:  # too wide for one integer code per row
+        patterns, inverse = np.unique(missing, axis=0, return_inverse=True)
+        return [(pattern, np.flatnonzero(inverse.ravel() == p)) for p, pattern in enumerate(patterns)]
+    # each row's pattern as one integer, column 0 the most significant bit: the same
+    # groups, in the same order, as np.unique over rows, without sorting rows of bools
+    codes = missing @ (1 << np.arange(missing.shape[1] - 1, -1, -1, dtype=np.int64))
+    order = np.argsort(codes, kind="stable")
+    _, starts = np.unique(codes[order], return_index=True)
+    return [(missing[group[0]].copy(), group) for group in np.split(order, starts[1:])]
 
 
 def nearest_node(codebook: NDArray, rows: NDArray) -> NDArray[np.float64]:

@@ -1,0 +1,48 @@
+"""The notebook runner behind ``make reproduce``: stages, and a kernel shut down without an interrupt."""
+
+import asyncio
+import signal
+
+import pytest
+
+from pdmap._repo import notebooks
+
+
+def test_stages_keep_dependencies_in_order_and_run_the_rest_together():
+    every = notebooks.notebooks()
+    grouped = notebooks.stages(every)
+    order = [nb.name[:2] for stage in grouped for nb in stage]
+    assert sorted(order) == sorted(nb.name[:2] for nb in every)  # each once
+    position = {
+        number: k for k, stage in enumerate(grouped) for number in (nb.name[:2] for nb in stage)
+    }
+    assert position["02"] < position["03"] < position["04"] == position["05"] == position["07"]
+    just_two = notebooks.stages([nb for nb in every if nb.name[:2] in ("05", "03")])
+    assert [[nb.name[:2] for nb in stage] for stage in just_two] == [["03"], ["05"]]
+
+
+def test_runner_refuses_no_jobs(capsys):
+    with pytest.raises(SystemExit):
+        notebooks.main(["--jobs", "0"])
+    assert "--jobs must be at least 1" in capsys.readouterr().err
+
+
+def test_a_finished_kernel_is_shut_down_without_sigint():
+    sent = []
+
+    class Recording(notebooks.ipc_kernel_manager()):
+        async def _async_signal_kernel(self, signum):
+            sent.append(signum)
+            await super()._async_signal_kernel(signum)
+
+    async def start_and_stop():
+        manager = Recording(kernel_name="python3")
+        await manager.start_kernel()
+        try:
+            await manager.interrupt_kernel()  # while it runs, an interrupt still goes through
+        finally:
+            await manager.shutdown_kernel()
+
+    asyncio.run(start_and_stop())
+    assert sent[:1] == [signal.SIGINT]
+    assert signal.SIGINT not in sent[1:]
