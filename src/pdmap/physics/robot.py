@@ -149,20 +149,18 @@ def _series_coefficients(start: int, terms: int = 10) -> tuple[float, ...]:
     return tuple((-1.0) ** n / math.factorial(2 * n + start) for n in range(terms))
 
 
-#: Rows: the series of G0, G1, G2 (start 1, 2, 3); columns: the power of -u.
+#: Rows: the series of G0, G1, G2 (start 1, 2, 3); columns: the power of u.
 _SERIES = np.array([_series_coefficients(start) for start in (1, 2, 3)])
+#: The same for their u-derivatives.
+_SERIES_SLOPE = _SERIES[:, 1:] * np.arange(1, _SERIES.shape[1])
 
 
 def _series(u: NDArray) -> tuple[NDArray, NDArray]:
     """Σ_n (-u)^n / (2n + start)! for start 1, 2, 3 and their u-derivatives, each ``(3, *u.shape)``
-    (Horner, the three at once); accurate for u < 0.25."""
-    value = np.zeros((3, *u.shape))
-    slope = np.zeros_like(value)
-    for n in reversed(range(_SERIES.shape[1])):
-        coef = _SERIES[:, n].reshape(3, *[1] * u.ndim)
-        if n:
-            slope = slope * u + n * coef
-        value = value * u + coef
+    (the three at once, from one table of powers of u); accurate for u < 0.25."""
+    powers = np.vander(u.ravel(), _SERIES.shape[1], increasing=True)  # (n, terms)
+    value = (_SERIES @ powers.T).reshape(3, *u.shape)
+    slope = (_SERIES_SLOPE @ powers[:, :-1].T).reshape(3, *u.shape)
     return value, slope
 
 

@@ -1,0 +1,81 @@
+"""Speed of the simulated rig: steady states, and one babbling sample end to end.
+
+    .venv/bin/python benchmarks/bench_simulator.py
+
+In one process: the simulator's steady states q*(p) for the shipped babbling's
+734 planar pressure points and for 2,400 random 3-D pressure points, solved
+at once (``SimulatedSegment.equilibrium`` on an ``(n, 3)`` array) and one
+point after another (the same solver called per point, as the simulator did
+before it was vectorised); then one babbling sample of the simulated rig,
+step by step (advance through valve, hysteresis and creep; render colour and
+depth; seeded camera noise; vision), over a 100-sample ramp.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pdmap import vision
+from pdmap.acquisition import babbling
+from pdmap.hardware import render
+from pdmap.hardware.rig import SimulatedRig
+from pdmap.physics.robot import SimulatedSegment
+
+
+def seconds(fn, repeats: int = 3) -> float:
+    """Median wall time of ``fn()`` over ``repeats`` runs."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def steady_states() -> None:
+    segment = SimulatedSegment.with_fabrication_errors(0)
+    _, planar = babbling.planar_babbling(734, 4.0, 100.0)
+    spatial = np.random.default_rng(0).uniform(0.0, 100.0, (2400, 3))
+    print("| steady states | points | at once s | one by one s | speed-up |")
+    print("|---|---|---|---|---|")
+    for name, points in (("planar babbling", planar), ("3-D, random", spatial)):
+        batched = seconds(lambda p=points: segment.equilibrium(p))
+        sample = points[:: max(1, len(points) // 200)]  # the per-point loop on a subset, scaled
+        single = seconds(lambda s=sample: [segment.equilibrium(p) for p in s], repeats=1)
+        single *= len(points) / len(sample)
+        print(f"| {name} | {len(points)} | {batched:.3f} | {single:.2f} | {single / batched:.0f}x |")
+
+
+def rig_sample(n_samples: int = 100) -> None:
+    times, commands = babbling.planar_babbling(n_samples, 4.0 * n_samples / 734, 100.0)
+    steps = np.diff(times, append=times[-1] + times[1] - times[0])
+    noise = render.CameraNoise(seed=0)
+    parts = dict.fromkeys(("advance", "render", "camera noise", "vision"), 0.0)
+    with SimulatedRig() as rig:
+        for k, (command, step) in enumerate(zip(commands, steps, strict=True)):
+            t0 = time.perf_counter()
+            rig.command(command)
+            rig.advance(float(step))
+            t1 = time.perf_counter()
+            capture = rig.capture()
+            t2 = time.perf_counter()
+            frames = capture.frames
+            frames.color_bgr, frames.depth_raw = noise(frames.color_bgr, frames.depth_raw, k)
+            t3 = time.perf_counter()
+            vision.measure(frames, rig.calibration)
+            t4 = time.perf_counter()
+            for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+                parts[key] += dt
+    print("| one babbling sample of the simulated rig, 640x480 | ms |")
+    print("|---|---|")
+    for key, total in parts.items():
+        print(f"| {key} | {1e3 * total / n_samples:.2f} |")
+    print(f"| **in all** | **{1e3 * sum(parts.values()) / n_samples:.2f}** |")
+
+
+if __name__ == "__main__":
+    steady_states()
+    print()
+    rig_sample()
