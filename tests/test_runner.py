@@ -2,6 +2,7 @@
 
 import asyncio
 import signal
+from pathlib import Path
 
 import pytest
 
@@ -46,3 +47,11 @@ def test_a_finished_kernel_is_shut_down_without_sigint():
     asyncio.run(start_and_stop())
     assert sent[:1] == [signal.SIGINT]
     assert signal.SIGINT not in sent[1:]
+
+
+def test_kernels_started_side_by_side_get_sockets_of_their_own():
+    manager = notebooks.ipc_kernel_manager()
+    first, second = manager(kernel_name="python3"), manager(kernel_name="python3")
+    assert first.transport == "ipc"
+    assert first.ip != second.ip
+    assert Path(first.ip).is_absolute()  # not in the notebooks' working directory

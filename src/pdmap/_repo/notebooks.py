@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 import time
+import uuid
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,12 @@ def ipc_kernel_manager():
         @default("transport")
         def _default_transport(self) -> str:
             return "ipc"
+
+        @default("ip")
+        def _default_ip(self) -> str:
+            # sockets of their own: jupyter_client's default ("kernel-ipc" in the working
+            # directory) lets kernels started side by side pick the same ones
+            return str(Path(tempfile.gettempdir()) / f"pdmap-kernel-{uuid.uuid4().hex}-ipc")
 
         async def _async_interrupt_kernel(self) -> None:
             # jupyter_client sends SIGINT before every shutdown request, which the kernel

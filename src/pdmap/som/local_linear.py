@@ -45,7 +45,9 @@ def patterns_of(rows: NDArray) -> list[tuple[NDArray[np.bool_], NDArray[np.int64
         return []
     if missing.shape[1] > 62:  # too wide for one integer code per row
         patterns, inverse = np.unique(missing, axis=0, return_inverse=True)
-        return [(pattern, np.flatnonzero(inverse.ravel() == p)) for p, pattern in enumerate(patterns)]
+        return [
+            (pattern, np.flatnonzero(inverse.ravel() == p)) for p, pattern in enumerate(patterns)
+        ]
     # each row's pattern as one integer, column 0 the most significant bit: the same
     # groups, in the same order, as np.unique over rows, without sorting rows of bools
     codes = missing @ (1 << np.arange(missing.shape[1] - 1, -1, -1, dtype=np.int64))
