@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
 from pdmap.physics.kinematics import CHAMBER_ANGLES_RAD, planar_state
 
@@ -476,27 +475,46 @@ class SimulatedSegment:
         return length, kappa
 
     def planar_pressures(
-        self, length_mm: float, planar_curvature_per_mm: float
-    ) -> tuple[float, float]:
+        self, length_mm: ArrayLike, planar_curvature_per_mm: ArrayLike
+    ) -> tuple[float, float] | tuple[NDArray, NDArray]:
         """Exact planar inverse: (λ, κ_planar) -> (p1, p23) with p2 = p3 = p23.
 
         The out-of-plane curvature κy that fabrication errors induce is the
         third unknown: for each κy the λ and κx rows of ∇U_mech = B p give
-        (p1, p23) linearly, and κy is the root of the remaining row.
+        (p1, p23) linearly, and κy is the root of the remaining row (Newton
+        steps on every point at once; the row is nearly linear in κy).
+        Scalars give floats; arrays (broadcast together) give arrays of their shape.
         """
+        lam, kappa = np.broadcast_arrays(
+            np.asarray(length_mm, float), np.asarray(planar_curvature_per_mm, float)
+        )
 
-        def solve(ky: float) -> tuple[NDArray, float]:
-            q = np.array([length_mm, -planar_curvature_per_mm, ky])
-            b = self.input_matrix(q)
-            b2 = np.column_stack([b[:, 0], b[:, 1] + b[:, 2]])
-            g = self.mechanical_gradient(q)
-            p = np.linalg.solve(b2[:2], g[:2])
-            return p, float(g[2] - b2[2] @ p)
+        def solve(ky: NDArray) -> tuple[NDArray, NDArray]:
+            q = np.column_stack([lam.ravel(), -kappa.ravel(), ky])
+            b = self._input_matrix(q)
+            b2 = np.stack([b[:, :, 0], b[:, :, 1] + b[:, :, 2]], axis=-1)  # p2 = p3 = p23
+            g = self._mechanical_gradient(q)
+            p = np.linalg.solve(b2[:, :2], g[:, :2, None])[..., 0]
+            return p, g[:, 2] - np.einsum("nj,nj->n", b2[:, 2], p)
 
-        p, residual = solve(0.0)
-        if residual != 0.0:  # symmetric chambers stay in plane exactly
-            p = solve(brentq(lambda ky: solve(ky)[1], -0.02, 0.02, xtol=1e-16, rtol=1e-15))[0]
-        return float(p[0]), float(p[1])
+        ky = np.zeros(lam.size)
+        p, residual = solve(ky)
+        for _ in range(50):  # symmetric chambers stay in plane exactly: no step at all
+            moving = residual != 0.0
+            if not moving.any():
+                break
+            slope = (solve(ky + 1e-7)[1] - residual) / 1e-7
+            step = np.where(moving, residual / np.where(moving, slope, 1.0), 0.0)
+            ky = np.clip(ky - step, -0.02, 0.02)
+            p, residual = solve(ky)
+            if np.all(np.abs(step) <= 1e-16 + 1e-15 * np.abs(ky)):
+                break
+        else:
+            raise RuntimeError("the planar inverse did not converge in κy")
+        p1, p23 = (np.reshape(column, lam.shape) for column in p.T)
+        if lam.ndim == 0:
+            return float(p1), float(p23)
+        return p1, p23
 
 
 def planar_steady_state_map(
@@ -515,11 +533,7 @@ def planar_inverse_map(
     The exact inverse of the hysteresis-free model; entries are physical only
     where both pressures are non-negative.
     """
-    lam = np.asarray(lengths_mm, dtype=float)
-    kap = np.asarray(planar_curvatures_per_mm, dtype=float)
-    p1 = np.empty((kap.size, lam.size))
-    p23 = np.empty_like(p1)
-    for i, k in enumerate(kap):
-        for j, length in enumerate(lam):
-            p1[i, j], p23[i, j] = segment.planar_pressures(length, k)
-    return p1, p23
+    lam, kappa = np.meshgrid(
+        np.asarray(lengths_mm, float), np.asarray(planar_curvatures_per_mm, float)
+    )
+    return segment.planar_pressures(lam, kappa)
