@@ -137,8 +137,8 @@ class Measurement:
 def body_mask(color_bgr: NDArray[np.uint8], rules: Segmentation | None = None) -> NDArray[np.bool_]:
     """Body pixels (default orange: red high, blue low)."""
     rules = rules or Segmentation()
-    c = color_bgr.astype(np.int16)[..., list(rules.body_channels)]
-    return (c[..., 2] - c[..., 0] > rules.body_red_minus_blue) & (c[..., 2] > rules.body_red_min)
+    blue, red = (_channel(color_bgr, rules.body_channels[k]) for k in (0, 2))
+    return (red - blue > rules.body_red_minus_blue) & (red > rules.body_red_min)
 
 
 def marker_mask(
@@ -146,10 +146,15 @@ def marker_mask(
 ) -> NDArray[np.bool_]:
     """Marker pixels (default green: green well above red and blue)."""
     rules = rules or Segmentation()
-    c = color_bgr.astype(np.int16)[..., list(rules.marker_channels)]
-    return (c[..., 1] - np.maximum(c[..., 0], c[..., 2]) > rules.marker_green_margin) & (
-        c[..., 1] > rules.marker_green_min
+    blue, green, red = (_channel(color_bgr, k) for k in rules.marker_channels)
+    return (green - np.maximum(blue, red) > rules.marker_green_margin) & (
+        green > rules.marker_green_min
     )
+
+
+def _channel(color_bgr: NDArray[np.uint8], index: int) -> NDArray[np.int16]:
+    """One colour channel as signed integers (differences of channels may be negative)."""
+    return color_bgr[..., index].astype(np.int16)
 
 
 def mask_overlay(
@@ -163,11 +168,32 @@ def mask_overlay(
     return rgb.astype(np.uint8)
 
 
-def _blobs(mask: NDArray[np.bool_], min_pixels: int) -> tuple[NDArray, NDArray, NDArray]:
-    """Labels image, areas and centroids of the connected regions of at least ``min_pixels``."""
-    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+def _bounding_box(mask: NDArray[np.bool_]) -> tuple[slice, slice]:
+    """Rows and columns of the smallest window holding every pixel of ``mask`` (labelling
+    connected regions there instead of in the whole frame finds the same regions)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return slice(0, 0), slice(0, 0)
+    return slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
+
+
+def _regions(mask: NDArray[np.bool_]) -> tuple[int, NDArray, NDArray, NDArray, tuple[int, int]]:
+    """``cv2.connectedComponentsWithStats`` (8-connected) of ``mask`` inside its bounding box:
+    count, labels and stats of the window, centroids in frame pixels, the window's origin (x, y)."""
+    rows, cols = _bounding_box(mask)
+    window = np.ascontiguousarray(mask[rows, cols], dtype=np.uint8)
+    if window.size == 0:
+        return 1, window, np.zeros((1, 5), np.int32), np.zeros((1, 2)), (0, 0)
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(window, 8)
+    origin = (cols.start, rows.start)
+    return n, labels, stats, centroids + np.asarray(origin, dtype=float), origin
+
+
+def _blobs(mask: NDArray[np.bool_], min_pixels: int) -> tuple[NDArray, NDArray]:
+    """Areas and centroids (frame pixels) of the connected regions of at least ``min_pixels``."""
+    n, _, stats, centroids, _ = _regions(mask)
     keep = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_pixels]
-    return labels, stats[keep, cv2.CC_STAT_AREA], centroids[keep]
+    return stats[keep, cv2.CC_STAT_AREA], centroids[keep]
 
 
 def arc_from_tip(displacement_mm: NDArray, calibration: Calibration) -> tuple[float, float]:
@@ -220,7 +246,7 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
             reason=f"the body's colour rule matches {body.mean():.0%} of the image: the "
             "background, not the robot (tighten the vision rules)",
         )
-    _, areas, centroids = _blobs(marker_mask(color, rules), min_pixels)
+    areas, centroids = _blobs(marker_mask(color, rules), min_pixels)
     if len(areas) == 0:
         return Measurement(False, reason="tip marker not found")
     if len(areas) > 1:
@@ -292,10 +318,10 @@ def _body_problem(
     tangent an arc is monotonic up to a quarter turn, beyond any soft
     segment's workspace here.
     """
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(body.astype(np.uint8), 8)
+    _, labels, stats, _, origin = _regions(body)
     main = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     ys, xs = np.nonzero(labels == main)
-    pixels = np.column_stack([xs, ys]) - np.asarray(calibration.base_px)
+    pixels = np.column_stack([xs, ys]) + np.asarray(origin) - np.asarray(calibration.base_px)
     tip_offset = np.asarray(tip) - np.asarray(calibration.base_px)
     along = pixels @ np.asarray(calibration.tangent)
     width = stats[main, cv2.CC_STAT_AREA] / max(1.0, float(np.ptp(along)))  # body diameter [px]
