@@ -12,6 +12,7 @@ is added after playback (:class:`CameraNoise`), so recordings stay small.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -71,8 +72,7 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
     centre_px, depth = scene.project(backbone_mm)
     px_per_mm = k.fx / scene.distance_mm
     radius_px = scene.body_radius_mm * px_per_mm
-    color = np.empty((k.height, k.width, 3), np.uint8)
-    color[:] = BACKGROUND_BGR
+    color = _background(k.height, k.width).copy()
     outline = body_outline(centre_px, radius_px)
     _fill(color, outline, BODY_BGR, antialias=ANTIALIAS)
     bu, bv = scene.base_pixel
@@ -97,11 +97,19 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
         _SUBPIXEL_BITS,
     )
     depth_mm = np.full((k.height, k.width), round(scene.background_mm), np.uint16)
-    robot = np.zeros((k.height, k.width), np.uint8)
-    _fill(robot, outline, (1,), antialias=False)
-    _fill(robot, mount, (1,), antialias=False)
-    depth_mm[robot > 0] = round(float(np.median(depth)))
+    robot_mm = (round(float(np.median(depth))),)
+    _fill(depth_mm, outline, robot_mm, antialias=False)
+    _fill(depth_mm, mount, robot_mm, antialias=False)
     return color, depth_mm
+
+
+@lru_cache(maxsize=4)
+def _background(height: int, width: int) -> NDArray[np.uint8]:
+    """The empty scene's colour frame (read-only; render draws on a copy)."""
+    frame = np.empty((height, width, 3), np.uint8)
+    frame[:] = BACKGROUND_BGR
+    frame.flags.writeable = False
+    return frame
 
 
 class CameraNoise:
