@@ -28,12 +28,12 @@ B_ij = A_j ∂l_j/∂q_i: :meth:`SimulatedSegment.equilibrium` solves it for q,
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pdmap.physics import segment_kernels as kernels
 from pdmap.physics.kinematics import CHAMBER_ANGLES_RAD, planar_state
 
 #: Gravity direction ĝ in the base frame (z along the base tangent, into the robot).
@@ -143,41 +143,6 @@ class Fabrication:
         )
 
 
-def _series_coefficients(start: int, terms: int = 10) -> tuple[float, ...]:
-    """(-1)^n / (2n + start)! for n < terms."""
-    return tuple((-1.0) ** n / math.factorial(2 * n + start) for n in range(terms))
-
-
-#: Rows: the series of G0, G1, G2 (start 1, 2, 3); columns: the power of u.
-_SERIES = np.array([_series_coefficients(start) for start in (1, 2, 3)])
-#: The same for their u-derivatives.
-_SERIES_SLOPE = _SERIES[:, 1:] * np.arange(1, _SERIES.shape[1])
-
-
-def _series(u: NDArray) -> tuple[NDArray, NDArray]:
-    """Σ_n (-u)^n / (2n + start)! for start 1, 2, 3 and their u-derivatives, each ``(3, *u.shape)``
-    (the three at once, from one table of powers of u); accurate for u < 0.25."""
-    powers = np.vander(u.ravel(), _SERIES.shape[1], increasing=True)  # (n, terms)
-    value = (_SERIES @ powers.T).reshape(3, *u.shape)
-    slope = (_SERIES_SLOPE @ powers[:, :-1].T).reshape(3, *u.shape)
-    return value, slope
-
-
-def _closed_forms(u: NDArray) -> tuple[NDArray, NDArray]:
-    """G0, G1, G2 and their u-derivatives in closed form, each ``(3, *u.shape)``; for u > 0."""
-    c = np.sqrt(u)
-    sin, cos = np.sin(c), np.cos(c)
-    value = np.stack([sin / c, (1 - cos) / c**2, (c - sin) / c**3])
-    slope = np.stack(
-        [
-            (c * cos - sin) / (2 * c**3),
-            (c * sin - 2 * (1 - cos)) / (2 * c**4),
-            (c * (1 - cos) - 3 * (c - sin)) / (2 * c**5),
-        ]
-    )
-    return value, slope
-
-
 def arc_shape_functions(u: ArrayLike) -> tuple[tuple[NDArray, NDArray], ...]:
     """G0, G1, G2 of u = c² (c = κλ, the bend angle [rad]) with their u-derivatives, elementwise.
 
@@ -187,15 +152,10 @@ def arc_shape_functions(u: ArrayLike) -> tuple[tuple[NDArray, NDArray], ...]:
     Series below c = 0.5 (no cancellation), closed forms above.
     """
     u = np.asarray(u, dtype=float)
-    small = u < 0.25
-    if small.all():
-        value, slope = _series(u)
-    elif not small.any():
-        value, slope = _closed_forms(u)
-    else:
-        series, closed = _series(u), _closed_forms(np.where(small, 1.0, u))
-        value, slope = (np.where(small, a, b) for a, b in zip(series, closed, strict=True))
-    return tuple((value[i], slope[i]) for i in range(3))
+    table = kernels.all_shape_functions(u.ravel())
+    return tuple(
+        (table[:, 2 * g].reshape(u.shape), table[:, 2 * g + 1].reshape(u.shape)) for g in range(3)
+    )
 
 
 def _rows(x: ArrayLike) -> NDArray[np.float64]:
@@ -224,11 +184,7 @@ class SimulatedSegment:
     ) -> None:
         self.params = params or SegmentParameters()
         self.fabrication = fabrication or Fabrication.ideal(self.params)
-        p = self.params
-        self._shear_modulus = p.youngs_modulus_kpa / 3.0
-        self._jm = p.stretch_limit**2 + 2.0 / p.stretch_limit - 3.0
-        self._bending_stiffness = p.youngs_modulus_kpa * p.second_moment_mm4
-        self._gravity = np.asarray(MOUNT_GRAVITY[p.mount])
+        self._constants = self.constants
 
     @classmethod
     def with_fabrication_errors(
@@ -248,24 +204,34 @@ class SimulatedSegment:
             raise ValueError(f"not a simulated rig's description: {error}") from error
         return cls(params, fabrication)
 
-    # -- the energy and its gradient -------------------------------------------------
-    def _gent_slack(self, stretch: ArrayLike) -> NDArray[np.float64]:
-        """1 - (I1 - 3)/J_m with I1 = s² + 2/s: positive inside the Gent law's domain."""
-        s = np.asarray(stretch, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(s > 0, 1.0 - (s**2 + 2.0 / s - 3.0) / self._jm, -np.inf)
+    @property
+    def constants(self) -> kernels.Constants:
+        """What the compiled energy needs, in the units of :mod:`pdmap.physics.segment_kernels`."""
+        p, f = self.params, self.fabrication
+        return kernels.Constants(
+            rest_length_mm=float(p.rest_length_mm),
+            body_area_mm2=float(p.body_area_mm2),
+            shear_modulus_kpa=p.youngs_modulus_kpa / 3.0,
+            gent_jm=p.stretch_limit**2 + 2.0 / p.stretch_limit - 3.0,
+            bending_stiffness=float(p.youngs_modulus_kpa * p.second_moment_mm4),
+            weight_mn=float(p.weight_mn),
+            tip_weight_mn=float(p.tip_weight_mn),
+            gravity=np.asarray(MOUNT_GRAVITY[p.mount], dtype=float),
+            rest_curvature_per_mm=np.asarray(f.rest_curvature_per_mm, dtype=float),
+            areas_mm2=np.asarray(f.areas_mm2, dtype=float),
+            offsets_mm=np.asarray(f.offsets_mm, dtype=float),
+            cos_angles=np.cos(np.asarray(f.angles_rad, dtype=float)),
+            sin_angles=np.sin(np.asarray(f.angles_rad, dtype=float)),
+        )
 
-    def _gent_slope(self, stretch: ArrayLike) -> NDArray[np.float64]:
+    # -- the energy and its gradient -------------------------------------------------
+    def _gent_slope(self, stretch: float) -> float:
         """dW/ds of the Gent law per unit reference volume [kPa]; inf outside its domain."""
-        s = np.asarray(stretch, dtype=float)
-        slack = self._gent_slack(s)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slope = 0.5 * self._shear_modulus * (2.0 * s - 2.0 / s**2) / slack
-        return np.where(slack > 0, slope, np.inf)
+        return kernels.gent_slope(float(stretch), self._constants)
 
     def in_domain(self, q: ArrayLike) -> bool | NDArray[np.bool_]:
         """Whether the Gent energy is finite at q (the braid is not past locking)."""
-        inside = self._gent_slack(_rows(q)[:, 0] / self.params.rest_length_mm) > 0
+        inside = np.isfinite(self._mechanical_energy(_rows(q)))
         return bool(inside[0]) if np.ndim(q) == 1 else inside
 
     def mechanical_energy(self, q: ArrayLike) -> float | NDArray[np.float64]:
@@ -274,107 +240,35 @@ class SimulatedSegment:
         return float(energy[0]) if np.ndim(q) == 1 else energy
 
     def _mechanical_energy(self, q: NDArray) -> NDArray[np.float64]:
-        p = self.params
-        slack = self._gent_slack(q[:, 0] / p.rest_length_mm)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            axial = -0.5 * self._shear_modulus * self._jm * np.log(slack)
-        axial = np.where(slack > 0, axial * p.body_area_mm2 * p.rest_length_mm, np.inf)
-        dk = q[:, 1:] - self.fabrication.rest_curvature_per_mm
-        bend = 0.5 * self._bending_stiffness * q[:, 0] * np.einsum("ni,ni->n", dk, dk)
-        com, tip = self._arc_points(q)
-        gravity = -(p.weight_mn * com + p.tip_weight_mn * tip) @ self._gravity
-        return axial + bend + gravity
-
-    @staticmethod
-    def _arc_points(q: NDArray) -> tuple[NDArray, NDArray]:
-        """Mean points and tips of the arcs in the base frame ``(n, 3)`` [mm]."""
-        lam, kx, ky = q.T
-        (g0, _), (g1, _), (g2, _) = arc_shape_functions(lam**2 * (kx**2 + ky**2))
-        com = np.column_stack([kx * lam**2 * g2, ky * lam**2 * g2, lam * g1])
-        tip = np.column_stack([kx * lam**2 * g1, ky * lam**2 * g1, lam * g0])
-        return com, tip
-
-    @staticmethod
-    def _arc_point_jacobians(q: NDArray) -> tuple[NDArray, NDArray]:
-        """∂(mean point)/∂q and ∂(tip)/∂q, each ``(n, 3, 3)`` (row: coordinate, column: λ, κx, κy)."""
-        lam = q[:, 0]
-        k = q[:, 1:]
-        k2 = np.einsum("ni,ni->n", k, k)
-        (g0, d0), (g1, d1), (g2, d2) = arc_shape_functions(lam**2 * k2)
-        du = np.column_stack([2 * lam * k2, 2 * lam**2 * k[:, 0], 2 * lam**2 * k[:, 1]])
-
-        def jacobian(g_across: NDArray, d_across: NDArray, g_along: NDArray, d_along: NDArray):
-            # rows for k_x λ² G(u) and k_y λ² G(u), then λ G'(u) along the tangent
-            across = k[:, :, None] * (lam**2 * d_across)[:, None, None] * du[:, None, :]
-            across[:, :, 0] += k * (2 * lam * g_across)[:, None]
-            across[:, 0, 1] += lam**2 * g_across
-            across[:, 1, 2] += lam**2 * g_across
-            along = (lam * d_along)[:, None] * du
-            along[:, 0] += g_along
-            return np.concatenate([across, along[:, None, :]], axis=1)
-
-        return jacobian(g2, d2, g1, d1), jacobian(g1, d1, g0, d0)
+        return kernels.energies(q, np.zeros_like(q), self._constants)
 
     def mechanical_gradient(self, q: ArrayLike) -> NDArray[np.float64]:
         """∇_q (U_axial + U_bend + U_gravity): [mN, mN·mm, mN·mm]."""
-        return _like(self._mechanical_gradient(_rows(q)), q)
-
-    def _mechanical_gradient(self, q: NDArray) -> NDArray[np.float64]:
-        p = self.params
-        lam = q[:, 0]
-        dk = q[:, 1:] - self.fabrication.rest_curvature_per_mm
-        grad = np.empty_like(q)
-        grad[:, 0] = p.body_area_mm2 * self._gent_slope(lam / p.rest_length_mm)
-        grad[:, 0] += 0.5 * self._bending_stiffness * np.einsum("ni,ni->n", dk, dk)
-        grad[:, 1:] = self._bending_stiffness * lam[:, None] * dk
-        jac_com, jac_tip = self._arc_point_jacobians(q)
-        grad -= np.einsum(
-            "nij,i->nj", p.weight_mn * jac_com + p.tip_weight_mn * jac_tip, self._gravity
-        )
-        return grad
+        return _like(kernels.mechanical_gradients(_rows(q), self._constants), q)
 
     def chamber_lengths(self, q: ArrayLike) -> NDArray[np.float64]:
         """l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)) [mm]."""
-        return _like(self._chamber_lengths(_rows(q)), q)
-
-    def _chamber_lengths(self, q: NDArray) -> NDArray[np.float64]:
-        f = self.fabrication
-        bend = np.outer(q[:, 1], np.cos(f.angles_rad)) + np.outer(q[:, 2], np.sin(f.angles_rad))
-        return q[:, :1] * (1 - f.offsets_mm * bend)
+        return _like(kernels.all_chamber_lengths(_rows(q), self._constants), q)
 
     def input_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
         """B(q), B_ij = A_j ∂l_j/∂q_i: the generalised force of unit pressure in chamber j."""
-        return _like(self._input_matrix(_rows(q)), q)
-
-    def _input_matrix(self, q: NDArray) -> NDArray[np.float64]:
-        f = self.fabrication
-        cos, sin = np.cos(f.angles_rad), np.sin(f.angles_rad)
-        lam = q[:, :1]
-        dl = np.stack(
-            [
-                1 - f.offsets_mm * (q[:, 1:2] * cos + q[:, 2:3] * sin),
-                -lam * f.offsets_mm * cos,
-                -lam * f.offsets_mm * sin,
-            ],
-            axis=1,
-        )
-        return dl * f.areas_mm2
+        return _like(kernels.input_matrices(_rows(q), self._constants), q)
 
     def energy(self, q: ArrayLike, pressures_kpa: ArrayLike) -> float | NDArray[np.float64]:
         """U(q; p) = U_mech(q) - Σ p_i A_i l_i(q) [µJ]."""
-        energy = self._energy(_rows(q), _rows(pressures_kpa))
+        q_rows, p_rows = np.broadcast_arrays(_rows(q), _rows(pressures_kpa))
+        energy = kernels.energies(
+            np.ascontiguousarray(q_rows), np.ascontiguousarray(p_rows), self._constants
+        )
         return float(energy[0]) if np.ndim(q) == 1 else energy
-
-    def _energy(self, q: NDArray, p: NDArray) -> NDArray[np.float64]:
-        work = np.einsum("nj,nj->n", p * self.fabrication.areas_mm2, self._chamber_lengths(q))
-        return self._mechanical_energy(q) - work
 
     def gradient(self, q: ArrayLike, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """∇_q U(q; p) = ∇U_mech(q) - B(q) p; zero at equilibrium (equation 3)."""
-        return _like(self._gradient(_rows(q), _rows(pressures_kpa)), q)
-
-    def _gradient(self, q: NDArray, p: NDArray) -> NDArray[np.float64]:
-        return self._mechanical_gradient(q) - np.einsum("nij,nj->ni", self._input_matrix(q), p)
+        q_rows, p_rows = np.broadcast_arrays(_rows(q), _rows(pressures_kpa))
+        grads = kernels.gradients(
+            np.ascontiguousarray(q_rows), np.ascontiguousarray(p_rows), self._constants
+        )
+        return _like(grads, q)
 
     # -- forward and inverse maps ----------------------------------------------------
     def equilibrium(
@@ -382,72 +276,23 @@ class SimulatedSegment:
     ) -> NDArray[np.float64]:
         """q*(p) = argmin_q U(q; p) for one pressure vector ``(3,)`` or many ``(n, 3)``.
 
-        Damped Newton on ∇U with the Hessian by central differences, run on
-        every point at once; a point leaves the iteration when its Newton step
-        is below ``tol`` relative to q's scale. ``start`` (the same shape as
-        the pressures, or one state for all) warm-starts the search; by
+        Damped Newton on ∇U with the Hessian by central differences and Armijo
+        backtracking, compiled, one point after another at microseconds a point
+        (:func:`pdmap.physics.segment_kernels.solve`); a point is done when its
+        Newton step is below ``tol`` relative to q's scale. ``start`` (the same
+        shape as the pressures, or one state for all) warm-starts the search; by
         default the rest shape.
         """
         p = _rows(pressures_kpa)
-        lam0 = self.params.rest_length_mm
-        rest = np.array([lam0, *self.fabrication.rest_curvature_per_mm])
-        q = np.array(np.broadcast_to(rest if start is None else start, p.shape), dtype=float)
-        scale = np.array([lam0, 1.0 / lam0, 1.0 / lam0])
-        energy = self._energy(q, p)
-        active = np.arange(len(p))
-        for _ in range(100):
-            if active.size == 0:
-                return _like(q, pressures_kpa)
-            qa, pa, ea = q[active], p[active], energy[active]
-            g = self._gradient(qa, pa)
-            step = self._newton_step(self._hessian(qa, pa, scale), g)
-            converged = np.all(np.abs(step) < tol * scale, axis=1)
-            q[active[converged]] = qa[converged] + step[converged]
-            moving = ~converged
-            active, qa, pa, ea, g, step = (a[moving] for a in (active, qa, pa, ea, g, step))
-            q[active], energy[active] = self._line_search(qa, pa, ea, g, step)
-        if active.size == 0:
-            return _like(q, pressures_kpa)
-        raise RuntimeError(f"equilibrium did not converge at p={p[active[0]]}")
-
-    def _line_search(
-        self, q: NDArray, p: NDArray, energy: NDArray, g: NDArray, step: NDArray
-    ) -> tuple[NDArray, NDArray]:
-        """Armijo backtracking along each Newton step; near the minimum U is flat to
-        rounding, which is allowed for."""
-        t = np.ones(len(q))
-        trial = q + step
-        e_trial = self._energy(trial, p)
-        slope = np.einsum("ni,ni->n", g, step)
-        rounding = 1e-12 * np.abs(energy)
-
-        def too_high() -> NDArray[np.bool_]:
-            return (e_trial > energy + 1e-4 * t * slope + rounding) & (t > 1e-6)
-
-        while (shrink := too_high()).any():
-            t[shrink] *= 0.5
-            trial[shrink] = q[shrink] + t[shrink, None] * step[shrink]
-            e_trial[shrink] = self._energy(trial[shrink], p[shrink])
-        if not np.all(np.isfinite(e_trial)):
-            bad = p[~np.isfinite(e_trial)][0]
+        rest = np.array([self.params.rest_length_mm, *self.fabrication.rest_curvature_per_mm])
+        starts = np.array(np.broadcast_to(rest if start is None else start, p.shape), dtype=float)
+        q, outcome = kernels.solve_all(starts, np.ascontiguousarray(p), self._constants, tol)
+        if (outcome == kernels.LEFT_DOMAIN).any():
+            bad = p[np.argmax(outcome == kernels.LEFT_DOMAIN)]
             raise RuntimeError(f"equilibrium left the material's domain at p={bad}")
-        return trial, e_trial
-
-    def _hessian(self, q: NDArray, p: NDArray, scale: NDArray) -> NDArray:
-        """∂²U/∂q² ``(n, 3, 3)`` by central differences of the gradient, all six in one call."""
-        dq = np.diag(1e-6 * scale)  # row i: the step along coordinate i
-        shifted = np.concatenate([q + dq[i] for i in range(3)] + [q - dq[i] for i in range(3)])
-        grads = self._gradient(shifted, np.tile(p, (6, 1))).reshape(2, 3, len(q), 3)
-        h = ((grads[0] - grads[1]) / (2 * np.diag(dq))[:, None, None]).transpose(1, 2, 0)
-        return 0.5 * (h + h.transpose(0, 2, 1))
-
-    @staticmethod
-    def _newton_step(h: NDArray, g: NDArray) -> NDArray:
-        """Newton steps, made descent directions where a Hessian is not positive definite."""
-        values, vectors = np.linalg.eigh(h)
-        floor = 1e-8 * np.maximum(np.abs(values).max(axis=1), 1.0)
-        along = np.einsum("nji,nj->ni", vectors, g) / np.maximum(np.abs(values), floor[:, None])
-        return -np.einsum("nij,nj->ni", vectors, along)
+        if (outcome == kernels.NOT_CONVERGED).any():
+            raise RuntimeError(f"equilibrium did not converge at p={p[np.argmax(outcome != 0)]}")
+        return _like(q, pressures_kpa)
 
     def pressures(self, q: ArrayLike) -> NDArray[np.float64]:
         """Exact inverse p = f(q) = B(q)⁻¹ ∇U_mech(q) of the hysteresis-free model [kPa].
@@ -455,9 +300,7 @@ class SimulatedSegment:
         Valid as a physical pressure only where every p_i ≥ 0.
         """
         rows = _rows(q)
-        solved = np.linalg.solve(
-            self._input_matrix(rows), self._mechanical_gradient(rows)[..., None]
-        )
+        solved = np.linalg.solve(self.input_matrix(rows), self.mechanical_gradient(rows)[..., None])
         return _like(solved[..., 0], q)
 
     def planar_equilibrium(
@@ -491,9 +334,9 @@ class SimulatedSegment:
 
         def solve(ky: NDArray) -> tuple[NDArray, NDArray]:
             q = np.column_stack([lam.ravel(), -kappa.ravel(), ky])
-            b = self._input_matrix(q)
+            b = self.input_matrix(q)
             b2 = np.stack([b[:, :, 0], b[:, :, 1] + b[:, :, 2]], axis=-1)  # p2 = p3 = p23
-            g = self._mechanical_gradient(q)
+            g = self.mechanical_gradient(q)
             p = np.linalg.solve(b2[:, :2], g[:, :2, None])[..., 0]
             return p, g[:, 2] - np.einsum("nj,nj->n", b2[:, 2], p)
 
