@@ -2,7 +2,7 @@
 #   make reproduce   set up .venv, run every notebook, write results/
 #   make test        set up .venv, run the test suite (notebooks included, small sizes)
 #   make lab         open JupyterLab on notebooks/
-#   make bench       speed of pdmap.SOM against MiniSom and xpysom (benchmarks/README.md)
+#   make bench       speed against peers: the SOM, prediction, the simulated rig, vision (benchmarks/README.md)
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
@@ -32,6 +32,8 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install -q -r benchmarks/requirements.txt
 	$(BIN)/python benchmarks/bench_som.py
 	$(BIN)/python benchmarks/bench_predict.py
+	$(BIN)/python benchmarks/bench_simulator.py
+	$(BIN)/python benchmarks/bench_vision.py
 
 lab: $(STAMP)
 	env -u MPLBACKEND $(BIN)/jupyter lab --notebook-dir=notebooks  # figures inline, not Agg

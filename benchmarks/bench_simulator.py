@@ -45,7 +45,9 @@ def steady_states() -> None:
         sample = points[:: max(1, len(points) // 200)]  # the per-point loop on a subset, scaled
         single = seconds(lambda s=sample: [segment.equilibrium(p) for p in s], repeats=1)
         single *= len(points) / len(sample)
-        print(f"| {name} | {len(points)} | {batched:.3f} | {single:.2f} | {single / batched:.0f}x |")
+        print(
+            f"| {name} | {len(points)} | {batched:.3f} | {single:.2f} | {single / batched:.0f}x |"
+        )
 
 
 def rig_sample(n_samples: int = 100) -> None:
