@@ -174,3 +174,12 @@ def test_the_default_against_the_tuned_baselines_on_a_drawn_robot():
     assert default < 0.9 * unsmoothed
     assert default < 0.7 * paper
     assert default <= 1.2 * best_baseline
+
+
+def test_a_tuned_baseline_refuses_training_rows_it_cannot_use():
+    rows = np.random.default_rng(0).random((50, 4))
+    rows[7, 2] = np.nan
+    with pytest.raises(ValueError, match="training row 7 is not finite"):
+        evaluation.tuned(evaluation.POLYNOMIAL)(rows, 0)
+    with pytest.raises(ValueError, match=r"must be \(n >= 2, d\)"):
+        evaluation.tuned(evaluation.KNN)(rows[:1], 0)

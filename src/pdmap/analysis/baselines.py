@@ -95,15 +95,34 @@ def _polynomial(
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import PolynomialFeatures
 
-    model = make_pipeline(PolynomialFeatures(degree), Ridge(alpha=ridge)).fit(x, y)
-    return model.predict, ""
+    with _checked_once():
+        model = make_pipeline(PolynomialFeatures(degree), Ridge(alpha=ridge)).fit(x, y)
+    return _unchecked(model.predict), ""
 
 
 def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Callable, str]:  # noqa: ARG001
     from sklearn.neighbors import KNeighborsRegressor
 
-    model = KNeighborsRegressor(n_neighbors=min(k, len(x)), weights=weights).fit(x, y)
-    return model.predict, ""
+    with _checked_once():
+        model = KNeighborsRegressor(n_neighbors=min(k, len(x)), weights=weights).fit(x, y)
+    return _unchecked(model.predict), ""
+
+
+def _checked_once():
+    """scikit-learn without its per-call checks of parameters and finite values: the cross-
+    validation fits hundreds of small models on arrays checked once, in :func:`tuned`
+    (the checks took about half of each fit's time)."""
+    import sklearn
+
+    return sklearn.config_context(assume_finite=True, skip_parameter_validation=True)
+
+
+def _unchecked(predict: Callable[[NDArray], NDArray]) -> Callable[[NDArray], NDArray]:
+    def unchecked(x: NDArray) -> NDArray:
+        with _checked_once():
+            return predict(x)
+
+    return unchecked
 
 
 #: The Gaussian process is fitted on at most this many training samples, drawn with the seed
@@ -208,6 +227,12 @@ def tuned(baseline: Baseline) -> Predictor:
     """
 
     def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or len(X) < 2:
+            raise ValueError(f"{baseline.name}: training rows must be (n >= 2, d), got {X.shape}")
+        if not np.isfinite(X).all():
+            row = int(np.argmin(np.isfinite(X).all(axis=1)))
+            raise ValueError(f"{baseline.name}: training row {row} is not finite: {X[row]}")
         offset, span = X.min(axis=0), training_span(X)
         scaled = (X - offset) / span
         folds: dict = {}  # fitted completers by (setting, fold), shared by every pattern
