@@ -222,7 +222,7 @@ def arc_pixels(
 def scale_mm_per_px(frames: Frameset, mask: NDArray[np.bool_], calibration: Calibration) -> float:
     if calibration.mm_per_px is not None:
         return calibration.mm_per_px
-    depth = frames.depth_mm[mask]
+    depth = frames.depth_raw[mask] * (frames.depth_scale_m * 1e3)  # the body's pixels only
     depth = depth[depth > 0]
     return float(np.median(depth)) / frames.intrinsics.fx
 

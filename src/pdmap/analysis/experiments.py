@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap.analysis.baselines import predictor_for
+from pdmap.analysis.baselines import MINISOM_NAME, RBF, predictor_for
 from pdmap.analysis.metrics import score
 from pdmap.analysis.robots import measured
 
@@ -61,12 +61,19 @@ def run_case(case: Case, data: dict) -> dict[str, float | str | int]:
 def run_cases(cases: list[Case], data: dict, workers: int | None = None) -> list[dict]:
     """Score every case on ``workers`` processes (default: every core); results in case order."""
     from concurrent.futures import ProcessPoolExecutor
-    from functools import partial
 
     if workers == 1:
         return [run_case(case, data) for case in cases]
+    # the slowest cases first, so that no long one starts last and runs alone
+    order = sorted(range(len(cases)), key=lambda k: -_EXPECTED_COST.get(cases[k].method, 1))
     with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
-        return list(pool.map(partial(run_case, data=data), cases, chunksize=1))
+        running = {k: pool.submit(run_case, cases[k], data) for k in order}
+        return [running[k].result() for k in range(len(cases))]
+
+
+#: Rough cost of a case relative to a map's, to schedule the slowest first (MiniSom trains
+#: in pure Python; the RBF's cross-validation solves hundreds of dense systems).
+_EXPECTED_COST = {MINISOM_NAME: 20, RBF.name: 3}
 
 
 def _one_blas_thread() -> None:

@@ -152,13 +152,10 @@ class CameraNoise:
         start_color, start_depth = np.random.default_rng([self.seed, frame_number]).integers(
             0, (color.size + 1, depth_mm.size + 1)
         )
-        noisy = np.add(color, _window(color_bank, start_color, color.shape), dtype=np.int16)
-        noisy_depth = np.add(
-            depth_mm, _window(depth_bank, start_depth, depth_mm.shape), dtype=np.int32
-        )
+        # one saturating pass each: sums below 0 or above the dtype's range are clipped
         return (
-            np.clip(noisy, 0, 255, out=noisy).astype(np.uint8),
-            np.clip(noisy_depth, 0, 65535, out=noisy_depth).astype(np.uint16),
+            cv2.add(color, _window(color_bank, start_color, color.shape), dtype=cv2.CV_8U),
+            cv2.add(depth_mm, _window(depth_bank, start_depth, depth_mm.shape), dtype=cv2.CV_16U),
         )
 
 
