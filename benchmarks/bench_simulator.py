@@ -8,7 +8,8 @@ at once (``SimulatedSegment.equilibrium`` on an ``(n, 3)`` array) and one
 point after another (the same solver called per point, as the simulator did
 before it was vectorised); then one babbling sample of the simulated rig,
 step by step (advance through valve, hysteresis and creep; render colour and
-depth; seeded camera noise; vision), over a 100-sample ramp.
+depth; seeded camera noise; vision), over the first 200 samples of the shipped
+babbling run (4 samples a second).
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ def steady_states() -> None:
         )
 
 
-def rig_sample(n_samples: int = 100) -> None:
-    times, commands = babbling.planar_babbling(n_samples, 4.0 * n_samples / 734, 100.0)
+def rig_sample(n_samples: int = 200) -> None:
+    times, commands = babbling.planar_babbling(734, 4.0, 100.0)  # the shipped run, 4 Hz
+    times, commands = times[:n_samples], commands[:n_samples]
     steps = np.diff(times, append=times[-1] + times[1] - times[0])
     noise = render.CameraNoise(seed=0)
     parts = dict.fromkeys(("advance", "render", "camera noise", "vision"), 0.0)
