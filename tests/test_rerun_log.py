@@ -72,3 +72,25 @@ def test_a_log_left_unfinished_leaves_no_temporary_and_keeps_the_previous_file(t
 
     gc.collect()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.rrd"]
+
+
+def test_logged_frames_are_jpegs_that_decode_to_the_frame(tmp_path):
+    import cv2
+
+    path = tmp_path / "s.rrd"
+    log = SessionLog(path, recording_id="test-run", provenance={})
+    frame = np.zeros((48, 64, 3), np.uint8)
+    frame[:, 32:] = (40, 120, 240)  # BGR orange on the right half
+    log.log_sample(1, 0.0, frame, [0.0, 0.0, 0.0], np.nan, np.nan)
+    log.close()
+    _, tables = read(path)
+    image = tables["/camera/image"]
+    blob = next(c for c in image.column_names if c.endswith(":blob"))
+    media = next(c for c in image.column_names if c.endswith(":media_type"))
+    assert image.column(media).to_pylist()[0] == ["image/jpeg"]
+    encoded = np.frombuffer(bytes(image.column(blob).to_pylist()[0][0]), np.uint8)
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+    assert decoded.shape == frame.shape
+    assert (
+        np.abs(decoded.astype(int) - frame).mean() < 3
+    )  # JPEG at quality 85, channels not swapped

@@ -13,6 +13,7 @@ import weakref
 from pathlib import Path
 from typing import Any, Self
 
+import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -135,7 +136,7 @@ class SessionLog(_RrdFile):
         s = self.stream
         s.set_time("frame", sequence=int(frame_number))
         s.set_time("time", duration=float(time_s))
-        s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
+        s.log("/camera/image", _jpeg(color_bgr))
         if arc_px is not None:
             s.log("/camera/arc", rr.LineStrips2D([arc_px], colors=[[0, 120, 255]], radii=1.5))
         s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
@@ -157,6 +158,17 @@ class SessionLog(_RrdFile):
             measurement.kappa_per_mm,
             measurement.arc_px if measurement.found else None,
         )
+
+
+def _jpeg(color_bgr: NDArray[np.uint8], quality: int = 85) -> rr.EncodedImage:
+    """A BGR frame as a JPEG image for Rerun, encoded by OpenCV (a quarter of the time of
+    ``rr.Image.compress``, which converts to RGB and goes through PIL)."""
+    ok, encoded = cv2.imencode(
+        ".jpg", np.ascontiguousarray(color_bgr), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {color_bgr.shape} frame as JPEG")
+    return rr.EncodedImage(contents=encoded.tobytes(), media_type="image/jpeg")
 
 
 def lattice_blueprint() -> rrb.Blueprint:
@@ -271,7 +283,7 @@ class ControlLog(_RrdFile):
     ) -> None:
         s = self.stream
         s.set_time("step", sequence=self.step)
-        s.log("/camera/image", rr.Image(color_bgr, color_model="BGR").compress(jpeg_quality=85))
+        s.log("/camera/image", _jpeg(color_bgr))
         s.log("/robot/target", _backbone(*target, color=(60, 200, 40), radius=1.5))
         s.log("/robot/reached", _backbone(*reached))
         s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
