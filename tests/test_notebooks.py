@@ -1,6 +1,7 @@
 """Every notebook runs headless through papermill, with small parameters, into a temporary folder."""
 
 import json
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -61,14 +62,31 @@ TWICE = {
 }
 
 
-def run(notebook: Path, tmp_path: Path, **parameters) -> Path:
-    """Execute a notebook with its writes redirected into tmp_path."""
+def redirected(notebook: Path, tmp_path: Path, **parameters) -> tuple[Path, Path, dict]:
+    """The notebook, where its executed copy goes and its parameters, with its writes
+    redirected into tmp_path."""
     known = pm.inspect_notebook(str(notebook))
     redirect = {"results_dir": tmp_path / "results", "dataset_dir": tmp_path / "processed"}
     parameters = {**{k: str(v) for k, v in redirect.items() if k in known}, **parameters}
-    executed = tmp_path / notebook.name
+    return notebook, tmp_path / notebook.name, parameters
+
+
+def run(notebook: Path, tmp_path: Path, **parameters) -> Path:
+    """Execute a notebook with its writes redirected into tmp_path."""
+    notebook, executed, parameters = redirected(notebook, tmp_path, **parameters)
     notebooks.run(notebook, executed, parameters, timeout_s=900)
     return executed
+
+
+def run_side_by_side(notebook: Path, folders: list[Path], **parameters) -> None:
+    """The same notebook run into each folder at the same time (one kernel per folder)."""
+    with ProcessPoolExecutor(len(folders)) as pool:
+        running = [
+            pool.submit(notebooks.run, *redirected(notebook, folder, **parameters), 900)
+            for folder in folders
+        ]
+        for done in running:
+            done.result()
 
 
 def test_every_notebook_has_small_parameters():
@@ -78,13 +96,12 @@ def test_every_notebook_has_small_parameters():
 
 @pytest.mark.parametrize("notebook", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
-    run(notebook, tmp_path, **SMALL[notebook.stem])
-    if (
-        notebook.stem in TWICE
-    ):  # the same inputs give the same bytes: make reproduce leaves git clean
+    if notebook.stem not in TWICE:
+        run(notebook, tmp_path, **SMALL[notebook.stem])
+    else:  # the same inputs give the same bytes: make reproduce leaves git clean
         again = tmp_path / "again"
         again.mkdir()
-        run(notebook, again, **SMALL[notebook.stem])
+        run_side_by_side(notebook, [tmp_path, again], **SMALL[notebook.stem])
         for first in sorted((tmp_path / "results").rglob("*")):
             if first.is_file() and first.parent.name in ("figures", "tables"):
                 second = again / "results" / first.relative_to(tmp_path / "results")
