@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pdmap.analysis import case_cache
 from pdmap.analysis.baselines import MINISOM_NAME, RBF, predictor_for
 from pdmap.analysis.metrics import score
 from pdmap.analysis.robots import measured
@@ -58,17 +60,44 @@ def run_case(case: Case, data: dict) -> dict[str, float | str | int]:
     }
 
 
-def run_cases(cases: list[Case], data: dict, workers: int | None = None) -> list[dict]:
-    """Score every case on ``workers`` processes (default: every core); results in case order."""
+def run_cases(
+    cases: list[Case], data: dict, workers: int | None = None, cache: str | Path | None = None
+) -> list[dict]:
+    """Score every case on ``workers`` processes (default: every core); results in case order.
+
+    ``cache`` (optional): a folder of scored cases (:mod:`pdmap.analysis.case_cache`); a case
+    whose key (the case, its robot's data, pdmap's code) is there is not scored again, and
+    every case scored here is stored there.
+    """
     from concurrent.futures import ProcessPoolExecutor
 
-    if workers == 1:
-        return [run_case(case, data) for case in cases]
+    keys = _keys(cases, data) if cache is not None else [None] * len(cases)
+    rows = {k: case_cache.load(cache, key) for k, key in enumerate(keys) if key is not None}
+    todo = [k for k in range(len(cases)) if rows.get(k) is None]
     # the slowest cases first, so that no long one starts last and runs alone
-    order = sorted(range(len(cases)), key=lambda k: -_EXPECTED_COST.get(cases[k].method, 1))
+    todo.sort(key=lambda k: -_EXPECTED_COST.get(cases[k].method, 1))
+    if workers == 1 or len(todo) <= 1:
+        scored = ((k, run_case(cases[k], data)) for k in todo)
+        for k, row in scored:
+            rows[k] = _kept(cache, keys[k], row)
+        return [rows[k] for k in range(len(cases))]
     with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
-        running = {k: pool.submit(run_case, cases[k], data) for k in order}
-        return [running[k].result() for k in range(len(cases))]
+        running = {k: pool.submit(run_case, cases[k], data) for k in todo}
+        for k in todo:
+            rows[k] = _kept(cache, keys[k], running[k].result())
+    return [rows[k] for k in range(len(cases))]
+
+
+def _keys(cases: list[Case], data: dict) -> list[str]:
+    """Each case's cache key; each robot's data is hashed once."""
+    robots = {name: case_cache.canonical(data[name]) for name in {c.robot for c in cases}}
+    return [case_cache.key(case, robots[case.robot]) for case in cases]
+
+
+def _kept(cache: str | Path | None, key: str | None, row: dict) -> dict:
+    if cache is not None and key is not None:
+        case_cache.store(cache, key, row)
+    return row
 
 
 #: Rough cost of a case relative to a map's, to schedule the slowest first (MiniSom trains

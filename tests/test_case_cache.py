@@ -1,0 +1,77 @@
+"""Scored cases reused from disk only for the very computation that made them."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pdmap.analysis import case_cache, experiments
+from pdmap.analysis.evaluation import METHOD_NAMES, Case
+
+
+@pytest.fixture
+def data():
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0, 100, (120, 2))
+    q = np.column_stack([120 + 0.2 * p.sum(axis=1), 1e-4 * (p[:, 0] - p[:, 1])])
+    X = np.column_stack([p, q])
+    return {"r": {"X": X, "pressures": p[:20], "states": q[:20], "segment": None}}
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    calls = []
+    scorer = experiments.run_case
+
+    def run_case(case, data):
+        calls.append(case)
+        return scorer(case, data)
+
+    monkeypatch.setattr(experiments, "run_case", run_case)
+    return calls
+
+
+CASES = [Case("r", METHOD_NAMES[1], seed, lattice=5) for seed in (0, 1)]
+
+
+def test_a_second_run_reuses_every_row_exactly(tmp_path, data, counted):
+    first = experiments.run_cases(CASES, data, workers=1, cache=tmp_path)
+    assert len(counted) == 2
+    second = experiments.run_cases(CASES, data, workers=1, cache=tmp_path)
+    assert len(counted) == 2  # nothing scored again
+    np.testing.assert_equal(second, first)  # NaN for NaN
+    assert first[0]["heldout_p_rms_p1"] > 0
+
+
+def test_other_data_or_another_case_is_scored_anew(tmp_path, data, counted):
+    experiments.run_cases(CASES, data, workers=1, cache=tmp_path)
+    moved = {"r": {**data["r"], "pressures": data["r"]["pressures"] + 1.0}}
+    experiments.run_cases(CASES, moved, workers=1, cache=tmp_path)
+    assert len(counted) == 4
+    experiments.run_cases(
+        [Case("r", METHOD_NAMES[1], 2, lattice=5)], data, workers=1, cache=tmp_path
+    )
+    assert len(counted) == 5
+
+
+def test_an_unreadable_row_is_scored_again_and_older_code_is_removed(tmp_path, data, counted):
+    experiments.run_cases(CASES[:1], data, workers=1, cache=tmp_path)
+    (stored,) = (tmp_path / case_cache.code_version()).glob("*.json")
+    stored.write_text("{not json")
+    stale = tmp_path / "0123456789abcdef"
+    stale.mkdir()
+    (stale / "old.json").write_text(json.dumps({"method": "old"}))
+    rows = experiments.run_cases(CASES[:1], data, workers=1, cache=tmp_path)
+    assert len(counted) == 2
+    np.testing.assert_equal(json.loads(stored.read_text()), rows[0])
+    assert not stale.exists()
+
+
+def test_keys_follow_every_input():
+    a = np.arange(6.0).reshape(3, 2)
+    assert case_cache.key(a) == case_cache.key(a.copy())
+    assert case_cache.key(a) != case_cache.key(a + 1e-12)
+    assert case_cache.key(a) != case_cache.key(a.astype(np.float32))
+    assert case_cache.key(CASES[0]) != case_cache.key(CASES[1])
+    with pytest.raises(TypeError, match="cannot key a case on a"):
+        case_cache.key(object())
