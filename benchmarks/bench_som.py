@@ -26,6 +26,22 @@ from pdmap import SOM
 from pdmap.som import schedule, time_constant_for
 
 
+def PAPER_RULE(**options) -> SOM:
+    """pdmap's map on the schedule the peers run: σ 30 -> 1 and γ 0.5 -> 0.01 by equation 8,
+    training only (no read-out smoothing, which no peer has)."""
+    return SOM(
+        60,
+        60,
+        seed=0,
+        sigma=30.0,
+        sigma_final=1.0,
+        gamma=0.5,
+        gamma_final=0.01,
+        smoothing=None,
+        **options,
+    )
+
+
 def ramp_data(n: int, seed: int = 0) -> np.ndarray:
     """Triangular pressure ramps (periods 97 and 367 samples per 734) and smooth λ, κ, scaled."""
     rng = np.random.default_rng(seed)
@@ -72,7 +88,7 @@ def bench_online(x, epochs, repeats):
     n_steps = epochs * len(x)
 
     def run_pdmap():
-        return SOM(60, 60, seed=0, sigma=30.0, init=w0).fit(x, epochs=epochs).weights_
+        return PAPER_RULE(init=w0).fit(x, epochs=epochs).weights_
 
     eta = time_constant_for(n_steps)
     sig, gam = schedule(30.0, 1.0, eta, n_steps), schedule(0.5, 0.01, eta, n_steps)
@@ -110,7 +126,7 @@ def bench_batch(x, epochs, repeats, peer_repeats):
     eta = time_constant_for(epochs, final_gap=(last_sigma - 1.0) / 29.0)
 
     def run_pdmap():
-        som = SOM(60, 60, seed=0, sigma=30.0, eta=eta, init=w0)
+        som = PAPER_RULE(eta=eta, init=w0)
         return som.fit(x, "batch", epochs).weights_
 
     def run_xpysom():
@@ -142,7 +158,7 @@ from bench_som import ramp_data
 from pdmap import SOM
 x = ramp_data(1_000_000)
 start = time.perf_counter()
-SOM(60, 60, seed=0).fit(x, mode="batch", epochs=10)
+SOM(60, 60, seed=0, smoothing=None).fit(x, mode="batch", epochs=10)
 print(time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
