@@ -137,8 +137,9 @@ class Measurement:
 def body_mask(color_bgr: NDArray[np.uint8], rules: Segmentation | None = None) -> NDArray[np.bool_]:
     """Body pixels (default orange: red high, blue low)."""
     rules = rules or Segmentation()
-    blue, red = (_channel(color_bgr, rules.body_channels[k]) for k in (0, 2))
-    return (red - blue > rules.body_red_minus_blue) & (red > rules.body_red_min)
+    planes = cv2.split(color_bgr)
+    blue, red = planes[rules.body_channels[0]], planes[rules.body_channels[2]]
+    return (_difference(red, blue) > rules.body_red_minus_blue) & (red > rules.body_red_min)
 
 
 def marker_mask(
@@ -146,15 +147,16 @@ def marker_mask(
 ) -> NDArray[np.bool_]:
     """Marker pixels (default green: green well above red and blue)."""
     rules = rules or Segmentation()
-    blue, green, red = (_channel(color_bgr, k) for k in rules.marker_channels)
-    return (green - np.maximum(blue, red) > rules.marker_green_margin) & (
+    planes = cv2.split(color_bgr)
+    blue, green, red = (planes[k] for k in rules.marker_channels)
+    return (_difference(green, cv2.max(blue, red)) > rules.marker_green_margin) & (
         green > rules.marker_green_min
     )
 
 
-def _channel(color_bgr: NDArray[np.uint8], index: int) -> NDArray[np.int16]:
-    """One colour channel as signed integers (differences of channels may be negative)."""
-    return color_bgr[..., index].astype(np.int16)
+def _difference(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> NDArray[np.int16]:
+    """a - b of two channels as signed integers, in one pass (it may be negative)."""
+    return cv2.subtract(a, b, dtype=cv2.CV_16S)
 
 
 def mask_overlay(
