@@ -139,12 +139,15 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"stopped: {', '.join(failed)} failed; later notebooks need their results")
                 return 1
     after = _snapshot(paths.RESULTS)
-    written = [p for p, t in after.items() if before.get(p) != t and p.parent.name != "notebooks"]
+    written = [p for p, t in after.items() if before.get(p) != t]
     kinds: dict[str, int] = {}
-    for p in written:
-        kinds[p.parent.name] = kinds.get(p.parent.name, 0) + 1
+    for p in written:  # results/<kind>/<file>: figures, tables, models, rerun logs (not caches)
+        parts = p.relative_to(paths.RESULTS).parts
+        if len(parts) == 2 and parts[0] != "notebooks":
+            kinds[parts[0]] = kinds.get(parts[0], 0) + 1
     summary = ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items())) or "nothing new"
-    print(f"{len(chosen)} notebooks in {time.perf_counter() - start:.0f} s; wrote {summary}")
+    count = f"{len(chosen)} notebook{'s' if len(chosen) != 1 else ''}"
+    print(f"{count} in {time.perf_counter() - start:.0f} s; wrote {summary}")
     return 0
 
 
