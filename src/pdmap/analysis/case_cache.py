@@ -4,7 +4,7 @@ Notebook 05 scores hundreds of cases (a method, a training set, a seed); a
 student who changes one parameter changes a few of them. A case's key hashes
 the case itself, its robot's data (the training rows or their noise-free
 version, the held-out targets, the segment and its dynamics), pdmap's source
-code and the versions of the libraries the methods use: any change to any of
+code (but the repository tooling and the figures) and the versions of the libraries the methods use: any change to any of
 them is another key, so a stored row is only ever reused for the very
 computation that made it. Rows are JSON (floats round-trip exactly), written
 atomically; rows of an older code version are removed when a new one is
@@ -29,12 +29,18 @@ from pdmap import atomic
 LIBRARIES = ("numpy", "scipy", "scikit-learn", "minisom", "numba")
 
 
+#: Parts of pdmap that never change a score: repository tooling and figures.
+NOT_SCORING = ("_repo", "drawing")
+
+
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """A hash of pdmap's source files and of :data:`LIBRARIES`' versions."""
+    """A hash of pdmap's source files (but :data:`NOT_SCORING`) and of :data:`LIBRARIES`' versions."""
     digest = hashlib.sha256()
     package = Path(__file__).resolve().parents[1]
     for source in sorted(package.rglob("*.py")):
+        if source.relative_to(package).parts[0] in NOT_SCORING:
+            continue
         digest.update(source.relative_to(package).as_posix().encode())
         digest.update(source.read_bytes())
     for library in LIBRARIES:
