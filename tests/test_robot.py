@@ -105,3 +105,24 @@ def test_invalid_parameters_are_rejected():
         SegmentParameters(mount="sideways")
     with pytest.raises(ValueError, match="inside the body"):
         SegmentParameters(chamber_offset_mm=12.0)
+
+
+@pytest.mark.parametrize("bad", [[50.0, 20.0], [[1.0, 2.0, 3.0, 4.0]], np.zeros((2, 3, 3)), 5.0])
+def test_points_of_the_wrong_shape_are_refused_not_read_past(built, bad):
+    with pytest.raises(ValueError, match=r"expected one point \(3,\) or points \(n, 3\)"):
+        built.equilibrium(bad)
+    with pytest.raises(ValueError, match="expected one point"):
+        built.gradient(bad, [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="expected one point"):
+        built.pressures(bad)
+
+
+def test_many_points_at_once_equal_one_at_a_time(built):
+    pressures = np.random.default_rng(2).uniform(0, 120, (6, 3))
+    together = built.equilibrium(pressures)
+    np.testing.assert_allclose(
+        together, [built.equilibrium(p) for p in pressures], rtol=0, atol=1e-12
+    )
+    lam, kappa = built.planar_equilibrium(pressures[:, 0], pressures[:, 1])
+    back = built.planar_pressures(lam, kappa)
+    np.testing.assert_allclose(np.column_stack(back), pressures[:, :2], atol=1e-6)

@@ -159,8 +159,15 @@ def arc_shape_functions(u: ArrayLike) -> tuple[tuple[NDArray, NDArray], ...]:
 
 
 def _rows(x: ArrayLike) -> NDArray[np.float64]:
-    """Points as rows ``(n, 3)``: one state or pressure vector becomes one row."""
-    return np.atleast_2d(np.asarray(x, dtype=float))
+    """Points as rows ``(n, 3)``: one state or pressure vector becomes one row. Anything
+    else is refused here (the compiled kernels do not check the lengths they index)."""
+    rows = np.atleast_2d(np.asarray(x, dtype=float))
+    if rows.ndim != 2 or rows.shape[1] != 3:
+        raise ValueError(
+            f"expected one point (3,) or points (n, 3) (λ, κx, κy or p1, p2, p3), got shape "
+            f"{np.shape(x)}"
+        )
+    return rows
 
 
 def _like(result: NDArray, x: ArrayLike) -> NDArray:
