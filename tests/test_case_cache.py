@@ -75,3 +75,10 @@ def test_keys_follow_every_input():
     assert case_cache.key(CASES[0]) != case_cache.key(CASES[1])
     with pytest.raises(TypeError, match="cannot key a case on a"):
         case_cache.key(object())
+
+
+def test_cases_scored_in_a_pool_are_reused_in_order(tmp_path, data):
+    first = experiments.run_cases(CASES, data, workers=2, cache=tmp_path)
+    again = experiments.run_cases(CASES[::-1], data, workers=2, cache=tmp_path)
+    np.testing.assert_equal(again, first[::-1])
+    assert [row["seed"] for row in first] == [0, 1]

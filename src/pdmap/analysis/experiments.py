@@ -76,15 +76,14 @@ def run_cases(
     todo = [k for k in range(len(cases)) if rows.get(k) is None]
     # the slowest cases first, so that no long one starts last and runs alone
     todo.sort(key=lambda k: -_EXPECTED_COST.get(cases[k].method, 1))
-    if workers == 1 or len(todo) <= 1:
-        scored = ((k, run_case(cases[k], data)) for k in todo)
-        for k, row in scored:
-            rows[k] = _kept(cache, keys[k], row)
-        return [rows[k] for k in range(len(cases))]
-    with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
-        running = {k: pool.submit(run_case, cases[k], data) for k in todo}
+    if workers == 1:
         for k in todo:
-            rows[k] = _kept(cache, keys[k], running[k].result())
+            rows[k] = _kept(cache, keys[k], run_case(cases[k], data))
+    elif todo:  # scored in the pool even when one is left: one BLAS thread, as the others were
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
+            running = {k: pool.submit(run_case, cases[k], data) for k in todo}
+            for k in todo:
+                rows[k] = _kept(cache, keys[k], running[k].result())
     return [rows[k] for k in range(len(cases))]
 
 
