@@ -175,6 +175,25 @@ def _like(result: NDArray, x: ArrayLike) -> NDArray:
     return result[0] if np.ndim(x) == 1 else result
 
 
+def _kernel_constants(p: SegmentParameters, f: Fabrication) -> kernels.Constants:
+    """What the compiled energy needs, in the units of :mod:`pdmap.physics.segment_kernels`."""
+    return kernels.Constants(
+        rest_length_mm=float(p.rest_length_mm),
+        body_area_mm2=float(p.body_area_mm2),
+        shear_modulus_kpa=p.youngs_modulus_kpa / 3.0,
+        gent_jm=p.stretch_limit**2 + 2.0 / p.stretch_limit - 3.0,
+        bending_stiffness=float(p.youngs_modulus_kpa * p.second_moment_mm4),
+        weight_mn=float(p.weight_mn),
+        tip_weight_mn=float(p.tip_weight_mn),
+        gravity=np.asarray(MOUNT_GRAVITY[p.mount], dtype=float),
+        rest_curvature_per_mm=np.asarray(f.rest_curvature_per_mm, dtype=float),
+        areas_mm2=np.asarray(f.areas_mm2, dtype=float),
+        offsets_mm=np.asarray(f.offsets_mm, dtype=float),
+        cos_angles=np.cos(np.asarray(f.angles_rad, dtype=float)),
+        sin_angles=np.sin(np.asarray(f.angles_rad, dtype=float)),
+    )
+
+
 class SimulatedSegment:
     """Steady-state physics of one segment, with its fabrication errors.
 
@@ -183,7 +202,7 @@ class SimulatedSegment:
     extension bends slightly, as in the paper's Figure 2J.
 
     Every state and pressure argument is one point ``(3,)`` or many ``(n, 3)``;
-    the many are computed at once, as arrays (no loop over points).
+    the many go to the compiled kernels in one call (their loop over points is compiled).
     """
 
     def __init__(
@@ -191,7 +210,7 @@ class SimulatedSegment:
     ) -> None:
         self.params = params or SegmentParameters()
         self.fabrication = fabrication or Fabrication.ideal(self.params)
-        self._constants = self.constants
+        self._constants = _kernel_constants(self.params, self.fabrication)
 
     @classmethod
     def with_fabrication_errors(
@@ -210,26 +229,6 @@ class SimulatedSegment:
         except (KeyError, TypeError) as error:
             raise ValueError(f"not a simulated rig's description: {error}") from error
         return cls(params, fabrication)
-
-    @property
-    def constants(self) -> kernels.Constants:
-        """What the compiled energy needs, in the units of :mod:`pdmap.physics.segment_kernels`."""
-        p, f = self.params, self.fabrication
-        return kernels.Constants(
-            rest_length_mm=float(p.rest_length_mm),
-            body_area_mm2=float(p.body_area_mm2),
-            shear_modulus_kpa=p.youngs_modulus_kpa / 3.0,
-            gent_jm=p.stretch_limit**2 + 2.0 / p.stretch_limit - 3.0,
-            bending_stiffness=float(p.youngs_modulus_kpa * p.second_moment_mm4),
-            weight_mn=float(p.weight_mn),
-            tip_weight_mn=float(p.tip_weight_mn),
-            gravity=np.asarray(MOUNT_GRAVITY[p.mount], dtype=float),
-            rest_curvature_per_mm=np.asarray(f.rest_curvature_per_mm, dtype=float),
-            areas_mm2=np.asarray(f.areas_mm2, dtype=float),
-            offsets_mm=np.asarray(f.offsets_mm, dtype=float),
-            cos_angles=np.cos(np.asarray(f.angles_rad, dtype=float)),
-            sin_angles=np.sin(np.asarray(f.angles_rad, dtype=float)),
-        )
 
     # -- the energy and its gradient -------------------------------------------------
     def _gent_slope(self, stretch: float) -> float:
@@ -251,11 +250,16 @@ class SimulatedSegment:
 
     def mechanical_gradient(self, q: ArrayLike) -> NDArray[np.float64]:
         """∇_q (U_axial + U_bend + U_gravity): [mN, mN·mm, mN·mm]."""
-        return _like(kernels.mechanical_gradients(_rows(q), self._constants), q)
+        rows = _rows(q)  # ∇U with no pressure is ∇U_mech, exactly (B p adds zeros)
+        return _like(kernels.gradients(rows, np.zeros_like(rows), self._constants), q)
 
     def chamber_lengths(self, q: ArrayLike) -> NDArray[np.float64]:
         """l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)) [mm]."""
-        return _like(kernels.all_chamber_lengths(_rows(q), self._constants), q)
+        rows, f = _rows(q), self.fabrication
+        bend = np.outer(rows[:, 1], np.cos(f.angles_rad)) + np.outer(
+            rows[:, 2], np.sin(f.angles_rad)
+        )
+        return _like(rows[:, :1] * (1 - f.offsets_mm * bend), q)
 
     def input_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
         """B(q), B_ij = A_j ∂l_j/∂q_i: the generalised force of unit pressure in chamber j."""

@@ -163,13 +163,6 @@ def input_matrix(q: NDArray, c: Constants, out: NDArray) -> None:
 
 
 @njit(cache=True)
-def chamber_lengths(q: NDArray, c: Constants, out: NDArray) -> None:
-    """l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)) [mm] into ``out`` (3,)."""
-    for j in range(3):
-        out[j] = q[0] * (1 - c.offsets_mm[j] * (q[1] * c.cos_angles[j] + q[2] * c.sin_angles[j]))
-
-
-@njit(cache=True)
 def energy(q: NDArray, p: NDArray, c: Constants) -> float:
     """U(q; p) = U_mech(q) - Σ p_i A_i l_i(q) [µJ] (equation 3's potential)."""
     work = 0.0
@@ -276,29 +269,11 @@ def gradients(q: NDArray, p: NDArray, c: Constants) -> NDArray:
 
 
 @njit(cache=True)
-def mechanical_gradients(q: NDArray, c: Constants) -> NDArray:
-    """∇_q U_mech per row ``(n, 3)``."""
-    out = np.empty((len(q), 3))
-    for k in range(len(q)):
-        mechanical_gradient(q[k], c, out[k])
-    return out
-
-
-@njit(cache=True)
 def input_matrices(q: NDArray, c: Constants) -> NDArray:
     """B(q) per row ``(n, 3, 3)``."""
     out = np.empty((len(q), 3, 3))
     for k in range(len(q)):
         input_matrix(q[k], c, out[k])
-    return out
-
-
-@njit(cache=True)
-def all_chamber_lengths(q: NDArray, c: Constants) -> NDArray:
-    """l_i per row ``(n, 3)``."""
-    out = np.empty((len(q), 3))
-    for k in range(len(q)):
-        chamber_lengths(q[k], c, out[k])
     return out
 
 
