@@ -150,27 +150,37 @@ def _storm(seed, stop):
 
 @pytest.mark.usefixtures("user_handlers")
 def test_free_running_signal_storms_never_leave_pressure():
+    # the user's handlers raise only while the rig runs: a signal that lands in this test's
+    # own bookkeeping (between the rig's end and the storm's) is not the rig's to survive
+    armed = threading.Event()
+
+    def interrupt(signum, _frame):
+        if armed.is_set():
+            raise KeyboardInterrupt if signum == signal.SIGINT else SystemExit(128 + signum)
+
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
     stopped_by = []
     for seed in range(60):
         board, rig = _pressurised_rig()
         stop = threading.Event()
         storm = threading.Thread(target=_storm, args=(seed, stop))
-        outcome = None
-        while True:  # a signal may land anywhere, even in this bookkeeping: catch it all
+        outcome = "ran"
+        storm.start()
+        try:
+            armed.set()
             try:
-                if outcome is None:
-                    outcome = "ran"
-                    storm.start()
-                    with rig:
-                        for _ in range(4):
-                            rig.command([90.0, 40.0, 40.0])
-                            rig.advance(0.01)
-                stop.set()
-                storm.join()
-                time.sleep(0.005)  # let the last signals reach their handler
-                break
-            except (KeyboardInterrupt, SystemExit) as error:
-                outcome = type(error).__name__
+                with rig:
+                    for _ in range(4):
+                        rig.command([90.0, 40.0, 40.0])
+                        rig.advance(0.01)
+            finally:
+                armed.clear()
+        except (KeyboardInterrupt, SystemExit) as error:
+            outcome = type(error).__name__
+        stop.set()
+        storm.join()
+        time.sleep(0.005)  # let the last signals reach their (now quiet) handler
         _assert_safe(board, rig)
         stopped_by.append(outcome)
     # the storms did interrupt most runs, by both kinds of signal
