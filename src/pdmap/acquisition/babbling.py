@@ -119,3 +119,79 @@ def planar_motion_rows(times_s: ArrayLike, motion: str) -> NDArray[np.int64]:
     knot_times = np.linspace(times[0], times[-1], len(PLANAR_KNOTS))
     first, last = PLANAR_MOTIONS[motion]
     return np.flatnonzero((times >= knot_times[first]) & (times <= knot_times[last]))
+
+
+#: The babbling rate of maps with memory [kPa/s]: the planar schedule's ramps (100 kPa in
+#: about 13 s), so that a history lag means the same pressure change on both schedules.
+SLOW_RATE_KPA_PER_S = 8.0
+
+
+def ramp(
+    start_kpa: ArrayLike,
+    end_kpa: ArrayLike,
+    sample_rate_hz: float,
+    rate_kpa_per_s: float = SLOW_RATE_KPA_PER_S,
+    hold_s: float = 0.0,
+) -> NDArray[np.float64]:
+    """The samples ``(n, c)`` of one move: a straight ramp from ``start_kpa`` to ``end_kpa``
+    at ``rate_kpa_per_s`` (the channel that moves most sets the duration), then ``hold_s``
+    at the end. The first sample is one step after the start; the ramp's last sample is
+    ``end_kpa`` exactly.
+
+    This is how a map with memory assumes a commanded move is made
+    (:mod:`pdmap.analysis.memory`), and how its evaluation makes them.
+    """
+    start, end = (
+        np.atleast_1d(np.asarray(start_kpa, float)),
+        np.atleast_1d(np.asarray(end_kpa, float)),
+    )
+    if start.shape != end.shape or start.ndim != 1:
+        raise ValueError(
+            f"start and end must be pressure vectors of one shape, got {start.shape} and {end.shape}"
+        )
+    checks.positive("sample_rate_hz", sample_rate_hz)
+    checks.positive("rate_kpa_per_s", rate_kpa_per_s)
+    if not (np.isfinite(checks.number("hold_s", hold_s)) and hold_s >= 0):
+        raise ValueError(f"hold_s must be zero or more, got {hold_s}")
+    distance = float(np.max(np.abs(end - start))) if np.isfinite(end).all() else np.nan
+    if not np.isfinite(distance) or not np.isfinite(start).all():
+        raise ValueError(f"start {start} and end {end} must be finite")
+    n_ramp = max(1, int(np.ceil(distance / rate_kpa_per_s * sample_rate_hz)))
+    n_hold = round(hold_s * sample_rate_hz)
+    fraction = np.minimum(np.arange(1, n_ramp + n_hold + 1) / n_ramp, 1.0)
+    return start + fraction[:, None] * (end - start)
+
+
+def waypoint_babbling(
+    n_samples: int,
+    sample_rate_hz: float = 4.0,
+    max_pressure_kpa: float = 100.0,
+    n_channels: int = 2,
+    rate_kpa_per_s: float = SLOW_RATE_KPA_PER_S,
+    hold_s: float = 1.0,
+    seed: int = 0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Babbling for maps with memory: slow ramps between seeded random waypoints, each
+    held for ``hold_s``.
+
+    The waypoints are drawn uniformly from the pressure box [0, max]^c, so every
+    pressure is reached from below, from above, from near and from far: a map
+    with memory has to see both branches of a hysteresis loop, which the planar
+    protocol's ramps along the edges and diagonals of the square do not give for
+    the interior. Ramps run at ``rate_kpa_per_s`` (the planar schedule's rate),
+    from the vented robot; the holds are those of the moves a map with memory
+    commands (:class:`pdmap.analysis.memory.Move`), so its queries look like its data. Returns sample times ``(n,)`` [s] and pressures
+    ``(n, n_channels)`` [kPa] (for the planar robot: p1 and p23).
+    """
+    checks.integer("n_samples", n_samples, 2)
+    checks.integer("n_channels", n_channels, 1)
+    checks.integer("seed", seed, 0)
+    checks.positive("max_pressure_kpa", max_pressure_kpa)
+    rng = np.random.default_rng(seed)
+    pieces, current, total = [], np.zeros(n_channels), 0
+    while total < n_samples:
+        waypoint = rng.uniform(0.0, max_pressure_kpa, n_channels)
+        pieces.append(ramp(current, waypoint, sample_rate_hz, rate_kpa_per_s, hold_s))
+        current, total = waypoint, total + len(pieces[-1])
+    pressures = np.vstack([np.zeros((1, n_channels)), *pieces])[:n_samples]
+    return np.arange(n_samples) / sample_rate_hz, pressures

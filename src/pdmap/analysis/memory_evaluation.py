@@ -1,0 +1,303 @@
+"""Judging maps with memory on time, not rows (notebook 09).
+
+Training data are whole babbling runs of slow ramps between random waypoints
+(:func:`pdmap.acquisition.babbling.waypoint_babbling`), each run from the vented
+robot, measured with the vision noise. Nothing of a held-out run is trained on:
+
+* **forward**: the shape along a held-out run, predicted from its pressures
+  (and their history), against the measured-free truth;
+* **inverse**: held-out targets, each a shape the robot holds after a move
+  from rest to p₀ and then, by a :class:`~pdmap.analysis.memory.Move`, to the
+  target pressures p*. p₀ lies below p* (``"below"``, by :data:`APPROACH_KPA`
+  in every chamber, p* drawn so that p₀ stays in the range), above it
+  (``"above"``) or anywhere (``"far"``). From far, a move shorter than the play's
+  width 2h in a chamber does not change that chamber's effective pressure: every
+  command in that dead band gives the same shape, so the pressure error there
+  measures which of them a method picked, not how well it reaches the target;
+  the reached shape is the fair score of every approach. A method is given the target shape and the pressures logged so
+  far, and answers the pressures to command; it is scored by their distance to
+  p* and by the shape the robot reaches when it makes that move instead.
+
+Errors are percentages of the training range, as in notebook 05.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pdmap import checks
+from pdmap.acquisition import babbling
+from pdmap.acquisition.schema import PLANAR
+from pdmap.analysis.baselines import POLYNOMIAL, tuned
+from pdmap.analysis.memory import MemoryMap, Move
+from pdmap.analysis.metrics import training_span
+from pdmap.analysis.play_map import PlayMap
+from pdmap.analysis.robots import ROBOT_DISTRIBUTION, P, Q, UnseenRobot, measured
+from pdmap.physics import kinematics
+from pdmap.physics.dynamics import SegmentSimulation
+from pdmap.som import SOM
+
+#: Drawn robots with memory worth modelling: :data:`~pdmap.analysis.robots.ROBOT_DISTRIBUTION`
+#: with play half-widths of 3-12 kPa (up to the "hysteretic" robot's) and creep of 10-30 %.
+HYSTERETIC_DISTRIBUTION = {
+    **ROBOT_DISTRIBUTION,
+    "hysteresis_half_width_kpa": (3.0, 12.0),
+    "creep_fraction": (0.1, 0.3),
+}
+
+#: How far below or above the target pressures a "below"/"above" approach starts [kPa]:
+#: more than twice the largest play half-width, so the robot arrives on one branch.
+APPROACH_KPA = 30.0
+APPROACHES = ("below", "above", "far")
+#: How long the robot rests at p₀ before the move to the target [s].
+REST_AT_START_S = 2.0
+
+
+def hysteresis_free(robot: UnseenRobot) -> UnseenRobot:
+    """``robot`` without play and creep (its valve lag kept): where memory has nothing to learn."""
+    dynamics = replace(robot.dynamics, hysteresis=False, creep=False)
+    return replace(robot, dynamics=dynamics, name=f"{robot.name} (no hysteresis)")
+
+
+def _command(pressures: NDArray) -> NDArray:
+    """Planar (p1, p23) -> the three chambers' commands (p1, p23, p23)."""
+    return np.column_stack([pressures[:, 0], pressures[:, 1], pressures[:, 1]])
+
+
+def _shape(q: NDArray) -> NDArray:
+    return np.column_stack(kinematics.planar_state(np.atleast_2d(q)))
+
+
+def babbling_runs(
+    robot: UnseenRobot,
+    n_runs: int,
+    n_samples: int = 734,
+    sample_rate_hz: float = 4.0,
+    seed: int = 0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """``n_runs`` waypoint-babbling runs on ``robot``, each from the vented robot.
+
+    Returns the clean training vectors ``(n_runs * n_samples, 4)`` [p1, p23, λ, κ]
+    (valve pressures, as a rig logs them), the same with measurement noise, and the
+    run id of each row. Run ``k`` of seed ``s`` is the same whatever ``n_runs`` is.
+    """
+    checks.integer("n_runs", n_runs, 1)
+    clean, ids = [], []
+    for run in range(n_runs):
+        _, commands = babbling.waypoint_babbling(
+            n_samples, sample_rate_hz, robot.segment.params.max_pressure_kpa, seed=seed * 1000 + run
+        )
+        ran = SegmentSimulation(robot.segment, robot.dynamics).run(
+            _command(commands), 1.0 / sample_rate_hz
+        )
+        clean.append(PLANAR.vector(ran["p_valve_kpa"], _shape(ran["q"])))
+        ids.append(np.full(n_samples, run))
+    clean_rows = np.vstack(clean)
+    return clean_rows, measured(robot, clean_rows, seed), np.concatenate(ids)
+
+
+@dataclass
+class Targets:
+    """Held-out targets of one approach: where each started, what it holds, and the robot then."""
+
+    approach: str
+    pressures_kpa: NDArray[np.float64]  # (m, 2) p*, the pressures that hold the target
+    start_kpa: NDArray[np.float64]  # (m, 2) p₀
+    shapes: NDArray[np.float64]  # (m, 2) [λ, κ] held after the move p₀ -> p*
+    past_kpa: NDArray[np.float64]  # (m, L, 2) logged valve pressures up to the move
+    simulations: list  # (m,) the robot at p₀, ready for a move
+
+
+def approach_targets(
+    robot: UnseenRobot, approach: str, n_targets: int, move: Move, seed: int = 0
+) -> Targets:
+    """``n_targets`` held-out targets reached by ``approach`` (one of :data:`APPROACHES`)."""
+    if approach not in APPROACHES:
+        raise ValueError(f"approach must be one of {APPROACHES}, got {approach!r}")
+    checks.integer("n_targets", n_targets, 1)
+    high = robot.segment.params.max_pressure_kpa
+    rng = np.random.default_rng([seed, APPROACHES.index(approach)])
+    low_goal, high_goal = {"below": (APPROACH_KPA, high), "above": (0.0, high - APPROACH_KPA)}.get(
+        approach, (0.0, high)
+    )
+    goal = rng.uniform(low_goal, high_goal, (n_targets, 2))
+    start = {
+        "below": goal - APPROACH_KPA,
+        "above": goal + APPROACH_KPA,
+        "far": rng.uniform(0.0, high, (n_targets, 2)),
+    }[approach]
+    dt = 1.0 / move.sample_rate_hz
+    shapes, pasts, simulations = [], [], []
+    for p0, p in zip(start, goal, strict=True):
+        simulation = SegmentSimulation(robot.segment, robot.dynamics)
+        prefix = babbling.ramp(
+            np.zeros(2), p0, move.sample_rate_hz, move.rate_kpa_per_s, REST_AT_START_S
+        )
+        logged = np.vstack(
+            [np.zeros((1, 2)), simulation.run(_command(prefix), dt)["p_valve_kpa"][:, :2]]
+        )
+        pasts.append(logged)
+        simulations.append(copy.deepcopy(simulation))
+        shapes.append(_move(simulation, p0, p, move))
+    length = max(len(past) for past in pasts)
+    padded = np.stack(
+        [np.vstack([np.repeat(past[:1], length - len(past), 0), past]) for past in pasts]
+    )
+    return Targets(approach, goal, start, np.vstack(shapes), padded, simulations)
+
+
+def _move(simulation: SegmentSimulation, start: NDArray, end: NDArray, move: Move) -> NDArray:
+    """Make the move start -> end on ``simulation`` (advancing it); the shape [λ, κ] at its end."""
+    samples = babbling.ramp(start, end, move.sample_rate_hz, move.rate_kpa_per_s, move.hold_s)
+    ran = simulation.run(_command(samples), 1.0 / move.sample_rate_hz)
+    return _shape(ran["q"][-1])[0]
+
+
+def reached_after(targets: Targets, pressures_kpa: NDArray, move: Move) -> NDArray[np.float64]:
+    """The shapes ``(m, 2)`` the robot holds after moving from each target's p₀ to the
+    commanded pressures instead (clamped to the robot's range as a rig clamps them)."""
+    out = np.full((len(pressures_kpa), 2), np.nan)
+    for i, (simulation, p) in enumerate(zip(targets.simulations, pressures_kpa, strict=True)):
+        if np.isfinite(p).all():
+            high = simulation.segment.params.max_pressure_kpa
+            out[i] = _move(
+                copy.deepcopy(simulation), targets.start_kpa[i], np.clip(p, 0, high), move
+            )
+    return out
+
+
+@dataclass
+class Method:
+    """A predictor compared in notebook 09: ``inverse(targets) -> pressures (m, 2)`` and
+    ``forward(pressures (n, 2), series) -> shapes (n, 2)``, both trained by ``fit``."""
+
+    name: str
+    fit: Callable[[NDArray, NDArray, int], tuple[Callable, Callable]]
+
+
+def _static(X: NDArray, series: NDArray, seed: int):  # noqa: ARG001 (a static map has no runs)
+    som = SOM(60, 60, seed=seed).fit(X)
+
+    def inverse(targets: Targets) -> NDArray:
+        query = PLANAR.query(
+            len(targets.shapes), lambda_mm=targets.shapes[:, 0], kappa_per_mm=targets.shapes[:, 1]
+        )
+        return som.complete(query, on_outside="ignore")[:, P]
+
+    def forward(pressures: NDArray, run_ids: NDArray) -> NDArray:  # noqa: ARG001
+        query = np.column_stack([pressures, np.full((len(pressures), 2), np.nan)])
+        return som.complete(query, on_outside="ignore")[:, Q]
+
+    return inverse, forward
+
+
+def _with_memory(kind: type[MemoryMap | PlayMap], predictor=None):
+    def fit(X: NDArray, series: NDArray, seed: int):
+        memory = kind(predictor=predictor).fit(X, series, seed)
+
+        def inverse(targets: Targets) -> NDArray:
+            return memory.inverse(targets.shapes, targets.past_kpa).pressures_kpa
+
+        return inverse, memory.forward
+
+    return fit
+
+
+#: The methods of notebook 09, in the order of its tables.
+METHODS = (
+    Method("static map (pdmap default)", _static),
+    Method("map with play memory (pdmap)", _with_memory(PlayMap)),
+    Method("map with lag history (pdmap)", _with_memory(MemoryMap)),
+    Method("Prandtl-Ishlinskii + polynomial (tuned)", _with_memory(PlayMap, tuned(POLYNOMIAL))),
+    Method("polynomial with lag history (tuned)", _with_memory(MemoryMap, tuned(POLYNOMIAL))),
+)
+
+
+def evaluate(
+    robot: UnseenRobot,
+    methods: tuple[Method, ...] = METHODS,
+    n_runs: int = 2,
+    n_samples: int = 734,
+    n_targets: int = 100,
+    move: Move | None = None,
+    seed: int = 0,
+) -> list[dict]:
+    """Every method on ``robot``: trained on ``n_runs`` babbling runs, scored on a held-out
+    run (forward) and on ``n_targets`` targets per approach (inverse, reached shape).
+
+    One row per method and approach (``"all"`` pools the approaches), with the errors
+    in % of the training range: ``p_rms``/``p_max`` (worse pressure coordinate),
+    ``reached_rms``/``reached_max`` (worse shape coordinate) and, on the ``"all"`` row,
+    ``forward_rms``/``forward_max``.
+    """
+    move = move or Move()
+    clean, X, series = babbling_runs(robot, n_runs + 1, n_samples, move.sample_rate_hz, seed)
+    train = series < n_runs
+    held_clean = clean[~train]
+    X, series = X[train], series[train]
+    p_span, q_span = training_span(X)[P], training_span(X)[Q]
+    targets = [approach_targets(robot, a, n_targets, move, seed) for a in APPROACHES]
+    rows = []
+    for method in methods:
+        inverse, forward = method.fit(X, series, seed)
+        shapes = forward(held_clean[:, P], np.zeros(len(held_clean), dtype=int))
+        forward_error = 100 * np.abs(shapes - held_clean[:, Q]) / q_span
+        pooled_p, pooled_q = [], []
+        for target in targets:
+            pressures = inverse(target)
+            p_error = 100 * np.abs(pressures - target.pressures_kpa) / p_span
+            q_error = 100 * np.abs(reached_after(target, pressures, move) - target.shapes) / q_span
+            pooled_p.append(p_error)
+            pooled_q.append(q_error)
+            rows.append(_row(robot, method, target.approach, p_error, q_error))
+        rows.append(
+            _row(robot, method, "all", np.vstack(pooled_p), np.vstack(pooled_q), forward_error)
+        )
+    return rows
+
+
+def _row(robot, method, approach, p_error, q_error, forward_error=None) -> dict:
+    def stats(name: str, error: NDArray | None) -> dict:
+        if error is None:
+            return {}
+        return {
+            f"{name}_rms": float(np.sqrt(np.nanmean(error**2, axis=0)).max()),
+            f"{name}_max": float(np.nanmax(error, axis=0).max()),
+        }
+
+    return {
+        "robot": robot.name,
+        "method": method.name,
+        "approach": approach,
+        **stats("p", p_error),
+        **stats("reached", q_error),
+        **stats("forward", forward_error),
+    }
+
+
+def hysteretic_robot() -> UnseenRobot:
+    """The "hysteretic" robot of :func:`~pdmap.analysis.robots.unseen_robots` (play 12 kPa, creep 30 %)."""
+    from pdmap.analysis.robots import unseen_robots
+
+    return next(robot for robot in unseen_robots() if robot.name == "hysteretic")
+
+
+__all__ = [
+    "APPROACHES",
+    "APPROACH_KPA",
+    "HYSTERETIC_DISTRIBUTION",
+    "METHODS",
+    "Method",
+    "Targets",
+    "approach_targets",
+    "babbling_runs",
+    "evaluate",
+    "hysteresis_free",
+    "hysteretic_robot",
+    "reached_after",
+]

@@ -1,0 +1,208 @@
+"""The Prandtl-Ishlinskii model: hysteresis as a weighted sum of play operators, and its exact inverse.
+
+The classical hysteresis compensation of piezo and pneumatic actuators, the
+baseline pdmap's maps with memory are compared with (notebook 09). Per input
+channel,
+
+    F_r[x](t) = clip(F_r[x](t-1), x(t) - r, x(t) + r)          (play operator, threshold r)
+    y(t) = Σ_i w_i F_{r_i}[x](t),   0 = r_0 < r_1 < ... ,  w_i ≥ 0
+
+maps the commanded pressure x to an effective pressure y; a static map of the
+shape against y then has no hysteresis left to average. The inverse of a PI
+model is another PI model (Kuhnen 2003, "Modeling, identification and
+compensation of complex hysteretic nonlinearities"):
+
+    r'_i = Σ_{j≤i} w_j (r_i - r_j)
+    w'_0 = 1 / w_0,   w'_i = -w_i / ((Σ_{j≤i} w_j)(Σ_{j<i} w_j))
+    z'_i(0) = Σ_{j≤i} w_j z_i(0) + Σ_{j>i} w_j z_j(0)          (initial play states)
+
+so the command that brings y to a wanted value is computed, not searched for.
+:func:`fit` chooses the weights of each channel so that a polynomial regression
+of the shapes on y fits the babbling best.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize
+
+from pdmap import checks
+
+#: Play thresholds of a fitted model [kPa]: zero (the direct path) to 20 kPa in steps of 2,
+#: past the largest play half-width the robots of notebooks 05 and 09 are drawn with.
+THRESHOLDS_KPA = tuple(float(r) for r in range(0, 21, 2))
+
+
+def play(
+    x: ArrayLike, thresholds: ArrayLike, initial: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """Play operator outputs ``(n, m)`` of a sequence ``x`` ``(n,)`` for ``m`` thresholds.
+
+    F_r[x](t) = clip(F_r[x](t-1), x(t) - r, x(t) + r); the state before the
+    first sample is ``initial`` ``(m,)`` (default: every play at x(0), the
+    input at rest on it).
+    """
+    x = np.asarray(x, dtype=float)
+    r = np.asarray(thresholds, dtype=float)
+    if x.ndim != 1 or r.ndim != 1:
+        raise ValueError(f"x and thresholds must be 1-D, got shapes {x.shape} and {r.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(r).all()) or (r < 0).any():
+        raise ValueError("x must be finite and thresholds finite and non-negative")
+    state = (
+        np.full(len(r), x[0] if len(x) else 0.0)
+        if initial is None
+        else np.array(initial, dtype=float)
+    )
+    out = np.empty((len(x), len(r)))
+    for t, value in enumerate(x):
+        state = np.clip(state, value - r, value + r)
+        out[t] = state
+    return out
+
+
+@dataclass(frozen=True)
+class PrandtlIshlinskii:
+    """y = Σ_i w_i F_{r_i}[x] for one channel: thresholds ``r`` (ascending, r_0 = 0) and weights ``w``."""
+
+    thresholds: tuple[float, ...]
+    weights: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        r, w = np.asarray(self.thresholds, float), np.asarray(self.weights, float)
+        if r.shape != w.shape or r.ndim != 1 or len(r) == 0:
+            raise ValueError(
+                f"thresholds and weights must be two equal, non-empty lists, got {r}, {w}"
+            )
+        if r[0] != 0 or (np.diff(r) <= 0).any():
+            raise ValueError(f"thresholds must start at 0 and increase, got {r}")
+        if not np.isfinite(w).all():
+            raise ValueError(f"weights must be finite, got {w}")
+
+    def states(self, x: ArrayLike, initial: ArrayLike | None = None) -> NDArray[np.float64]:
+        """The play states ``(n, m)`` along ``x``."""
+        return play(x, self.thresholds, initial)
+
+    def __call__(self, x: ArrayLike, initial: ArrayLike | None = None) -> NDArray[np.float64]:
+        """y(t) ``(n,)`` along the sequence ``x`` (from play states ``initial``, default at rest on x(0))."""
+        return self.states(x, initial) @ np.asarray(self.weights)
+
+    def inverse(self) -> PrandtlIshlinskii:
+        """The PI model of the inverse (Kuhnen's r', w'); needs w_0 > 0 (then r' increases too)."""
+        r, w = np.asarray(self.thresholds), np.asarray(self.weights)
+        cumulative = np.cumsum(w)
+        if w[0] <= 0 or (w < 0).any():
+            raise ValueError(f"the model is not invertible: weights {w}")
+        r_inv = np.array([np.sum(w[: i + 1] * (r[i] - r[: i + 1])) for i in range(len(r))])
+        w_inv = np.empty_like(w)
+        w_inv[0] = 1.0 / w[0]
+        w_inv[1:] = -w[1:] / (cumulative[1:] * cumulative[:-1])
+        return PrandtlIshlinskii(tuple(r_inv), tuple(w_inv))
+
+    def inverse_states(self, states: ArrayLike) -> NDArray[np.float64]:
+        """The inverse model's play states ``(m',)`` that continue where this model's ``states``
+        ``(m,)`` left off: z'_i = Σ_{j≤i} w_j z_i + Σ_{j>i} w_j z_j."""
+        z, w = np.asarray(states, float), np.asarray(self.weights)
+        cumulative = np.cumsum(w)
+        tail = np.concatenate([np.cumsum(w[::-1] * z[::-1])[::-1][1:], [0.0]])
+        return cumulative * z + tail
+
+
+@dataclass(frozen=True)
+class PressureCompensation:
+    """One PI model per pressure channel: commanded pressures -> effective pressures, and back."""
+
+    models: tuple[PrandtlIshlinskii, ...]
+
+    def effective(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
+        """y ``(n, c)`` along a run of pressures ``(n, c)`` that starts at rest."""
+        p = _run(pressures_kpa, len(self.models))
+        rest = [np.zeros(len(model.thresholds)) for model in self.models]
+        return np.column_stack([m(p[:, c], rest[c]) for c, m in enumerate(self.models)])
+
+    def command(self, past_kpa: ArrayLike, effective_kpa: ArrayLike) -> NDArray[np.float64]:
+        """The pressures ``(c,)`` that bring the effective pressures to ``effective_kpa`` ``(c,)``
+        after the run ``past_kpa`` ``(n, c)`` (from rest): the inverse model continued from
+        the plays' states at the end of the run, one move to the wanted y."""
+        p = _run(past_kpa, len(self.models))
+        wanted = np.asarray(effective_kpa, dtype=float).reshape(-1)
+        if wanted.shape != (len(self.models),):
+            raise ValueError(
+                f"effective_kpa must hold {len(self.models)} values, got {wanted.shape}"
+            )
+        out = np.empty(len(self.models))
+        for c, model in enumerate(self.models):
+            states = model.states(p[:, c], np.zeros(len(model.thresholds)))[-1]
+            inverse = model.inverse()
+            out[c] = inverse([wanted[c]], initial=model.inverse_states(states))[0]
+        return out
+
+
+def _run(pressures_kpa: ArrayLike, n_channels: int) -> NDArray[np.float64]:
+    p = np.asarray(pressures_kpa, dtype=float)
+    if p.ndim != 2 or p.shape[1] != n_channels or len(p) == 0:
+        raise ValueError(f"pressures must be a run (n >= 1, {n_channels}), got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError(f"pressure row {int(np.argmin(np.isfinite(p).all(axis=1)))} is not finite")
+    return p
+
+
+def fit(
+    pressures_kpa: ArrayLike,
+    shapes: ArrayLike,
+    series: ArrayLike | None = None,
+    thresholds_kpa: Sequence[float] = THRESHOLDS_KPA,
+    degree: int = 3,
+) -> PressureCompensation:
+    """PI weights per channel from babbling: the weights (non-negative, summing to one per
+    channel, so that y is a pressure) whose y = PI[p] a degree-``degree`` polynomial
+    least-squares fit of ``shapes`` on y explains best (residual in units of each shape
+    column's standard deviation). ``series`` (one id per row) restarts the plays at
+    each run's start, the robot vented before it."""
+    p = np.asarray(pressures_kpa, dtype=float)
+    p = _run(p, p.shape[1] if p.ndim == 2 else 0)
+    q = np.asarray(shapes, dtype=float)
+    if q.ndim != 2 or len(q) != len(p) or not np.isfinite(q).all():
+        raise ValueError(f"shapes must be finite (n={len(p)}, k), got shape {q.shape}")
+    checks.integer("degree", degree, 1)
+    r = np.asarray(thresholds_kpa, dtype=float)
+    ids = np.zeros(len(p)) if series is None else np.asarray(series)
+    if ids.shape != (len(p),):
+        raise ValueError(f"series has {ids.shape} ids for {len(p)} rows")
+    runs = np.flatnonzero(np.concatenate([[True], ids[1:] != ids[:-1], [True]]))
+    n_channels, m = p.shape[1], len(r)
+    features = np.empty((n_channels, len(p), m))  # play states per channel, run by run from rest
+    for c in range(n_channels):
+        for start, stop in itertools.pairwise(runs):
+            features[c, start:stop] = play(p[start:stop, c], r, initial=np.zeros(m))
+    scaled = (q - q.mean(axis=0)) / np.where(q.std(axis=0) > 0, q.std(axis=0), 1.0)
+
+    def weights_of(theta: NDArray) -> NDArray:
+        e = np.exp(
+            theta.reshape(n_channels, m) - theta.reshape(n_channels, m).max(axis=1, keepdims=True)
+        )
+        return e / e.sum(axis=1, keepdims=True)
+
+    powers = [
+        combo
+        for k in range(degree + 1)
+        for combo in itertools.combinations_with_replacement(range(n_channels), k)
+    ]
+
+    def residual(theta: NDArray) -> float:
+        y = np.einsum("cnm,cm->nc", features, weights_of(theta)) / 100.0  # O(1) for the fit
+        design = np.column_stack([np.prod(y[:, list(combo)], axis=1) for combo in powers])
+        solution, *_ = np.linalg.lstsq(design, scaled, rcond=None)
+        return float(np.mean((design @ solution - scaled) ** 2))
+
+    start = np.zeros(n_channels * m)
+    start.reshape(n_channels, m)[:, 0] = 2.0  # begin near no hysteresis: most weight on r = 0
+    best = minimize(residual, start, method="L-BFGS-B")
+    weights = weights_of(best.x)
+    return PressureCompensation(
+        tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels))
+    )
