@@ -280,6 +280,23 @@ def _row(robot, method, approach, p_error, q_error, forward_error=None) -> dict:
     }
 
 
+def over_robots(rows: list[dict], approach: str = "all") -> list[dict]:
+    """Per method, the median and the worst over robots of each error of ``approach``'s rows."""
+    chosen = [row for row in rows if row["approach"] == approach]
+    methods = list(dict.fromkeys(row["method"] for row in chosen))
+    metrics = [k for k in chosen[0] if k.startswith(("p_", "reached_", "forward_"))]
+    summary = []
+    for method in methods:
+        mine = [row for row in chosen if row["method"] == method]
+        entry = {"method": method, "robots": len(mine)}
+        for metric in metrics:
+            values = np.array([row.get(metric, np.nan) for row in mine], dtype=float)
+            entry[f"{metric} median"] = float(np.nanmedian(values))
+            entry[f"{metric} worst"] = float(np.nanmax(values))
+        summary.append(entry)
+    return summary
+
+
 def hysteretic_robot() -> UnseenRobot:
     """The "hysteretic" robot of :func:`~pdmap.analysis.robots.unseen_robots` (play 12 kPa, creep 30 %)."""
     from pdmap.analysis.robots import unseen_robots
@@ -299,5 +316,6 @@ __all__ = [
     "evaluate",
     "hysteresis_free",
     "hysteretic_robot",
+    "over_robots",
     "reached_after",
 ]

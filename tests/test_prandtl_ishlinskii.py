@@ -1,0 +1,80 @@
+"""The Prandtl-Ishlinskii model: play operators by hand, Kuhnen's inverse round trip, a fit that finds a known play."""
+
+import numpy as np
+import pytest
+
+from pdmap.analysis import prandtl_ishlinskii as pi
+
+
+def test_play_operator_by_hand():
+    # threshold 1 from rest at 0: up to 3 (output follows x - 1), back to 1.5 (inside the band)
+    out = pi.play([0.0, 1.0, 2.0, 3.0, 2.0, 1.5, 0.0], [0.0, 1.0], initial=[0.0, 0.0])
+    np.testing.assert_allclose(out[:, 0], [0, 1, 2, 3, 2, 1.5, 0])
+    np.testing.assert_allclose(out[:, 1], [0, 0, 1, 2, 2, 2, 1])
+
+
+def test_a_single_play_is_a_backlash_with_branches_2r_apart():
+    model = pi.PrandtlIshlinskii((0.0, 5.0), (0.0 + 1e-9, 1.0 - 1e-9))
+    up = np.linspace(0, 50, 51)
+    y = model(np.concatenate([up, up[::-1]]), initial=[0.0, 0.0])
+    # at x = 25 going up y = 20, going down y = 30
+    assert y[25] == pytest.approx(20.0, abs=1e-6)
+    assert y[51 + 25] == pytest.approx(30.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("split", [0, 120, 299])
+def test_kuhnen_inverse_undoes_the_model_from_any_state(split):
+    rng = np.random.default_rng(3)
+    model = pi.PrandtlIshlinskii((0.0, 2.0, 5.0, 9.0), (0.4, 0.3, 0.2, 0.1))
+    x = np.cumsum(rng.normal(0.0, 3.0, 300))
+    y = model(x, initial=np.zeros(4))
+    inverse = model.inverse()
+    states = model.states(x[:split], initial=np.zeros(4))[-1] if split else np.zeros(4)
+    back = inverse(y[split:], initial=model.inverse_states(states))
+    np.testing.assert_allclose(back, x[split:], atol=1e-9)
+
+
+def test_inverse_thresholds_and_weights_by_hand():
+    # r' = (0, w0 (r1 - r0)) = (0, 0.5 * 4); w' = (1/w0, -w1 / ((w0 + w1) w0))
+    inverse = pi.PrandtlIshlinskii((0.0, 4.0), (0.5, 0.5)).inverse()
+    np.testing.assert_allclose(inverse.thresholds, [0.0, 2.0])
+    np.testing.assert_allclose(inverse.weights, [2.0, -1.0])
+
+
+def test_bad_models_are_refused():
+    with pytest.raises(ValueError, match="start at 0"):
+        pi.PrandtlIshlinskii((1.0, 2.0), (0.5, 0.5))
+    with pytest.raises(ValueError, match="equal"):
+        pi.PrandtlIshlinskii((0.0, 2.0), (1.0,))
+    with pytest.raises(ValueError, match="not invertible"):
+        pi.PrandtlIshlinskii((0.0, 2.0), (0.0, 1.0)).inverse()
+    with pytest.raises(ValueError, match="finite"):
+        pi.play([0.0, np.nan], [0.0])
+
+
+def test_fit_finds_a_known_play_and_compensates_it():
+    """Shapes that are a smooth function of one play of half-width 6 kPa per channel:
+    the fitted y must follow that play, and the command for a wanted y must reach it."""
+    rng = np.random.default_rng(0)
+    waypoints = rng.uniform(0, 100, (40, 2))
+    p = np.vstack(
+        [np.linspace(a, b, 12) for a, b in zip([np.zeros(2), *waypoints[:-1]], waypoints)]
+    )
+    truth = np.column_stack([pi.play(p[:, c], [6.0], initial=[0.0])[:, 0] for c in range(2)])
+    shapes = np.column_stack([truth[:, 0] + 0.5 * truth[:, 1], truth[:, 0] - truth[:, 1]])
+    compensation = pi.fit(p, shapes, thresholds_kpa=(0.0, 2.0, 4.0, 6.0, 8.0, 12.0))
+    y = compensation.effective(p)
+    assert np.sqrt(np.mean((y - truth) ** 2)) < 0.5  # kPa, of branches 12 kPa apart
+    command = compensation.command(p, truth[-1] + [-10.0, 10.0])
+    reached = compensation.effective(np.vstack([p, command]))[-1]
+    np.testing.assert_allclose(reached, truth[-1] + [-10.0, 10.0], atol=1e-6)
+
+
+def test_fit_refuses_bad_input():
+    p = np.zeros((10, 2))
+    with pytest.raises(ValueError, match="shapes must be finite"):
+        pi.fit(p, np.full((10, 2), np.nan))
+    with pytest.raises(ValueError, match="series has"):
+        pi.fit(p, np.zeros((10, 2)), series=np.zeros(9))
+    with pytest.raises(ValueError, match="not finite"):
+        pi.fit(np.full((10, 2), np.inf), np.zeros((10, 2)))
