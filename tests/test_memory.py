@@ -35,14 +35,17 @@ def test_ramp_refuses_bad_moves(kwargs, message):
 
 def test_waypoint_babbling_is_slow_seeded_and_inside_the_box():
     times, p = babbling.waypoint_babbling(400, 4.0, 100.0, seed=3)
-    assert p.shape == (400, 2) and np.all(p >= 0) and np.all(p <= 100)
+    assert p.shape == (400, 2)
+    assert np.all(p >= 0)
+    assert np.all(p <= 100)
     np.testing.assert_allclose(times[1] - times[0], 0.25)
     assert np.abs(np.diff(p, axis=0)).max() <= babbling.SLOW_RATE_KPA_PER_S / 4.0 + 1e-9
     np.testing.assert_array_equal(p, babbling.waypoint_babbling(400, 4.0, 100.0, seed=3)[1])
     assert not np.array_equal(p, babbling.waypoint_babbling(400, 4.0, 100.0, seed=4)[1])
     # every waypoint is reached from below and from above somewhere: both directions occur
     steps = np.diff(p[:, 0])
-    assert (steps > 0).sum() > 50 and (steps < 0).sum() > 50
+    assert (steps > 0).sum() > 50
+    assert (steps < 0).sum() > 50
 
 
 def test_move_history_equals_with_history_of_the_sequence_it_makes():

@@ -58,7 +58,10 @@ def test_fit_finds_a_known_play_and_compensates_it():
     rng = np.random.default_rng(0)
     waypoints = rng.uniform(0, 100, (40, 2))
     p = np.vstack(
-        [np.linspace(a, b, 12) for a, b in zip([np.zeros(2), *waypoints[:-1]], waypoints)]
+        [
+            np.linspace(a, b, 12)
+            for a, b in zip([np.zeros(2), *waypoints[:-1]], waypoints, strict=True)
+        ]
     )
     truth = np.column_stack([pi.play(p[:, c], [6.0], initial=[0.0])[:, 0] for c in range(2)])
     shapes = np.column_stack([truth[:, 0] + 0.5 * truth[:, 1], truth[:, 0] - truth[:, 1]])
