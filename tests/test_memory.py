@@ -149,9 +149,8 @@ def test_approached_targets_start_where_they_say_and_hold_a_branch():
     above = me.approach_targets(robot, "above", 4, move, seed=2)
     np.testing.assert_allclose(below.start_kpa, below.pressures_kpa - me.APPROACH_KPA)
     np.testing.assert_allclose(above.start_kpa, above.pressures_kpa + me.APPROACH_KPA)
-    assert (below.start_kpa >= 0).all() and (
-        above.start_kpa <= robot.segment.params.max_pressure_kpa
-    ).all()
+    assert (below.start_kpa >= 0).all()
+    assert (above.start_kpa <= robot.segment.params.max_pressure_kpa).all()
     # the robot's logged past ends at its start pressures (the valve has settled there)
     np.testing.assert_allclose(below.past_kpa[:, -1], below.start_kpa, atol=0.05)
     # reaching the targets' own pressures again gives back the targets' shapes
