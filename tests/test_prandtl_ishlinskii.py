@@ -81,3 +81,17 @@ def test_fit_refuses_bad_input():
         pi.fit(p, np.zeros((10, 2)), series=np.zeros(9))
     with pytest.raises(ValueError, match="not finite"):
         pi.fit(np.full((10, 2), np.inf), np.zeros((10, 2)))
+
+
+def test_fit_without_hysteresis_in_the_data_is_the_identity():
+    """A robot whose shape is a smooth function of the present pressures, plus noise: the
+    cross-validated choice keeps no play, so the compensation changes nothing."""
+    rng = np.random.default_rng(1)
+    runs = [np.cumsum(rng.uniform(-4, 4, (300, 2)), axis=0) % 100 for _ in range(2)]
+    p = np.vstack(runs)
+    shapes = np.column_stack([p[:, 0] + 0.3 * p[:, 1], p[:, 0] - p[:, 1] ** 1.2])
+    shapes += rng.normal(0, 0.5, shapes.shape)
+    compensation = pi.fit(p, shapes, series=np.repeat([0, 1], 300))
+    for model in compensation.models:
+        np.testing.assert_array_equal(model.weights, [1.0] + [0.0] * (len(model.weights) - 1))
+    np.testing.assert_allclose(compensation.effective(runs[0]), runs[0])

@@ -10,9 +10,9 @@ from pdmap.hardware.libusb import ensure_libusb
 
 LIBUSB = ensure_libusb()  # before any driver import: see pdmap.hardware.libusb
 
-from pdmap.acquisition.history import with_history
+from pdmap.acquisition.history import with_history, with_history_s
 from pdmap.acquisition.schema import PLANAR, SPATIAL, Schema
 from pdmap.som import SOM
 
 __version__ = version("pdmap")
-__all__ = ["PLANAR", "SOM", "SPATIAL", "Schema", "__version__", "with_history"]
+__all__ = ["PLANAR", "SOM", "SPATIAL", "Schema", "__version__", "with_history", "with_history_s"]

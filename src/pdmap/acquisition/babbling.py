@@ -162,6 +162,11 @@ def ramp(
     return start + fraction[:, None] * (end - start)
 
 
+#: The probability that a waypoint coordinate of :func:`waypoint_babbling` is 0 (and, as
+#: much, the maximum) rather than uniform in between.
+WAYPOINT_FACE_SHARE = 0.35
+
+
 def waypoint_babbling(
     n_samples: int,
     sample_rate_hz: float = 4.0,
@@ -174,8 +179,11 @@ def waypoint_babbling(
     """Babbling for maps with memory: slow ramps between seeded random waypoints, each
     held for ``hold_s``.
 
-    The waypoints are drawn uniformly from the pressure box [0, max]^c, so every
-    pressure is reached from below, from above, from near and from far: a map
+    The waypoints are drawn uniformly from the pressure box [0, max]^c, except
+    that each coordinate lies on the box's lower or upper face with probability
+    :data:`WAYPOINT_FACE_SHARE` each (the edges and corners, where the largest
+    bends are, are rare otherwise). Every pressure is reached from below, from
+    above, from near and from far: a map
     with memory has to see both branches of a hysteresis loop, which the planar
     protocol's ramps along the edges and diagonals of the square do not give for
     the interior. Ramps run at ``rate_kpa_per_s`` (the planar schedule's rate),
@@ -191,6 +199,8 @@ def waypoint_babbling(
     pieces, current, total = [], np.zeros(n_channels), 0
     while total < n_samples:
         waypoint = rng.uniform(0.0, max_pressure_kpa, n_channels)
+        face = rng.uniform(size=n_channels) < 2 * WAYPOINT_FACE_SHARE
+        waypoint[face] = max_pressure_kpa * rng.integers(0, 2, face.sum())
         pieces.append(ramp(current, waypoint, sample_rate_hz, rate_kpa_per_s, hold_s))
         current, total = waypoint, total + len(pieces[-1])
     pressures = np.vstack([np.zeros((1, n_channels)), *pieces])[:n_samples]

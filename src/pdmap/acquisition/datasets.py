@@ -26,6 +26,7 @@ import csv
 import io
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import atomic
-from pdmap.acquisition.history import series_starts
+from pdmap.acquisition.history import series_starts, with_history_s
 from pdmap.acquisition.schema import KNOWN, PLANAR, SPATIAL, Schema
 from pdmap.acquisition.tabular import numeric_rows
 from pdmap.errors import RecordingError
@@ -230,3 +231,18 @@ def _load_v1(path: Path) -> Dataset:
 def frames_sidecar(path: Path) -> Path:
     """The frame numbers of a format-1 dataset: ``<name>.frames.csv`` beside it."""
     return path.with_name(path.stem + ".frames.csv")
+
+
+def history_on_clock(
+    dataset: Dataset, lags_s: Sequence[float], columns: Sequence[str]
+) -> NDArray[np.float64]:
+    """The dataset's rows with history columns taken on its own clock, run by run: for each
+    lag [s] and named column, the value that long before (:func:`pdmap.with_history_s`)."""
+    if np.isnan(dataset.time_s).any():
+        raise ValueError(
+            "this dataset has no times (time_s is empty): give lags in samples to "
+            "pdmap.with_history, or import the data with its clock (import_csv(..., time=...))"
+        )
+    return with_history_s(
+        dataset.X, dataset.time_s, lags_s, dataset.schema.index(list(columns)), dataset.run_id
+    )

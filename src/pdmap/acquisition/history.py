@@ -8,6 +8,7 @@ samples lets the same SOM tell the up branch from the down branch.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -71,3 +72,68 @@ def with_history(
     rows = np.arange(n)
     history = [data[np.maximum(rows - lag, starts)][:, columns] for lag in lags]
     return np.hstack([data, *history])
+
+
+#: A step between two rows of a run longer than this many times the run's median step is
+#: reported as a gap (:func:`with_history_s`): the history across it is interpolated over
+#: time the rig did not record.
+GAP_FACTOR = 5.0
+
+
+def with_history_s(
+    X: ArrayLike,
+    time_s: ArrayLike,
+    lags_s: Sequence[float],
+    columns: Sequence[int],
+    series: ArrayLike | None = None,
+) -> NDArray[np.float64]:
+    """X with history columns on a recording's own clock: for each lag L [s] and listed
+    column c, c's value at time t - L, linearly interpolated between the run's rows.
+
+    The same lags mean the same on any rig rate (``with_history`` counts samples).
+    The order and the run semantics are :func:`with_history`'s: times before a run's
+    first row take its first value. ``time_s`` must increase within each run (an error
+    names the row); a step more than :data:`GAP_FACTOR` times the run's median step
+    gets a warning naming the row. Returns ``(n, d + len(lags_s) * len(columns))``.
+    """
+    data = np.asarray(X, dtype=float)
+    times = np.asarray(time_s, dtype=float)
+    if data.ndim != 2:
+        raise ValueError(f"X must be a 2-D array (samples x columns), got shape {data.shape}")
+    n, d = data.shape
+    if times.shape != (n,):
+        raise ValueError(f"time_s must hold one time per row ({n}), got shape {times.shape}")
+    if not np.isfinite(times).all():
+        raise ValueError(f"time_s of row {int(np.argmin(np.isfinite(times)))} is not finite")
+    lags = [checks.positive("lag_s", lag) for lag in lags_s]
+    columns = [checks.integer("column", c, 0) for c in columns]
+    if not lags or not columns:
+        raise ValueError("give at least one lag and one column")
+    if max(columns) >= d:
+        raise ValueError(f"column {max(columns)} does not exist: X has {d} columns")
+    starts = np.zeros(n, dtype=np.int64) if series is None else series_starts(series)
+    if len(starts) != n:
+        raise ValueError(f"series has {len(starts)} ids for {n} rows")
+    out = [np.empty((n, len(columns))) for _ in lags]
+    for first in np.unique(starts):
+        rows = np.flatnonzero(starts == first)
+        t = times[rows]
+        steps = np.diff(t)
+        if (steps <= 0).any():
+            bad = rows[int(np.argmax(steps <= 0)) + 1]
+            raise ValueError(
+                f"time_s must increase within a run: row {bad} ({times[bad]:g} s) "
+                f"does not come after row {bad - 1} ({times[bad - 1]:g} s)"
+            )
+        if len(steps) and (steps > GAP_FACTOR * np.median(steps)).any():
+            gap = rows[int(np.argmax(steps > GAP_FACTOR * np.median(steps))) + 1]
+            warnings.warn(
+                f"a gap of {times[gap] - times[gap - 1]:g} s before row {gap} "
+                f"(the run's median step is {np.median(steps):g} s): the history across "
+                "it is interpolated; give the rows after it their own run id",
+                stacklevel=2,
+            )
+        for k, lag in enumerate(lags):
+            for j, c in enumerate(columns):
+                out[k][rows, j] = np.interp(t - lag, t, data[rows, c])
+    return np.hstack([data, *out])

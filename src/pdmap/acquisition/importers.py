@@ -100,6 +100,9 @@ def import_csv(
     path: str | Path,
     columns: dict[str, str | Sequence[str]],
     units_of: dict[str, str] | None = None,
+    time: str | None = None,
+    time_unit: str = "s",
+    run: str | None = None,
 ) -> Dataset:
     """A dataset from a CSV with other column names or units.
 
@@ -110,6 +113,13 @@ def import_csv(
     "kappa_per_mm": "1/m"}``; see :data:`UNIT_FACTORS`). Values are converted,
     checked for plausibility (:meth:`pdmap.acquisition.schema.Schema.check`) and returned;
     errors name the file, the row and the column.
+
+    ``time`` names the source's clock column (in ``time_unit``: s, ms, us or ns),
+    kept as the dataset's ``time_s`` (from 0 at the first row); ``run`` names a
+    column of run labels (any text or numbers), kept as ``run_id`` 0, 1, ... in
+    the order the runs first appear. Within a run the clock must increase; a run
+    label that comes back after another one is an error (two runs would be
+    joined). Without ``run``, the rows are one run.
     """
     path = Path(path)
     units_of = units_of or {}
@@ -132,7 +142,42 @@ def import_csv(
         values = np.mean([_column(path, header, rows, s) for s in sources], axis=0)
         out[:, j] = values * factors[name]
     PLANAR.check(out, str(path))
-    return Dataset(out)
+    run_id = _run_ids(path, header, rows, run) if run else np.zeros(len(rows), dtype=np.int64)
+    time_s = None
+    if time:
+        time_s = _column(path, header, rows, time) * unit_factor("s", time_unit)
+        same_run = np.diff(run_id) == 0
+        back = np.flatnonzero(same_run & (np.diff(time_s) <= 0))
+        if len(back):
+            i = int(back[0]) + 1
+            raise ValueError(
+                f"{path}, row {i + 2}, column {time!r}: time {time_s[i]:g} s does not come "
+                f"after the row before ({time_s[i - 1]:g} s) in the same run"
+            )
+        time_s = time_s - time_s[0]
+    return Dataset(out, time_s=time_s, run_id=run_id)
+
+
+def _run_ids(path: Path, header: list[str], rows: list[list[str]], name: str) -> NDArray[np.int64]:
+    """Run labels of column ``name`` as ids 0, 1, ... in order of appearance."""
+    if name not in header:
+        raise ValueError(f"{path}: no column {name!r}; the file has {header}")
+    k = header.index(name)
+    labels = [row[k].strip() if k < len(row) else "" for row in rows]
+    ids: dict[str, int] = {}
+    out = np.empty(len(labels), dtype=np.int64)
+    for i, label in enumerate(labels):
+        if not label:
+            raise ValueError(f"{path}, row {i + 2}, column {name!r}: the run label is empty")
+        if label not in ids:
+            ids[label] = len(ids)
+        elif i and labels[i - 1] != label:
+            raise ValueError(
+                f"{path}, row {i + 2}, column {name!r}: run {label!r} comes back after "
+                f"run {labels[i - 1]!r}; give each run its own label"
+            )
+        out[i] = ids[label]
+    return out
 
 
 def _default_unit(column: str) -> str:

@@ -158,11 +158,18 @@ def fit(
     thresholds_kpa: Sequence[float] = THRESHOLDS_KPA,
     degree: int = 3,
 ) -> PressureCompensation:
-    """PI weights per channel from babbling: the weights (non-negative, summing to one per
-    channel, so that y is a pressure) whose y = PI[p] a degree-``degree`` polynomial
-    least-squares fit of ``shapes`` on y explains best (residual in units of each shape
-    column's standard deviation). ``series`` (one id per row) restarts the plays at
-    each run's start, the robot vented before it."""
+    """PI weights per channel from babbling, or none if the data show no hysteresis.
+
+    The weights (non-negative, summing to one per channel, so that y is a pressure)
+    are those whose y = PI[p] a degree-``degree`` polynomial least-squares fit of
+    ``shapes`` on y explains best (residual in units of each shape column's standard
+    deviation). ``series`` (one id per row) restarts the plays at each run's start,
+    the robot vented before it. The fitted model is kept only if it also predicts
+    better on data it was not fitted on: each run in turn (or, for one run, each
+    half) is held out, the weights and the polynomial fitted on the rest; otherwise
+    the compensation is the identity (all weight on r = 0), so that a robot without
+    hysteresis loses nothing to it.
+    """
     p = np.asarray(pressures_kpa, dtype=float)
     p = _run(p, p.shape[1] if p.ndim == 2 else 0)
     q = np.asarray(shapes, dtype=float)
@@ -180,29 +187,58 @@ def fit(
         for start, stop in itertools.pairwise(runs):
             features[c, start:stop] = play(p[start:stop, c], r, initial=np.zeros(m))
     scaled = (q - q.mean(axis=0)) / np.where(q.std(axis=0) > 0, q.std(axis=0), 1.0)
-
-    def weights_of(theta: NDArray) -> NDArray:
-        e = np.exp(
-            theta.reshape(n_channels, m) - theta.reshape(n_channels, m).max(axis=1, keepdims=True)
-        )
-        return e / e.sum(axis=1, keepdims=True)
-
-    powers = [
-        combo
-        for k in range(degree + 1)
-        for combo in itertools.combinations_with_replacement(range(n_channels), k)
-    ]
-
-    def residual(theta: NDArray) -> float:
-        y = np.einsum("cnm,cm->nc", features, weights_of(theta)) / 100.0  # O(1) for the fit
-        design = np.column_stack([np.prod(y[:, list(combo)], axis=1) for combo in powers])
-        solution, *_ = np.linalg.lstsq(design, scaled, rcond=None)
-        return float(np.mean((design @ solution - scaled) ** 2))
-
-    start = np.zeros(n_channels * m)
-    start.reshape(n_channels, m)[:, 0] = 2.0  # begin near no hysteresis: most weight on r = 0
-    best = minimize(residual, start, method="L-BFGS-B")
-    weights = weights_of(best.x)
+    fit_rows = _WeightFit(features, scaled, degree)
+    everything = np.ones(len(p), dtype=bool)
+    weights = fit_rows.weights(everything)
+    identity = np.zeros_like(weights)
+    identity[:, 0] = 1.0
+    folds = (
+        [ids == run for run in np.unique(ids)]
+        if len(runs) > 2
+        else [np.arange(len(p)) < len(p) // 2, np.arange(len(p)) >= len(p) // 2]
+    )
+    fitted_error = identity_error = 0.0
+    for held in folds:
+        fitted_error += fit_rows.error(fit_rows.weights(~held), ~held, held)
+        identity_error += fit_rows.error(identity, ~held, held)
+    if fitted_error >= identity_error:
+        weights = identity
     return PressureCompensation(
         tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels))
     )
+
+
+class _WeightFit:
+    """The least-squares problem of :func:`fit` on precomputed play states ``(c, n, m)``."""
+
+    def __init__(self, features: NDArray, scaled: NDArray, degree: int) -> None:
+        self.features, self.scaled = features, scaled
+        n_channels = features.shape[0]
+        self.powers = [
+            combo
+            for k in range(degree + 1)
+            for combo in itertools.combinations_with_replacement(range(n_channels), k)
+        ]
+
+    def _design(self, weights: NDArray, rows: NDArray) -> NDArray:
+        y = np.einsum("cnm,cm->nc", self.features[:, rows], weights) / 100.0  # O(1) for the fit
+        return np.column_stack([np.prod(y[:, list(combo)], axis=1) for combo in self.powers])
+
+    def error(self, weights: NDArray, train: NDArray, test: NDArray) -> float:
+        """Mean squared residual on ``test`` rows of the polynomial fitted on ``train`` rows."""
+        solution, *_ = np.linalg.lstsq(self._design(weights, train), self.scaled[train], rcond=None)
+        return float(np.mean((self._design(weights, test) @ solution - self.scaled[test]) ** 2))
+
+    def weights(self, rows: NDArray) -> NDArray:
+        """The softmax-parametrised weights ``(c, m)`` that minimise the error on ``rows``."""
+        n_channels, _, m = self.features.shape
+
+        def weights_of(theta: NDArray) -> NDArray:
+            theta = theta.reshape(n_channels, m)
+            e = np.exp(theta - theta.max(axis=1, keepdims=True))
+            return e / e.sum(axis=1, keepdims=True)
+
+        start = np.zeros(n_channels * m)
+        start.reshape(n_channels, m)[:, 0] = 2.0  # a start with weight on every play
+        best = minimize(lambda t: self.error(weights_of(t), rows, rows), start, method="L-BFGS-B")
+        return weights_of(best.x)
