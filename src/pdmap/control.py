@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,6 +35,9 @@ from pdmap.hardware import live
 from pdmap.hardware.rig import Rig
 from pdmap.physics.robot import SimulatedSegment
 from pdmap.som import SOM
+
+if TYPE_CHECKING:
+    from pdmap.analysis.play_map import PlayMap
 
 #: How a reach ended.
 STATUSES = ("converged", "no progress", "unreachable", "iteration limit", "not measured")
@@ -122,6 +126,16 @@ class Controller:
     ) -> NDArray[np.float64]:
         raise NotImplementedError
 
+    def next_pressures(
+        self, pressures: NDArray, measured: NDArray, target: NDArray
+    ) -> NDArray[np.float64]:
+        """p_{k+1} = p_k + g Δp, the step limited to ``max_step_kpa`` (before the clamp)."""
+        return pressures + self._limited(self.gain * self.correction(pressures, measured, target))
+
+    def _limited(self, delta: NDArray) -> NDArray[np.float64]:
+        norm = np.linalg.norm(delta)
+        return delta * (self.max_step_kpa / norm) if norm > self.max_step_kpa else delta
+
     def _clamp(self, pressures: NDArray) -> NDArray[np.float64]:
         return np.clip(pressures, 0.0, self.rig.max_pressure_kpa)
 
@@ -188,11 +202,7 @@ class Controller:
                 break
             if k == self.max_corrections:
                 break
-            delta = self.gain * self.correction(pressures, step.measured, target)
-            norm = np.linalg.norm(delta)
-            if norm > self.max_step_kpa:
-                delta *= self.max_step_kpa / norm
-            pressures = self._clamp(pressures + delta)
+            pressures = self._clamp(self.next_pressures(pressures, step.measured, target))
         if result.steps and result.status != "converged" and result.best is not result.steps[-1]:
             self._apply(result.best.pressures_kpa, target)  # end at the best shape found
         return result
@@ -258,6 +268,54 @@ class MapController(Controller):
             j_scaled.T @ j_scaled + self.damping * np.eye(2), j_scaled.T @ e_scaled
         )
         return step * p_scale
+
+
+class MemoryController(MapController):
+    """A :class:`MapController` with memory: the map of a :class:`~pdmap.analysis.play_map.PlayMap`
+    works in effective pressures y, its Prandtl-Ishlinskii compensation turns them into commands.
+
+    The controller keeps every pressure it applied (from ``past_kpa``, by default the
+    vented robot), so it knows the play states: the feedforward asks the map for the
+    y* of the target and commands PI⁻¹ of it from the present states; a correction is
+    the map's damped least-squares step in y (the map's local Jacobian ∂q/∂y, times
+    the gain, limited to ``max_step_kpa``), commanded the same way. A reversal then
+    crosses the hysteresis band in one step instead of in several corrections.
+    """
+
+    def __init__(
+        self,
+        play_map: PlayMap,
+        rig: Rig,
+        span: ArrayLike,
+        past_kpa: ArrayLike | None = None,
+        **options,
+    ) -> None:
+        if play_map.som_ is None:
+            raise ValueError("the PlayMap must be fitted, with pdmap's SOM as its map")
+        super().__init__(play_map.som_, rig, span, **options)
+        self.compensation = play_map.compensation_
+        past = np.zeros((1, 2)) if past_kpa is None else np.asarray(past_kpa, dtype=float)
+        if past.ndim != 2 or past.shape[1] != 2 or not len(past) or not np.isfinite(past).all():
+            raise ValueError(f"past_kpa must be finite (p1, p23) rows (n, 2), got {past.shape}")
+        self.history = list(past)
+
+    def _apply(self, pressures: NDArray, target: NDArray) -> Step | None:
+        self.history.append(np.asarray(pressures, dtype=float).copy())
+        return super()._apply(pressures, target)
+
+    def feedforward(self, target: NDArray) -> NDArray[np.float64]:
+        return self.compensation.command(np.array(self.history), super().feedforward(target))
+
+    def next_pressures(
+        self,
+        pressures: NDArray,  # noqa: ARG002 (the last of the history)
+        measured: NDArray,
+        target: NDArray,
+    ) -> NDArray[np.float64]:
+        history = np.array(self.history)
+        y = self.compensation.effective(history)[-1]
+        step = self._limited(self.gain * self.correction(y, measured, target))
+        return self.compensation.command(history, y + step)
 
 
 class ModelController(Controller):

@@ -120,8 +120,11 @@ ROBOT_DISTRIBUTION: dict[str, tuple[float, float]] = {
 HORIZONTAL_MOUNT_PROBABILITY = 0.35
 
 
-def draw_robots(n_robots: int, seed: int) -> list[UnseenRobot]:
-    """``n_robots`` segments drawn at random from :data:`ROBOT_DISTRIBUTION` (seeded).
+def draw_robots(
+    n_robots: int, seed: int, distribution: dict[str, tuple[float, float]] | None = None
+) -> list[UnseenRobot]:
+    """``n_robots`` segments drawn at random from ``distribution`` (seeded; by default
+    :data:`ROBOT_DISTRIBUTION`, which must hold the same keys).
 
     Each robot draws its elastomer (stiffness, braid lock), its geometry (length,
     body and chamber radii, chamber offset), its fabrication errors (chamber areas,
@@ -133,14 +136,20 @@ def draw_robots(n_robots: int, seed: int) -> list[UnseenRobot]:
     """
     checks.integer("n_robots", n_robots, 1)
     checks.integer("seed", seed, 0)
+    d = ROBOT_DISTRIBUTION if distribution is None else distribution
+    if set(d) != set(ROBOT_DISTRIBUTION):
+        raise ValueError(
+            f"distribution must give (low, high) for exactly {sorted(ROBOT_DISTRIBUTION)}"
+        )
     return [
-        _drawn_robot(np.random.default_rng([seed, k]), f"drawn-{seed}-{k:02d}")
+        _drawn_robot(np.random.default_rng([seed, k]), f"drawn-{seed}-{k:02d}", d)
         for k in range(n_robots)
     ]
 
 
-def _drawn_robot(rng: np.random.Generator, name: str) -> UnseenRobot:
-    d = ROBOT_DISTRIBUTION
+def _drawn_robot(
+    rng: np.random.Generator, name: str, d: dict[str, tuple[float, float]]
+) -> UnseenRobot:
 
     def draw(key: str) -> float:
         low, high = d[key]
