@@ -48,6 +48,16 @@ SMALL = {
         "n_unchanged_runs": 1,
     },
     "07_control": {"n_targets": 4, "map_side": 16, "sweep_points": 3, "max_corrections": 2},
+    "09_hysteresis_and_memory": {
+        "n_runs": 1,
+        "n_samples": 200,
+        "n_targets": 5,
+        "n_drawn": 2,
+        "drawn_targets": 4,
+        "n_free": 1,
+        "control_targets": 2,
+        "workers": 1,
+    },
 }
 #: Notebooks whose outputs a second run must reproduce byte for byte (02 replays the
 #: shipped recording, and its dataset is compared with the committed one instead).
@@ -59,6 +69,7 @@ TWICE = {
     "05_prediction_error",
     "06_recalibration",
     "07_control",
+    "09_hysteresis_and_memory",
 }
 
 

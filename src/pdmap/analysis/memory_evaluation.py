@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +34,7 @@ from numpy.typing import NDArray
 from pdmap import checks
 from pdmap.acquisition import babbling
 from pdmap.acquisition.schema import PLANAR
-from pdmap.analysis.baselines import POLYNOMIAL, tuned
+from pdmap.analysis.baselines import POLYNOMIAL, predictor_for
 from pdmap.analysis.memory import MemoryMap, Move
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.play_map import PlayMap
@@ -171,50 +172,58 @@ def reached_after(targets: Targets, pressures_kpa: NDArray, move: Move) -> NDArr
     return out
 
 
-@dataclass
+@dataclass(frozen=True)
 class Method:
-    """A predictor compared in notebook 09: ``inverse(targets) -> pressures (m, 2)`` and
-    ``forward(pressures (n, 2), series) -> shapes (n, 2)``, both trained by ``fit``."""
+    """A predictor compared in notebook 09: pdmap's SOM or a tuned baseline (``predictor``,
+    a name of :data:`pdmap.analysis.baselines.METHOD_NAMES`), with no memory
+    (``"static"``), memory in plays (``"play"``, :class:`~pdmap.analysis.play_map.PlayMap`)
+    or in lag-difference columns (``"lags"``, :class:`~pdmap.analysis.memory.MemoryMap`)."""
 
     name: str
-    fit: Callable[[NDArray, NDArray, int], tuple[Callable, Callable]]
+    memory: str = "static"
+    predictor: str | None = None
 
+    def __post_init__(self) -> None:
+        if self.memory not in ("static", "play", "lags"):
+            raise ValueError(f"memory must be 'static', 'play' or 'lags', got {self.memory!r}")
 
-def _static(X: NDArray, series: NDArray, seed: int):  # noqa: ARG001 (a static map has no runs)
-    som = SOM(60, 60, seed=seed).fit(X)
+    def fit(self, X: NDArray, series: NDArray, seed: int) -> tuple[Callable, Callable]:
+        """Train on the runs; returns ``inverse(targets) -> pressures (m, 2)`` and
+        ``forward(pressures (n, 2), series) -> shapes (n, 2)``."""
+        predictor = None if self.predictor is None else predictor_for(self.predictor)
+        if self.memory == "static":
+            complete = (
+                predictor(X, seed)
+                if predictor
+                else partial(SOM(60, 60, seed=seed).fit(X).complete, on_outside="ignore")
+            )
 
-    def inverse(targets: Targets) -> NDArray:
-        query = PLANAR.query(
-            len(targets.shapes), lambda_mm=targets.shapes[:, 0], kappa_per_mm=targets.shapes[:, 1]
-        )
-        return som.complete(query, on_outside="ignore")[:, P]
+            def inverse(targets: Targets) -> NDArray:
+                query = np.column_stack([np.full((len(targets.shapes), 2), np.nan), targets.shapes])
+                return complete(query)[:, P]
 
-    def forward(pressures: NDArray, run_ids: NDArray) -> NDArray:  # noqa: ARG001
-        query = np.column_stack([pressures, np.full((len(pressures), 2), np.nan)])
-        return som.complete(query, on_outside="ignore")[:, Q]
+            def forward(pressures: NDArray, run_ids: NDArray) -> NDArray:  # noqa: ARG001
+                return complete(np.column_stack([pressures, np.full((len(pressures), 2), np.nan)]))[
+                    :, Q
+                ]
 
-    return inverse, forward
-
-
-def _with_memory(kind: type[MemoryMap | PlayMap], predictor=None):
-    def fit(X: NDArray, series: NDArray, seed: int):
+            return inverse, forward
+        kind = PlayMap if self.memory == "play" else MemoryMap
         memory = kind(predictor=predictor).fit(X, series, seed)
 
-        def inverse(targets: Targets) -> NDArray:
+        def inverse_with_memory(targets: Targets) -> NDArray:
             return memory.inverse(targets.shapes, targets.past_kpa).pressures_kpa
 
-        return inverse, memory.forward
-
-    return fit
+        return inverse_with_memory, memory.forward
 
 
 #: The methods of notebook 09, in the order of its tables.
 METHODS = (
-    Method("static map (pdmap default)", _static),
-    Method("map with play memory (pdmap)", _with_memory(PlayMap)),
-    Method("map with lag history (pdmap)", _with_memory(MemoryMap)),
-    Method("Prandtl-Ishlinskii + polynomial (tuned)", _with_memory(PlayMap, tuned(POLYNOMIAL))),
-    Method("polynomial with lag history (tuned)", _with_memory(MemoryMap, tuned(POLYNOMIAL))),
+    Method("static map (pdmap default)"),
+    Method("map with play memory (pdmap)", "play"),
+    Method("map with lag history (pdmap)", "lags"),
+    Method("Prandtl-Ishlinskii + polynomial (tuned)", "play", POLYNOMIAL.name),
+    Method("polynomial with lag history (tuned)", "lags", POLYNOMIAL.name),
 )
 
 
@@ -261,10 +270,24 @@ def evaluate(
     return rows
 
 
+def evaluate_robots(robots: list[UnseenRobot], workers: int | None = None, **options) -> list[dict]:
+    """:func:`evaluate` on each robot, ``workers`` processes at a time (None: every core;
+    1: in this process), rows in the order of ``robots``. ``options`` go to :func:`evaluate`."""
+    if workers == 1 or len(robots) == 1:
+        return [row for robot in robots for row in evaluate(robot, **options)]
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pdmap.analysis.experiments import _one_blas_thread
+
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
+        results = list(pool.map(partial(evaluate, **options), robots))
+    return [row for rows in results for row in rows]
+
+
 def _row(robot, method, approach, p_error, q_error, forward_error=None) -> dict:
     def stats(name: str, error: NDArray | None) -> dict:
-        if error is None:
-            return {}
+        if error is None:  # the forward errors belong to the pooled row only
+            return {f"{name}_rms": float("nan"), f"{name}_max": float("nan")}
         return {
             f"{name}_rms": float(np.sqrt(np.nanmean(error**2, axis=0)).max()),
             f"{name}_max": float(np.nanmax(error, axis=0).max()),
@@ -314,6 +337,7 @@ __all__ = [
     "approach_targets",
     "babbling_runs",
     "evaluate",
+    "evaluate_robots",
     "hysteresis_free",
     "hysteretic_robot",
     "over_robots",

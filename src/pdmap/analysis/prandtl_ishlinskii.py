@@ -151,12 +151,17 @@ def _run(pressures_kpa: ArrayLike, n_channels: int) -> NDArray[np.float64]:
     return p
 
 
+#: How much lower the held-out error of a fitted PI model must be than without plays for
+#: :func:`fit` to keep it (a share of the latter): free weights always fit a little noise.
+MIN_IMPROVEMENT = 0.05
+
+
 def fit(
     pressures_kpa: ArrayLike,
     shapes: ArrayLike,
     series: ArrayLike | None = None,
     thresholds_kpa: Sequence[float] = THRESHOLDS_KPA,
-    degree: int = 3,
+    degree: int = 4,
 ) -> PressureCompensation:
     """PI weights per channel from babbling, or none if the data show no hysteresis.
 
@@ -166,9 +171,10 @@ def fit(
     deviation). ``series`` (one id per row) restarts the plays at each run's start,
     the robot vented before it. The fitted model is kept only if it also predicts
     better on data it was not fitted on: each run in turn (or, for one run, each
-    half) is held out, the weights and the polynomial fitted on the rest; otherwise
-    the compensation is the identity (all weight on r = 0), so that a robot without
-    hysteresis loses nothing to it.
+    half) is held out, the weights and the polynomial fitted on the rest, and the
+    summed held-out error must be :data:`MIN_IMPROVEMENT` below that of no plays;
+    otherwise the compensation is the identity (all weight on r = 0), so that a robot
+    without hysteresis loses nothing to it.
     """
     p = np.asarray(pressures_kpa, dtype=float)
     p = _run(p, p.shape[1] if p.ndim == 2 else 0)
@@ -201,7 +207,7 @@ def fit(
     for held in folds:
         fitted_error += fit_rows.error(fit_rows.weights(~held), ~held, held)
         identity_error += fit_rows.error(identity, ~held, held)
-    if fitted_error >= identity_error:
+    if fitted_error > (1.0 - MIN_IMPROVEMENT) * identity_error:
         weights = identity
     return PressureCompensation(
         tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels))
