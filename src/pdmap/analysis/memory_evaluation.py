@@ -336,10 +336,99 @@ __all__ = [
     "Targets",
     "approach_targets",
     "babbling_runs",
+    "drift_with_memory",
     "evaluate",
     "evaluate_robots",
     "hysteresis_free",
     "hysteretic_robot",
+    "lag_sweep",
     "over_robots",
     "reached_after",
 ]
+
+
+def drift_with_memory(
+    robot: UnseenRobot,
+    n_runs: int = 2,
+    n_unchanged: int = 4,
+    n_samples: int = 734,
+    window: int = 25,
+    seed: int = 0,
+) -> list[dict]:
+    """The drift alarm of notebook 06 (:class:`~pdmap.analysis.drift.DriftDetector`) on a
+    robot with hysteresis, for a static map of [p, q] and for the play map's [y, q].
+
+    Both maps train on ``n_runs`` babbling runs; each detector is calibrated on one more
+    run of the unchanged robot, then fed ``n_unchanged`` further unchanged runs (false
+    alarms: any sample with the alarm on) and one run after each change of
+    :data:`pdmap.analysis.changes.CHANGES` (the sample of the first alarm). One row per
+    map and run.
+    """
+    from pdmap.analysis.changes import CHANGES, changed_segment
+    from pdmap.analysis.drift import DriftDetector
+
+    _, X, series = babbling_runs(robot, n_runs + 1 + n_unchanged, n_samples, seed=seed)
+    train = series < n_runs
+    play_map = PlayMap().fit(X[train], series[train], seed)
+    static = SOM(60, 60, seed=seed).fit(X[train])
+
+    def as_rows(kind: str, runs: NDArray, run_ids: NDArray) -> NDArray:
+        if kind == "static map":
+            return runs
+        return np.column_stack([play_map.effective(runs[:, P], run_ids), runs[:, Q]])
+
+    tested = [(f"unchanged, run {k + 1}", X[series == n_runs + 1 + k]) for k in range(n_unchanged)]
+    for name, change in CHANGES.items():
+        changed = replace(robot, segment=changed_segment(robot.segment, **change))
+        tested.append((name, babbling_runs(changed, 1, n_samples, seed=seed + 7)[1]))
+    rows = []
+    for kind, som in (("static map", static), ("map with play memory", play_map.som_)):
+        detector = DriftDetector(som, window=window)
+        validation = X[series == n_runs]
+        threshold = detector.calibrate(as_rows(kind, validation, np.zeros(len(validation))))
+        for name, run in tested:
+            detector.reset()
+            alarms = detector.update(as_rows(kind, run, np.zeros(len(run))))
+            rows.append(
+                {
+                    "map": kind,
+                    "run": name,
+                    "samples": len(run),
+                    "threshold": threshold,
+                    "alarm_samples": int(alarms.sum()),
+                    "first_alarm": int(np.argmax(alarms)) if alarms.any() else -1,
+                }
+            )
+    return rows
+
+
+def lag_sweep(
+    X: NDArray,
+    series: NDArray,
+    held: NDArray,
+    spacings: tuple[int, ...] = (2, 4, 8),
+    counts: tuple[int, ...] = (1, 2, 3),
+    seed: int = 0,
+) -> list[dict]:
+    """Forward error of :class:`~pdmap.analysis.memory.MemoryMap` along the held-out run
+    ``held`` (clean rows [p, q]) for lags l, 2l, ..., kl (every spacing l and count k):
+    the RMS and maximum (worse coordinate, % of the training range) and the width of
+    the training vector, the cost of each lag in dimensions."""
+    q_span = training_span(X)[Q]
+    rows = []
+    for spacing in spacings:
+        for count in counts:
+            lags = tuple(spacing * (j + 1) for j in range(count))
+            memory = MemoryMap(lags=lags).fit(X, series, seed)
+            error = 100 * np.abs(memory.forward(held[:, P]) - held[:, Q]) / q_span
+            rows.append(
+                {
+                    "spacing": spacing,
+                    "lags": count,
+                    "longest_s": lags[-1] / memory.move.sample_rate_hz,
+                    "columns": X.shape[1] + count * len(P),
+                    "forward_rms": float(np.sqrt(np.mean(error**2, axis=0)).max()),
+                    "forward_max": float(error.max(axis=0).max()),
+                }
+            )
+    return rows
