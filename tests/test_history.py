@@ -47,6 +47,7 @@ def test_the_same_lags_in_seconds_mean_the_same_at_another_rate():
         ({"columns": [3]}, ValueError, "column 3 does not exist"),
         ({"series": [0, 0, 1]}, ValueError, "series has 3 ids for 4 rows"),
         ({"series": [0, 1, 0, 0]}, ValueError, "comes back"),
+        ({"lags_s": [3.0]}, ValueError, "lag_s 3 is as long as the longest run"),
     ],
 )
 def test_history_on_the_clock_refuses_bad_input(kwargs, error, message):
@@ -90,7 +91,8 @@ def test_the_importer_keeps_the_clock_and_the_runs(tmp_path):
         importers.import_csv(path, mapping, time="t_ms", time_unit="ms", run="trial")
     path.write_text("\n".join([rows[0], rows[2], rows[1]]) + "\n")
     with pytest.raises(
-        ValueError, match=r"lab\.csv, row 3, column 't_ms': time 1 s does not come after the row before \(1.25 s\)"
+        ValueError,
+        match=r"lab\.csv, row 3, column 't_ms': time 1 s does not come after the row before \(1.25 s\)",
     ):
         importers.import_csv(path, mapping, time="t_ms", time_unit="ms", run="trial")
     with pytest.raises(ValueError, match="unknown unit 'h'"):

@@ -57,7 +57,14 @@ def test_move_history_equals_with_history_of_the_sequence_it_makes():
     ends = np.array([[60.0, 40.0], [50.5, 51.0], [20.0, 90.0]])
     history = move.history(past, past[:, -1], ends, lags)
     for i in range(3):
-        sequence = np.vstack([past[i], babbling.ramp(past[i, -1], ends[i], 4.0, 8.0, 1.0)])
+        # the robot at rest on its first pressures before the past: lag 30 reaches there
+        sequence = np.vstack(
+            [
+                np.repeat(past[i, :1], 40, 0),
+                past[i],
+                babbling.ramp(past[i, -1], ends[i], 4.0, 8.0, 1.0),
+            ]
+        )
         expected = with_history(sequence, lags, [0, 1])[-1, 2:]
         np.testing.assert_allclose(history[i], expected)
 
@@ -157,6 +164,25 @@ def test_approached_targets_start_where_they_say_and_hold_a_branch():
     np.testing.assert_allclose(me.reached_after(below, below.pressures_kpa, move), below.shapes)
     with pytest.raises(ValueError, match="approach must be one of"):
         me.approach_targets(robot, "sideways", 4, move)
+
+
+def test_drift_alarms_with_memory_stay_off_on_the_unchanged_robot_and_flag_each_change():
+    rows = me.drift_with_memory(me.hysteretic_robot(), n_runs=2, n_unchanged=2, n_samples=500)
+    memory = [row for row in rows if row["map"] == "map with play memory"]
+    unchanged = [row for row in memory if row["run"].startswith("unchanged")]
+    changed = [row for row in memory if not row["run"].startswith("unchanged")]
+    assert len(unchanged) == 2
+    assert len(changed) == 3
+    assert all(row["alarm_samples"] == 0 for row in unchanged)
+    assert all(0 <= row["first_alarm"] < 250 for row in changed)
+
+
+def test_a_lag_longer_than_every_run_is_refused_but_a_memory_map_takes_short_runs():
+    X, series = _hysteretic_rows(2)
+    with pytest.raises(ValueError, match="lag 600 is as long as the longest run"):
+        with_history(X, [600], [0], series)
+    model = MemoryMap(shape=(10, 10)).fit(X, series)
+    assert model.forward(X[:3, :2]).shape == (3, 2)  # a run shorter than the lags
 
 
 def test_on_the_hysteretic_robot_memory_reaches_targets_a_static_map_misses():

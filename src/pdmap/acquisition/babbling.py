@@ -163,7 +163,9 @@ def ramp(
 
 
 #: The probability that a waypoint coordinate of :func:`waypoint_babbling` is 0 (and, as
-#: much, the maximum) rather than uniform in between.
+#: much, the maximum) rather than uniform in between. Chosen from 0.15, 0.25 and 0.35 by the
+#: forward error of a map with memory on a held-out run of notebook 09's "hysteretic" robot
+#: (a map's border nodes need the corners), then checked on robots drawn with seed 1.
 WAYPOINT_FACE_SHARE = 0.35
 
 

@@ -52,7 +52,8 @@ def with_history(
     x_{t-1,1}, x_{t-3,0}, x_{t-3,1}. ``series`` (one id per row, e.g. a
     dataset's ``run_id``) keeps runs apart: row t - l is taken from t's own
     series, and rows before a series' start take the series' first value (the
-    robot at rest before the run). Without ``series`` the rows are one run.
+    robot at rest before the run). Without ``series`` the rows are one run. A lag
+    as long as the longest run is an error (it would hold no history at all).
 
     Returns an array ``(n, d + len(lags) * len(columns))``.
     """
@@ -69,6 +70,12 @@ def with_history(
     starts = np.zeros(n, dtype=np.int64) if series is None else series_starts(series)
     if len(starts) != n:
         raise ValueError(f"series has {len(starts)} ids for {n} rows")
+    longest = int(np.max(np.bincount(starts))) if n else 0
+    if max(lags) >= longest:
+        raise ValueError(
+            f"lag {max(lags)} is as long as the longest run ({longest} rows): every row "
+            "would take its run's first value; give lags shorter than the runs"
+        )
     rows = np.arange(n)
     history = [data[np.maximum(rows - lag, starts)][:, columns] for lag in lags]
     return np.hstack([data, *history])
@@ -114,6 +121,12 @@ def with_history_s(
     starts = np.zeros(n, dtype=np.int64) if series is None else series_starts(series)
     if len(starts) != n:
         raise ValueError(f"series has {len(starts)} ids for {n} rows")
+    durations = [np.ptp(times[starts == first]) for first in np.unique(starts)]
+    if max(lags) >= max(durations):
+        raise ValueError(
+            f"lag_s {max(lags):g} is as long as the longest run ({max(durations):g} s): "
+            "every row would take its run's first value; give lags shorter than the runs"
+        )
     out = [np.empty((n, len(columns))) for _ in lags]
     for first in np.unique(starts):
         rows = np.flatnonzero(starts == first)

@@ -49,8 +49,8 @@ from pdmap.som import SOM
 
 #: History lags of a map with memory, in samples at 4 Hz (1, 2 and 3 s): the pressures of
 #: the last 24 kPa of a ramp at the babbling rate, twice the largest play half-width the
-#: robots are drawn with. Chosen on robots of ``draw_robots(..., seed=1)``, never on the
-#: reported ones (notebook 09).
+#: robots are drawn with. Set from that reasoning before any robot was scored; notebook 09
+#: sweeps the alternatives.
 DEFAULT_LAGS = (4, 8, 12)
 
 
@@ -153,7 +153,13 @@ class MemoryMap:
     def augment(self, X: ArrayLike, series: ArrayLike | None = None) -> NDArray[np.float64]:
         """X ``(n, d)`` with this map's history columns, p(t) - p(t - l) lag by lag."""
         X = np.asarray(X, dtype=float)
-        past = with_history(X, self.lags, self.pressure_columns, series)[:, X.shape[1] :]
+        ids = np.zeros(len(X), dtype=np.int64) if series is None else np.asarray(series)
+        pad = max(self.lags)  # the robot at rest before the first run: any run may be short
+        padded = np.vstack([np.repeat(X[:1], pad, axis=0), X])
+        padded_ids = np.concatenate([np.repeat(ids[:1], pad), ids])
+        past = with_history(padded, self.lags, self.pressure_columns, padded_ids)[
+            pad:, X.shape[1] :
+        ]
         return np.hstack([X, self.relative(X[:, self.pressure_columns], past)])
 
     def relative(self, pressures_kpa: NDArray, past_kpa: NDArray) -> NDArray[np.float64]:

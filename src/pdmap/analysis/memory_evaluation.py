@@ -80,12 +80,14 @@ def babbling_runs(
     n_samples: int = 734,
     sample_rate_hz: float = 4.0,
     seed: int = 0,
+    noise_seed: int | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """``n_runs`` waypoint-babbling runs on ``robot``, each from the vented robot.
 
     Returns the clean training vectors ``(n_runs * n_samples, 4)`` [p1, p23, λ, κ]
-    (valve pressures, as a rig logs them), the same with measurement noise, and the
-    run id of each row. Run ``k`` of seed ``s`` is the same whatever ``n_runs`` is.
+    (valve pressures, as a rig logs them), the same with measurement noise (seeded by
+    ``noise_seed``, by default ``seed``), and the run id of each row. Run ``k`` of seed
+    ``s`` is the same whatever ``n_runs`` is.
     """
     checks.integer("n_runs", n_runs, 1)
     clean, ids = [], []
@@ -99,7 +101,8 @@ def babbling_runs(
         clean.append(PLANAR.vector(ran["p_valve_kpa"], _shape(ran["q"])))
         ids.append(np.full(n_samples, run))
     clean_rows = np.vstack(clean)
-    return clean_rows, measured(robot, clean_rows, seed), np.concatenate(ids)
+    noisy = measured(robot, clean_rows, seed if noise_seed is None else noise_seed)
+    return clean_rows, noisy, np.concatenate(ids)
 
 
 @dataclass
@@ -358,37 +361,47 @@ def drift_with_memory(
     """The drift alarm of notebook 06 (:class:`~pdmap.analysis.drift.DriftDetector`) on a
     robot with hysteresis, for a static map of [p, q] and for the play map's [y, q].
 
-    Both maps train on ``n_runs`` babbling runs; each detector is calibrated on one more
-    run of the unchanged robot, then fed ``n_unchanged`` further unchanged runs (false
-    alarms: any sample with the alarm on) and one run after each change of
-    :data:`pdmap.analysis.changes.CHANGES` (the sample of the first alarm). One row per
-    map and run.
+    As in notebook 06, the robot is checked by re-running its babbling (here the
+    training runs' schedules, in turn) with fresh camera noise: both maps train on
+    ``n_runs`` runs, each detector is calibrated on a re-run of the first, then fed
+    ``n_unchanged`` further re-runs of the unchanged robot (false alarms: samples with
+    the alarm on) and a re-run after each change of
+    :data:`pdmap.analysis.changes.CHANGES` (the sample of the first alarm). One row
+    per map and run.
     """
     from pdmap.analysis.changes import CHANGES, changed_segment
     from pdmap.analysis.drift import DriftDetector
 
-    _, X, series = babbling_runs(robot, n_runs + 1 + n_unchanged, n_samples, seed=seed)
-    train = series < n_runs
-    play_map = PlayMap().fit(X[train], series[train], seed)
-    static = SOM(60, 60, seed=seed).fit(X[train])
+    _, X, series = babbling_runs(robot, n_runs, n_samples, seed=seed)
+    play_map = PlayMap().fit(X, series, seed)
+    static = SOM(60, 60, seed=seed).fit(X)
 
-    def as_rows(kind: str, runs: NDArray, run_ids: NDArray) -> NDArray:
-        if kind == "static map":
-            return runs
-        return np.column_stack([play_map.effective(runs[:, P], run_ids), runs[:, Q]])
+    def rerun(of: UnseenRobot, k: int, noise: int) -> NDArray:
+        """Run k's schedule again on the robot ``of``, with fresh noise."""
+        _, again, ids = babbling_runs(of, k + 1, n_samples, seed=seed, noise_seed=noise)
+        return again[ids == k]
 
-    tested = [(f"unchanged, run {k + 1}", X[series == n_runs + 1 + k]) for k in range(n_unchanged)]
+    validation = rerun(robot, 0, seed + 100)
+    tested = [
+        (f"unchanged, re-run {k + 1}", rerun(robot, k % n_runs, seed + 200 + k))
+        for k in range(n_unchanged)
+    ]
     for name, change in CHANGES.items():
         changed = replace(robot, segment=changed_segment(robot.segment, **change))
-        tested.append((name, babbling_runs(changed, 1, n_samples, seed=seed + 7)[1]))
+        tested.append((name, rerun(changed, 0, seed + 300)))
+
+    def as_rows(kind: str, run: NDArray) -> NDArray:
+        if kind == "static map":
+            return run
+        return np.column_stack([play_map.effective(run[:, P]), run[:, Q]])
+
     rows = []
     for kind, som in (("static map", static), ("map with play memory", play_map.som_)):
         detector = DriftDetector(som, window=window)
-        validation = X[series == n_runs]
-        threshold = detector.calibrate(as_rows(kind, validation, np.zeros(len(validation))))
+        threshold = detector.calibrate(as_rows(kind, validation))
         for name, run in tested:
             detector.reset()
-            alarms = detector.update(as_rows(kind, run, np.zeros(len(run))))
+            alarms = detector.update(as_rows(kind, run))
             rows.append(
                 {
                     "map": kind,
