@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_predict.py
 	$(BIN)/python benchmarks/bench_simulator.py
 	$(BIN)/python benchmarks/bench_vision.py
+	$(BIN)/python benchmarks/bench_history.py
 
 lab: $(STAMP)
 	env -u MPLBACKEND $(BIN)/jupyter lab --notebook-dir=notebooks  # figures inline, not Agg

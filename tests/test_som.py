@@ -448,3 +448,30 @@ def test_a_lattice_changed_on_a_fitted_map_unfits_it_and_load_finds_npz(tmp_path
     assert load_or_fit(tmp_path / "m3", SOM(shape=(3, 4), seed=0), X, epochs=1)[1] is True
     with pytest.raises(ValueError, match="offset_ and scale_ must hold 4 values"):
         SOM.from_state({**som.clone().fit(X, epochs=1).state(), "offset_": np.zeros(3)})
+
+
+def test_default_epochs_are_100_for_small_data_and_fewer_for_large():
+    from pdmap.som.estimator import default_epochs
+
+    assert default_epochs(734) == 100
+    assert default_epochs(2000) == 100
+    assert default_epochs(4000) == 50  # 200,000 updates
+    assert default_epochs(35_000) == 10  # at least 10 epochs
+    assert default_epochs(10**7) == 10
+    X = np.random.default_rng(0).uniform(size=(300, 3))
+    np.testing.assert_array_equal(
+        SOM(5, 5, seed=1, smoothing=None).fit(X).weights_,
+        SOM(5, 5, seed=1, smoothing=None).fit(X, epochs=100).weights_,
+    )
+
+
+def test_smoothing_scores_at_most_its_cap_of_each_fold_evenly():
+    from pdmap.som import smoothing
+
+    rows = np.arange(1000.0)[:, None]
+    kept = smoothing._evenly(rows)
+    assert len(kept) == smoothing.MAX_SCORED_PER_FOLD
+    assert kept[0, 0] == 0.0
+    assert kept[-1, 0] == 999.0
+    assert np.all(np.diff(kept[:, 0]) >= 4)
+    np.testing.assert_array_equal(smoothing._evenly(rows[:150]), rows[:150])

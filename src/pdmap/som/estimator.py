@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -264,7 +265,7 @@ class SOM:
         self,
         X: ArrayLike,
         mode: str = "online",
-        epochs: int = 100,
+        epochs: int | None = None,
         *,
         shuffle: bool = True,
         progress: bool = False,
@@ -274,7 +275,9 @@ class SOM:
         """Initialise on X (physical units, one sample per row) and train; returns the map.
 
         ``mode="online"`` is the paper's sequential rule, ``"batch"`` Kohonen's
-        batch map. ``shuffle`` presents each epoch's samples in a seeded random
+        batch map. ``epochs`` (default :func:`default_epochs`): 100 passes, fewer for
+        large data sets, so that a map of 35,000 samples trains in seconds, not a
+        minute. ``shuffle`` presents each epoch's samples in a seeded random
         order (online only; ``False`` keeps the data order). ``feature_names``
         name the columns, whose units are then checked (:mod:`pdmap.acquisition.schema`).
         ``on_epoch(e, som)`` is called after each epoch (e = 1, 2, ...) with the
@@ -284,6 +287,7 @@ class SOM:
         data = _rows(X, allow_nan=False)
         if len(data) < 2:
             raise ValueError(f"training needs at least 2 samples, got {len(data)}")
+        epochs = default_epochs(len(data)) if epochs is None else epochs
         _check_training_options(mode, epochs)
         if feature_names is not None and len(feature_names) != data.shape[1]:
             raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
@@ -726,6 +730,23 @@ def _rows(X: ArrayLike, allow_nan: bool) -> NDArray:
         row, col = np.argwhere(bad)[0]
         raise ValueError(f"row {row}, column {col}: value {data[row, col]} is not finite")
     return data
+
+
+#: :meth:`SOM.fit` trains for this many epochs by default ...
+DEFAULT_EPOCHS = 100
+#: ... or, on large data sets, for fewer, but at least this many updates (and 10 epochs).
+MIN_DEFAULT_UPDATES = 200_000
+
+
+def default_epochs(n_samples: int) -> int:
+    """The epochs :meth:`SOM.fit` trains for by default: 100, unless 100 passes over
+    ``n_samples`` would exceed :data:`MIN_DEFAULT_UPDATES` updates by far; then as few
+    as give that many updates, at least 10. Every data set up to 2,000 samples gets the
+    100 epochs of pdmap 0.x; 35,000 get 10 (350,000 updates, ~100 per node of a 60x60
+    map). The σ and γ schedules (equation 8) run over the updates, whatever their number.
+    """
+    checks.integer("n_samples", n_samples, 1)
+    return int(min(DEFAULT_EPOCHS, max(10, math.ceil(MIN_DEFAULT_UPDATES / n_samples))))
 
 
 def _check_training_options(mode: str, epochs: int) -> None:

@@ -155,6 +155,18 @@ def node_counts(winners: NDArray, samples: NDArray, n_nodes: int) -> tuple[NDArr
     return hits, sums
 
 
+#: The held-out samples of each fold that :func:`choose_smoothing` scores, at most (evenly
+#: spaced in the fold): the fits use every sample; scoring 35,000 held-out rows column by
+#: column took minutes and chose the same λ.
+MAX_SCORED_PER_FOLD = 200
+
+
+def _evenly(rows: NDArray) -> NDArray:
+    if len(rows) <= MAX_SCORED_PER_FOLD:
+        return rows
+    return rows[np.linspace(0, len(rows) - 1, MAX_SCORED_PER_FOLD).round().astype(int)]
+
+
 def choose_smoothing(
     weights: NDArray, samples: NDArray, shape: tuple[int, ...], n_folds: int = N_FOLDS
 ) -> tuple[float, dict[float, float]]:
@@ -171,7 +183,7 @@ def choose_smoothing(
         return 0.0, {}
     winners = nearest_nodes(weights, samples)[1]
     folds = [
-        (node_counts(winners[~test], samples[~test], len(weights)), samples[test])
+        (node_counts(winners[~test], samples[~test], len(weights)), _evenly(samples[test]))
         for test in contiguous_folds(len(samples), n_folds)
     ]
 
@@ -184,7 +196,7 @@ def choose_smoothing(
                 query[:, column] = np.nan
                 miss = local_linear(codebook, query)[:, column] - held[:, column]
                 squared += float(miss @ miss) / held.shape[1]
-        return float(np.sqrt(squared / len(samples)))
+        return float(np.sqrt(squared / sum(len(held) for _, held in folds)))
 
     errors = {s: error(s) for s in COARSE}
     for step in (10.0, np.sqrt(10.0)):
