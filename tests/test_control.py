@@ -136,3 +136,40 @@ def test_new_samples_in_other_units_warn():
     unnamed = SOM(5, 5, seed=0).fit(X, epochs=2)
     with pytest.warns(UnitsWarning, match="column 3 lies .* training ranges from what the map"):
         unnamed.partial_fit(in_per_m, epochs=1)
+
+
+def test_memory_controller_lands_its_feedforward_closer_on_a_hysteretic_robot():
+    """The play map's feedforward, from the pressures the controller applied, against the
+    static map's, on the hysteretic robot: a few targets one after the other."""
+    from pdmap.analysis import memory_evaluation as me
+    from pdmap.analysis.memory import MemoryMap
+    from pdmap.analysis.play_map import PlayMap
+    from pdmap.analysis.robots import held_out_targets
+    from pdmap.control import MemoryController
+
+    robot = me.hysteretic_robot()
+    _, X, series = me.babbling_runs(robot, 2, seed=0)
+    span = evaluation.training_span(X)[evaluation.Q]
+    play_map = PlayMap().fit(X, series)
+    static = SOM(60, 60, seed=0).fit(X)
+    _, targets = held_out_targets(robot.segment, 10, 110.0, seed=5)
+    first = {}
+    for name, make in (
+        ("static", lambda rig: MapController(static, rig, span, settle_s=1.0, max_corrections=0)),
+        (
+            "memory",
+            lambda rig: MemoryController(play_map, rig, span, settle_s=1.0, max_corrections=0),
+        ),
+    ):
+        with SimulatedRig(robot.segment, robot.dynamics) as rig:
+            controller = make(rig)
+            first[name] = [
+                evaluation.shape_error_pct(controller.reach(q).steps[0].true, q, span)
+                for q in targets
+            ]
+    assert np.median(first["memory"]) < 0.7 * np.median(first["static"])
+    with SimulatedRig(robot.segment, robot.dynamics) as rig:
+        with pytest.raises(ValueError, match=r"past_kpa row 1 .* 0 \.\. 120 kPa"):
+            MemoryController(play_map, rig, span, past_kpa=[[0.0, 0.0], [50000.0, 0.0]])
+        with pytest.raises(TypeError, match="needs a fitted PlayMap"):
+            MemoryController(MemoryMap(shape=(5, 5)).fit(X, series), rig, span)

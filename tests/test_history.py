@@ -6,6 +6,7 @@ import pytest
 import pdmap
 from pdmap.acquisition import importers
 from pdmap.acquisition.datasets import Dataset, history_on_clock
+from pdmap.errors import UnitsWarning
 
 
 def test_history_on_the_clock_by_hand():
@@ -97,3 +98,26 @@ def test_the_importer_keeps_the_clock_and_the_runs(tmp_path):
         importers.import_csv(path, mapping, time="t_ms", time_unit="ms", run="trial")
     with pytest.raises(ValueError, match="unknown unit 'h'"):
         importers.import_csv(path, mapping, time="t_ms", time_unit="h")
+
+
+def test_clock_mistakes_warn_and_a_spreadsheet_csv_reads(tmp_path):
+    t = np.arange(20) * 250.0  # milliseconds given as seconds
+    with pytest.warns(UnitsWarning, match="lag_s 0.5 is shorter than the run's median step"):
+        pdmap.with_history_s(np.zeros((20, 1)), t, [0.5], [0])
+    with pytest.raises(TypeError, match="not datetimes"):
+        pdmap.with_history_s(
+            np.zeros((3, 1)),
+            np.array(["2026-01-01", "2026-01-02", "2026-01-03"], dtype="datetime64[s]"),
+            [1.0],
+            [0],
+        )
+    path = tmp_path / "excel.csv"
+    rows = ["\ufefft,a,b,c,d"] + [
+        f"{1766000000000 + 250 * k},{20 * k},0,130,0.001" for k in range(5)
+    ]
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    mapping = {"p1_kpa": "a", "p23_kpa": "b", "lambda_mm": "c", "kappa_per_mm": "d"}
+    with pytest.warns(UnitsWarning, match="median step between rows is 250 s"):
+        importers.import_csv(path, mapping, time="t")  # epoch milliseconds read as seconds
+    with pytest.raises(ValueError, match="no time column"):
+        importers.import_csv(path, mapping, time_unit="ms")

@@ -8,6 +8,7 @@ from pdmap.acquisition.history import with_history
 from pdmap.analysis import memory_evaluation as me
 from pdmap.analysis.memory import MemoryMap, Move
 from pdmap.analysis.play_map import PlayMap
+from pdmap.errors import UnitsWarning
 
 
 def test_ramp_by_hand():
@@ -137,7 +138,7 @@ def test_memory_maps_refuse_bad_input():
     with pytest.raises(ValueError, match="training row 7"):
         model.fit(broken, series)
     model.fit(X, series)
-    with pytest.raises(ValueError, match=r"pressures must be \(n, 2\)"):
+    with pytest.raises(ValueError, match=r"pressures must be \(n >= 1, 2\)"):
         model.forward(X[:, :3])
     with pytest.raises(ValueError, match="past_kpa"):
         model.inverse(X[:2, 2:], np.zeros((3, 2)))
@@ -145,7 +146,7 @@ def test_memory_maps_refuse_bad_input():
         model.inverse(X[:2, :1], np.zeros((2, 2)))
     with pytest.raises(ValueError, match="series has"):
         PlayMap(shape=(10, 10)).fit(X, series[:-1])
-    with pytest.raises(ValueError, match="past_kpa must be runs"):
+    with pytest.raises(ValueError, match=r"past_kpa must be each robot.s run so far"):
         PlayMap(shape=(10, 10)).fit(X, series).inverse(X[:2, 2:], np.zeros((2, 2)))
 
 
@@ -193,3 +194,41 @@ def test_on_the_hysteretic_robot_memory_reaches_targets_a_static_map_misses():
     static, memory = (pooled[m.name] for m in methods)
     assert memory["reached_rms"] < 0.5 * static["reached_rms"]
     assert memory["forward_rms"] < 0.5 * static["forward_rms"]
+
+
+def test_a_target_in_other_units_is_flagged_outside_and_bad_pressures_are_named():
+    X, series = _hysteretic_rows(2)
+    past = np.zeros((2, 1, 2))
+    good = X[[100, 300], 2:]
+    wrong_units = good * [1.0, 1000.0]  # κ given in 1/m
+    for model in (PlayMap(shape=(10, 10)).fit(X, series), MemoryMap(shape=(10, 10)).fit(X, series)):
+        assert not model.inverse(good, past).outside.any()
+        assert model.inverse(wrong_units, past).outside.all()
+        broken = X[:20, :2].copy()
+        broken[3, 1] = np.nan
+        with pytest.raises(ValueError, match="pressures row 3 is not finite"):
+            model.forward(broken)
+        with pytest.raises(ValueError, match="target shape row 1 is not finite"):
+            model.inverse(np.array([[130.0, 0.0], [np.nan, 0.0]]), past)
+        with pytest.warns(UnitsWarning, match="far outside the training range"):
+            model.forward(X[:20, :2] * 1000.0)  # Pa for kPa
+
+
+def test_memory_maps_name_what_is_wrong_with_their_arguments():
+    X, series = _hysteretic_rows(1)
+    with pytest.raises(RuntimeError, match="PlayMap is not fitted"):
+        PlayMap().forward(X[:5, :2])
+    with pytest.raises(TypeError, match="lags must be a list"):
+        MemoryMap(lags=4)
+    with pytest.raises(ValueError, match="lags repeat"):
+        MemoryMap(lags=(4, 4))
+    with pytest.raises(TypeError, match="shape must be the lattice's sides"):
+        PlayMap(shape=8)
+    with pytest.raises(ValueError, match="lag 600 is as long as the longest training run"):
+        MemoryMap(lags=(600,)).fit(X, series)
+    with pytest.raises(ValueError, match="series has"):
+        MemoryMap(shape=(5, 5)).fit(X, series[:-1])
+    with pytest.warns(UnitsWarning, match="bar or Pa"):
+        babbling.waypoint_babbling(50, max_pressure_kpa=1.2)
+    with pytest.raises(ValueError, match="units"):
+        babbling.ramp([0.0], [1e5], 4.0, 0.001)

@@ -74,13 +74,39 @@ def test_fit_finds_a_known_play_and_compensates_it():
 
 
 def test_fit_refuses_bad_input():
-    p = np.zeros((10, 2))
+    p = np.zeros((30, 2))
     with pytest.raises(ValueError, match="shapes must be finite"):
-        pi.fit(p, np.full((10, 2), np.nan))
+        pi.fit(p, np.full((30, 2), np.nan))
     with pytest.raises(ValueError, match="series has"):
-        pi.fit(p, np.zeros((10, 2)), series=np.zeros(9))
+        pi.fit(p, np.zeros((30, 2)), series=np.zeros(29))
+    with pytest.raises(ValueError, match="comes back"):
+        pi.fit(p, np.zeros((30, 2)), series=np.repeat([0, 1, 0], 10))
     with pytest.raises(ValueError, match="not finite"):
-        pi.fit(np.full((10, 2), np.inf), np.zeros((10, 2)))
+        pi.fit(np.full((30, 2), np.inf), np.zeros((30, 2)))
+    with pytest.raises(ValueError, match="at least 20 rows"):
+        pi.fit(p[:5], np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="start at 0 and increase"):
+        pi.fit(p, np.zeros((30, 2)), thresholds_kpa=(0.0, 5.0, 2.0))
+    with pytest.raises(TypeError, match="thresholds must be a list"):
+        pi.fit(p, np.zeros((30, 2)), thresholds_kpa=5.0)
+
+
+def test_constant_shapes_give_no_plays_not_the_optimiser_start():
+    p = np.cumsum(np.random.default_rng(2).uniform(-3, 3, (200, 2)), axis=0) % 100
+    compensation = pi.fit(p, np.ones((200, 2)))
+    for model in compensation.models:
+        assert model.weights[0] == 1.0
+
+
+def test_states_of_the_wrong_length_or_not_finite_are_refused():
+    model = pi.PrandtlIshlinskii((0.0, 5.0), (0.5, 0.5))
+    with pytest.raises(ValueError, match="2 finite play states"):
+        model.inverse_states([1.0])
+    with pytest.raises(ValueError, match="2 finite play states"):
+        model([1.0, 2.0], initial=[np.nan, 0.0])
+    with pytest.raises(ValueError, match="thresholds must be finite"):
+        pi.PrandtlIshlinskii((0.0, np.nan), (0.5, 0.5))
+    assert pi.PrandtlIshlinskii([0, 5], [0.5, 0.5]) == model  # lists are stored as tuples
 
 
 def test_fit_without_hysteresis_in_the_data_is_the_identity():

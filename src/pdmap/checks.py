@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable, Sequence
+
+import numpy as np
 
 
 def number(name: str, value: object) -> float:
@@ -32,3 +35,16 @@ def integer(name: str, value: object, least: int | None = 0) -> int:
     if least is not None and value < least:
         raise ValueError(f"{name} must be an integer of at least {least}, got {value}")
     return int(value)
+
+
+def distinct(values: object, name: str, check: Callable[[object], object]) -> list:
+    """``values`` as a non-empty list of distinct items, each passed through ``check``
+    (e.g. lags or columns); a bare number or text is a ``TypeError`` naming ``name``."""
+    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence | np.ndarray):
+        raise TypeError(f"{name}s must be a list, e.g. [1, 4], got {values!r}")
+    checked = [check(v) for v in values]
+    if not checked:
+        raise ValueError(f"give at least one {name}")
+    if len(set(checked)) != len(checked):
+        raise ValueError(f"{name}s repeat: {list(values)}")
+    return checked

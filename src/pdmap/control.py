@@ -290,14 +290,26 @@ class MemoryController(MapController):
         past_kpa: ArrayLike | None = None,
         **options,
     ) -> None:
+        if not hasattr(play_map, "compensation_"):
+            raise TypeError(
+                f"a MemoryController needs a fitted PlayMap (its PI compensation), got {play_map!r}"
+            )
         if play_map.som_ is None:
             raise ValueError("the PlayMap must be fitted, with pdmap's SOM as its map")
         super().__init__(play_map.som_, rig, span, **options)
         self.compensation = play_map.compensation_
-        past = np.zeros((1, 2)) if past_kpa is None else np.asarray(past_kpa, dtype=float)
-        if past.ndim != 2 or past.shape[1] != 2 or not len(past) or not np.isfinite(past).all():
-            raise ValueError(f"past_kpa must be finite (p1, p23) rows (n, 2), got {past.shape}")
-        self.history = list(past)
+        past = np.zeros((1, 2)) if past_kpa is None else np.array(past_kpa, dtype=float)
+        if past.ndim != 2 or past.shape[1] != 2 or not len(past):
+            raise ValueError(f"past_kpa must be (p1, p23) rows (n >= 1, 2) [kPa], got {past.shape}")
+        bad = ~np.isfinite(past).all(axis=1) | (past < -1.0).any(axis=1)
+        bad |= (past > rig.max_pressure_kpa + 1.0).any(axis=1)
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise ValueError(
+                f"past_kpa row {row} ({past[row]}) is not a pressure the rig can have had: "
+                f"0 .. {rig.max_pressure_kpa:g} kPa"
+            )
+        self.history = list(np.clip(past, 0.0, rig.max_pressure_kpa))
 
     def _apply(self, pressures: NDArray, target: NDArray) -> Step | None:
         self.history.append(np.asarray(pressures, dtype=float).copy())

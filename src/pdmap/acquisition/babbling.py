@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
+from pdmap.errors import UnitsWarning
 
 
 def checked_schedule(
@@ -126,6 +129,10 @@ def planar_motion_rows(times_s: ArrayLike, motion: str) -> NDArray[np.int64]:
 SLOW_RATE_KPA_PER_S = 8.0
 
 
+#: The most samples :func:`ramp` makes for one move (an hour at 100 Hz): more means units gone wrong.
+MAX_MOVE_SAMPLES = 360_000
+
+
 def ramp(
     start_kpa: ArrayLike,
     end_kpa: ArrayLike,
@@ -145,7 +152,7 @@ def ramp(
         np.atleast_1d(np.asarray(start_kpa, float)),
         np.atleast_1d(np.asarray(end_kpa, float)),
     )
-    if start.shape != end.shape or start.ndim != 1:
+    if start.shape != end.shape or start.ndim != 1 or not len(start):
         raise ValueError(
             f"start and end must be pressure vectors of one shape, got {start.shape} and {end.shape}"
         )
@@ -158,6 +165,11 @@ def ramp(
         raise ValueError(f"start {start} and end {end} must be finite")
     n_ramp = max(1, int(np.ceil(distance / rate_kpa_per_s * sample_rate_hz)))
     n_hold = round(hold_s * sample_rate_hz)
+    if n_ramp + n_hold > MAX_MOVE_SAMPLES:
+        raise ValueError(
+            f"a move of {distance:g} kPa at {rate_kpa_per_s:g} kPa/s and {sample_rate_hz:g} Hz "
+            f"would take {n_ramp + n_hold} samples (more than {MAX_MOVE_SAMPLES}): units?"
+        )
     fraction = np.minimum(np.arange(1, n_ramp + n_hold + 1) / n_ramp, 1.0)
     return start + fraction[:, None] * (end - start)
 
@@ -197,6 +209,13 @@ def waypoint_babbling(
     checks.integer("n_channels", n_channels, 1)
     checks.integer("seed", seed, 0)
     checks.positive("max_pressure_kpa", max_pressure_kpa)
+    if not 5.0 <= max_pressure_kpa <= 1000.0:
+        warnings.warn(
+            f"max_pressure_kpa = {max_pressure_kpa:g}: a soft robot's chambers take 5-1000 kPa; "
+            "bar or Pa? (1 bar = 100 kPa)",
+            UnitsWarning,
+            stacklevel=2,
+        )
     rng = np.random.default_rng(seed)
     pieces, current, total = [], np.zeros(n_channels), 0
     while total < n_samples:

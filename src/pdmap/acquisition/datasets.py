@@ -234,15 +234,20 @@ def frames_sidecar(path: Path) -> Path:
 
 
 def history_on_clock(
-    dataset: Dataset, lags_s: Sequence[float], columns: Sequence[str]
+    dataset: Dataset, lags_s: Sequence[float], columns: str | Sequence[str]
 ) -> NDArray[np.float64]:
     """The dataset's rows with history columns taken on its own clock, run by run: for each
     lag [s] and named column, the value that long before (:func:`pdmap.with_history_s`)."""
-    if np.isnan(dataset.time_s).any():
+    if not isinstance(dataset, Dataset):
+        raise TypeError(
+            f"history_on_clock needs a Dataset (load_dataset, import_csv), got {type(dataset).__name__}"
+        )
+    if np.isnan(dataset.time_s).all():
         raise ValueError(
             "this dataset has no times (time_s is empty): give lags in samples to "
             "pdmap.with_history, or import the data with its clock (import_csv(..., time=...))"
         )
+    names = [columns] if isinstance(columns, str) else list(columns)
     return with_history_s(
-        dataset.X, dataset.time_s, lags_s, dataset.schema.index(list(columns)), dataset.run_id
+        dataset.X, dataset.time_s, lags_s, dataset.schema.index(names), dataset.run_id
     )

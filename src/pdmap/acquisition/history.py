@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
+from pdmap.errors import UnitsWarning
 
 
 def series_starts(series: ArrayLike) -> NDArray[np.int64]:
@@ -26,6 +27,8 @@ def series_starts(series: ArrayLike) -> NDArray[np.int64]:
     ids = np.asarray(series)
     if ids.ndim != 1:
         raise ValueError(f"series must be one id per row, got shape {ids.shape}")
+    if ids.dtype.kind == "f" and not np.isfinite(ids).all():
+        raise ValueError(f"series id of row {int(np.argmin(np.isfinite(ids)))} is not finite")
     n = len(ids)
     new = np.ones(n, dtype=bool)
     new[1:] = ids[1:] != ids[:-1]
@@ -37,6 +40,24 @@ def series_starts(series: ArrayLike) -> NDArray[np.int64]:
             "give each run its own id (pdmap.acquisition.datasets run ids change at every gap)"
         )
     return firsts[np.cumsum(new) - 1]
+
+
+def _table(
+    X: ArrayLike, columns: Sequence[int], series: ArrayLike | None
+) -> tuple[NDArray[np.float64], list[int], NDArray[np.int64]]:
+    """The checked rows, history columns and each row's series start of a history call."""
+    data = np.asarray(X, dtype=float)
+    if data.ndim != 2:
+        raise ValueError(f"X must be a 2-D array (samples x columns), got shape {data.shape}")
+    if not len(data):
+        raise ValueError("X has no rows")
+    columns = checks.distinct(columns, "column", lambda c: checks.integer("column", c, 0))
+    if max(columns) >= data.shape[1]:
+        raise ValueError(f"column {max(columns)} does not exist: X has {data.shape[1]} columns")
+    starts = np.zeros(len(data), dtype=np.int64) if series is None else series_starts(series)
+    if len(starts) != len(data):
+        raise ValueError(f"series has {len(starts)} ids for {len(data)} rows")
+    return data, columns, starts
 
 
 def with_history(
@@ -57,20 +78,10 @@ def with_history(
 
     Returns an array ``(n, d + len(lags) * len(columns))``.
     """
-    data = np.asarray(X, dtype=float)
-    if data.ndim != 2:
-        raise ValueError(f"X must be a 2-D array (samples x columns), got shape {data.shape}")
-    n, d = data.shape
-    lags = [checks.integer("lag", lag, 1) for lag in lags]
-    columns = [checks.integer("column", c, 0) for c in columns]
-    if not lags or not columns:
-        raise ValueError("give at least one lag and one column")
-    if max(columns) >= d:
-        raise ValueError(f"column {max(columns)} does not exist: X has {d} columns")
-    starts = np.zeros(n, dtype=np.int64) if series is None else series_starts(series)
-    if len(starts) != n:
-        raise ValueError(f"series has {len(starts)} ids for {n} rows")
-    longest = int(np.max(np.bincount(starts))) if n else 0
+    data, columns, starts = _table(X, columns, series)
+    lags = checks.distinct(lags, "lag", lambda lag: checks.integer("lag", lag, 1))
+    n = len(data)
+    longest = int(np.max(np.bincount(starts)))
     if max(lags) >= longest:
         raise ValueError(
             f"lag {max(lags)} is as long as the longest run ({longest} rows): every row "
@@ -103,24 +114,18 @@ def with_history_s(
     names the row); a step more than :data:`GAP_FACTOR` times the run's median step
     gets a warning naming the row. Returns ``(n, d + len(lags_s) * len(columns))``.
     """
-    data = np.asarray(X, dtype=float)
+    data, columns, starts = _table(X, columns, series)
+    n = len(data)
+    if np.asarray(time_s).dtype.kind in "mM":
+        raise TypeError(
+            "time_s must be seconds as numbers, not datetimes: subtract the start, divide by 1 s"
+        )
     times = np.asarray(time_s, dtype=float)
-    if data.ndim != 2:
-        raise ValueError(f"X must be a 2-D array (samples x columns), got shape {data.shape}")
-    n, d = data.shape
     if times.shape != (n,):
         raise ValueError(f"time_s must hold one time per row ({n}), got shape {times.shape}")
     if not np.isfinite(times).all():
         raise ValueError(f"time_s of row {int(np.argmin(np.isfinite(times)))} is not finite")
-    lags = [checks.positive("lag_s", lag) for lag in lags_s]
-    columns = [checks.integer("column", c, 0) for c in columns]
-    if not lags or not columns:
-        raise ValueError("give at least one lag and one column")
-    if max(columns) >= d:
-        raise ValueError(f"column {max(columns)} does not exist: X has {d} columns")
-    starts = np.zeros(n, dtype=np.int64) if series is None else series_starts(series)
-    if len(starts) != n:
-        raise ValueError(f"series has {len(starts)} ids for {n} rows")
+    lags = checks.distinct(lags_s, "lag_s", lambda lag: checks.positive("lag_s", lag))
     durations = [np.ptp(times[starts == first]) for first in np.unique(starts)]
     if max(lags) >= max(durations):
         raise ValueError(
@@ -137,6 +142,13 @@ def with_history_s(
             raise ValueError(
                 f"time_s must increase within a run: row {bad} ({times[bad]:g} s) "
                 f"does not come after row {bad - 1} ({times[bad - 1]:g} s)"
+            )
+        if len(steps) and min(lags) < np.median(steps):
+            warnings.warn(
+                f"lag_s {min(lags):g} is shorter than the run's median step "
+                f"({np.median(steps):g} s, from row {rows[0]}): time_s in another unit?",
+                UnitsWarning,
+                stacklevel=2,
             )
         if len(steps) and (steps > GAP_FACTOR * np.median(steps)).any():
             gap = rows[int(np.argmax(steps > GAP_FACTOR * np.median(steps))) + 1]

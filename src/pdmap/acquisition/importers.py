@@ -37,6 +37,7 @@ from pdmap import atomic
 from pdmap.acquisition import session
 from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.acquisition.session import DATASET_COLUMNS, Dataset, RecordingError
+from pdmap.errors import UnitsWarning
 from pdmap.hardware.camera import play_recording, recorded_frame_counts
 
 #: Units a source column may be in, and the factor to pdmap's unit.
@@ -71,7 +72,7 @@ def _quantity(column: str) -> str:
 def _read_table(path: Path) -> tuple[list[str], list[list[str]]]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: not found")
-    with path.open(newline="") as handle:
+    with path.open(newline="", encoding="utf-8-sig") as handle:  # a spreadsheet's BOM too
         rows = list(csv.reader(handle))
     if not rows:
         raise ValueError(f"{path}: empty file")
@@ -142,9 +143,15 @@ def import_csv(
         values = np.mean([_column(path, header, rows, s) for s in sources], axis=0)
         out[:, j] = values * factors[name]
     PLANAR.check(out, str(path))
-    run_id = _run_ids(path, header, rows, run) if run else np.zeros(len(rows), dtype=np.int64)
+    if time is None and time_unit != "s":
+        raise ValueError(f"time_unit {time_unit!r} is given but no time column: name it, time=...")
+    run_id = (
+        _run_ids(path, header, rows, run)
+        if run is not None
+        else np.zeros(len(rows), dtype=np.int64)
+    )
     time_s = None
-    if time:
+    if time is not None:
         time_s = _column(path, header, rows, time) * unit_factor("s", time_unit)
         same_run = np.diff(run_id) == 0
         back = np.flatnonzero(same_run & (np.diff(time_s) <= 0))
@@ -155,6 +162,15 @@ def import_csv(
                 f"after the row before ({time_s[i - 1]:g} s) in the same run"
             )
         time_s = time_s - time_s[0]
+        steps = np.diff(time_s)[np.diff(run_id) == 0]
+        if len(steps) and not 1e-3 <= np.median(steps) <= 10.0:
+            warnings.warn(
+                f"{path}, column {time!r}: the median step between rows is "
+                f"{np.median(steps):g} s, outside 1 ms .. 10 s: is time_unit "
+                f"{time_unit!r} right?",
+                UnitsWarning,
+                stacklevel=2,
+            )
     return Dataset(out, time_s=time_s, run_id=run_id)
 
 

@@ -34,6 +34,7 @@ history the map never saw.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -42,9 +43,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
 from pdmap.acquisition.babbling import SLOW_RATE_KPA_PER_S
-from pdmap.acquisition.history import with_history
+from pdmap.acquisition.history import series_starts, with_history
 from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.analysis.baselines import Predictor
+from pdmap.errors import UnitsWarning
 from pdmap.som import SOM
 
 #: History lags of a map with memory, in samples at 4 Hz (1, 2 and 3 s): the pressures of
@@ -81,6 +83,18 @@ class Move:
         move's samples follow :func:`~pdmap.acquisition.babbling.ramp`: sample k of the
         ramp (k = 1 .. n_ramp) is start + min(k / n_ramp, 1)(end - start), then the hold.
         """
+        past_kpa, start_kpa, end_kpa = (
+            np.asarray(a, dtype=float) for a in (past_kpa, start_kpa, end_kpa)
+        )
+        m, _, c = past_kpa.shape if past_kpa.ndim == 3 else (0, 0, 0)
+        if past_kpa.ndim != 3 or start_kpa.shape != (m, c) or end_kpa.shape != (m, c):
+            raise ValueError(
+                f"past (m, L, c), start and end (m, c) expected, got {past_kpa.shape}, "
+                f"{start_kpa.shape}, {end_kpa.shape}"
+            )
+        if not (np.isfinite(start_kpa).all() and np.isfinite(end_kpa).all()):
+            raise ValueError("start and end pressures must be finite")
+        lags = checks.distinct(lags, "lag", lambda lag: checks.integer("lag", lag, 1))
         distance = np.max(np.abs(end_kpa - start_kpa), axis=1)
         n_ramp = np.maximum(1, np.ceil(distance / self.rate_kpa_per_s * self.sample_rate_hz))
         n_move = n_ramp + round(self.hold_s * self.sample_rate_hz)
@@ -93,6 +107,12 @@ class Move:
             before = past_kpa[np.arange(len(past_kpa)), back]
             columns.append(np.where((k >= 0)[:, None], during, before))
         return np.hstack(columns)
+
+
+def lattice_shape(shape: object) -> tuple[int, ...]:
+    if not isinstance(shape, Sequence) or isinstance(shape, str):
+        raise TypeError(f"shape must be the lattice's sides, e.g. (60, 60), got {shape!r}")
+    return tuple(checks.integer("lattice side", side, 2) for side in shape)
 
 
 def training_rows(schema: Schema, X: ArrayLike) -> NDArray[np.float64]:
@@ -124,7 +144,83 @@ class Inversion:
     outside: NDArray[np.bool_]  # (m,) the final query is outside the map (SOM only; else False)
 
 
-class MemoryMap:
+class MapWithMemory:
+    """What the maps with memory share: their columns, checks of what they are given, ``outside``."""
+
+    schema: Schema
+    pressure_columns: list[int]
+    shape_columns: list[int]
+    som_: SOM | None
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "_complete"):
+            name = type(self).__name__
+            raise RuntimeError(f"this {name} is not fitted yet: call fit(X, series) first")
+
+    def _training(self, X: ArrayLike, series: ArrayLike | None) -> tuple[NDArray, NDArray]:
+        """Training rows checked (width, finite, units: a warning) and each row's run start."""
+        X = training_rows(self.schema, X)
+        if len(X) < 2:
+            raise ValueError(f"training needs at least 2 rows, got {len(X)}")
+        self.schema.check(X, "training rows")
+        starts = np.zeros(len(X), dtype=np.int64) if series is None else series_starts(series)
+        if len(starts) != len(X):
+            raise ValueError(f"series has {len(starts)} ids for {len(X)} rows")
+        p = X[:, self.pressure_columns]
+        self.pressure_range_ = (p.min(axis=0), p.max(axis=0))
+        return X, starts
+
+    def _pressure_run(self, pressures_kpa: ArrayLike, name: str = "pressures") -> NDArray:
+        """Pressures ``(n, c)``: finite, of the right width; a warning if far outside training."""
+        self._check_fitted()
+        c = len(self.pressure_columns)
+        p = np.asarray(pressures_kpa, dtype=float)
+        if p.ndim != 2 or p.shape[1] != c or not len(p):
+            raise ValueError(f"{name} must be (n >= 1, {c}) [kPa], got shape {p.shape}")
+        if not np.isfinite(p).all():
+            raise ValueError(
+                f"{name} row {int(np.argmin(np.isfinite(p).all(axis=1)))} is not finite"
+            )
+        low, high = self.pressure_range_
+        span = np.maximum(high - low, 1e-9)
+        if ((p < low - span) | (p > high + span)).any():
+            warnings.warn(
+                f"{name} span {p.min():g} .. {p.max():g} kPa, far outside the training range "
+                f"{low.min():g} .. {high.max():g} kPa: in another unit?",
+                UnitsWarning,
+                stacklevel=3,
+            )
+        return p
+
+    def _targets(self, shapes: ArrayLike) -> NDArray:
+        targets = np.asarray(shapes, dtype=float)
+        k = len(self.shape_columns)
+        if targets.ndim != 2 or targets.shape[1] != k or not len(targets):
+            raise ValueError(f"shapes must be (m >= 1, {k}), got shape {targets.shape}")
+        if not np.isfinite(targets).all():
+            row = int(np.argmin(np.isfinite(targets).all(axis=1)))
+            raise ValueError(f"target shape row {row} is not finite: {targets[row]}")
+        return targets
+
+    def _pasts(self, past_kpa: ArrayLike, m: int) -> NDArray:
+        """Each robot's pressures so far ``(m, L, c)``, checked as a pressure run."""
+        past = np.asarray(past_kpa, dtype=float)
+        c = len(self.pressure_columns)
+        if past.ndim != 3 or past.shape[0] != m or past.shape[2] != c or not past.shape[1]:
+            raise ValueError(
+                f"past_kpa must be each robot's run so far, (m={m}, L >= 1, {c}), got {past.shape}"
+            )
+        self._pressure_run(past.reshape(-1, c), "past_kpa")
+        return past
+
+    def _outside(self, query: NDArray) -> NDArray[np.bool_]:
+        """Whether each query's known part (pressures unknown) is outside what the SOM learned."""
+        if self.som_ is None:
+            return np.zeros(len(query), dtype=bool)
+        return self.som_.outside(query)
+
+
+class MemoryMap(MapWithMemory):
     """A map trained on history-augmented vectors, with forward and inverse prediction.
 
     ``lags`` (samples) of every pressure column of ``schema`` are appended to each
@@ -141,11 +237,9 @@ class MemoryMap:
         schema: Schema = PLANAR,
         shape: tuple[int, ...] = (60, 60),
     ) -> None:
-        self.lags = tuple(checks.integer("lag", lag, 1) for lag in lags)
-        if not self.lags:
-            raise ValueError("give at least one lag")
+        self.lags = tuple(checks.distinct(lags, "lag", lambda lag: checks.integer("lag", lag, 1)))
         self.move = move or Move()
-        self.predictor, self.schema, self.shape = predictor, schema, tuple(shape)
+        self.predictor, self.schema, self.shape = predictor, schema, lattice_shape(shape)
         self.pressure_columns = schema.index(schema.pressures)
         self.shape_columns = schema.index(schema.shape)
         self.som_: SOM | None = None
@@ -154,6 +248,9 @@ class MemoryMap:
         """X ``(n, d)`` with this map's history columns, p(t) - p(t - l) lag by lag."""
         X = np.asarray(X, dtype=float)
         ids = np.zeros(len(X), dtype=np.int64) if series is None else np.asarray(series)
+        if ids.shape != (len(X),):
+            raise ValueError(f"series has {ids.shape} ids for {len(X)} rows")
+        series_starts(ids)  # refuses a run id that comes back, before the padding hides it
         pad = max(self.lags)  # the robot at rest before the first run: any run may be short
         padded = np.vstack([np.repeat(X[:1], pad, axis=0), X])
         padded_ids = np.concatenate([np.repeat(ids[:1], pad), ids])
@@ -168,35 +265,26 @@ class MemoryMap:
 
     def fit(self, X: ArrayLike, series: ArrayLike | None = None, seed: int = 0) -> MemoryMap:
         """Train on the rows X ``(n, d)`` of the schema, one run per ``series`` id."""
-        X = self.schema.take(X, self.schema.names)
-        if not np.isfinite(X).all():
-            row = int(np.argmin(np.isfinite(X).all(axis=1)))
-            raise ValueError(f"training row {row} is not finite: {X[row]}")
-        augmented = self.augment(X, series)
-        self.pressure_range_ = (
-            X[:, self.pressure_columns].min(0),
-            X[:, self.pressure_columns].max(0),
+        X, starts = self._training(X, series)
+        longest = int(np.max(np.bincount(starts)))
+        if max(self.lags) >= longest:
+            raise ValueError(
+                f"lag {max(self.lags)} is as long as the longest training run ({longest} "
+                "rows): it would hold no history; give lags shorter than the runs"
+            )
+        self.som_, self._complete = fit_predictor(
+            self.augment(X, series), self.predictor, self.shape, seed
         )
-        if self.predictor is None:
-            self.som_ = SOM(shape=self.shape, seed=seed).fit(augmented)
-            self._complete = lambda rows: self.som_.complete(rows, on_outside="ignore")
-        else:
-            self._complete = self.predictor(augmented, seed)
         return self
 
     def complete(self, rows: ArrayLike) -> NDArray[np.float64]:
         """Fill the NaN entries of history-augmented rows ``(n, d + lags x pressures)``."""
-        if not hasattr(self, "_complete"):
-            raise RuntimeError("this MemoryMap is not fitted yet: call fit(X, series) first")
+        self._check_fitted()
         return self._complete(np.asarray(rows, dtype=float))
 
     def forward(self, pressures_kpa: ArrayLike, series: ArrayLike | None = None) -> NDArray:
         """The shape ``(n, k)`` at every sample of runs of pressures ``(n, c)`` (from rest)."""
-        p = np.asarray(pressures_kpa, dtype=float)
-        if p.ndim != 2 or p.shape[1] != len(self.pressure_columns):
-            raise ValueError(
-                f"pressures must be (n, {len(self.pressure_columns)}), got shape {p.shape}"
-            )
+        p = self._pressure_run(pressures_kpa)
         rows = np.full((len(p), len(self.schema)), np.nan)
         rows[:, self.pressure_columns] = p
         return self.complete(self.augment(rows, series))[:, self.shape_columns]
@@ -211,29 +299,15 @@ class MemoryMap:
         """The pressures ``(m, c)`` to command for each target shape ``(m, k)``.
 
         ``past_kpa``: each robot's pressures so far, ``(m, L, c)`` (its last L samples,
-        the present last) or ``(m, c)`` (held there for longer than the longest lag).
-        The fixed point is iterated from the static answer (history unknown); a target
-        that has not converged after ``max_iterations`` gets the iterate whose step was
-        smallest (:attr:`Inversion.converged` says which).
+        the present last; L = 1 for a robot held at its pressures longer than the
+        longest lag). The fixed point is iterated from the static answer (history
+        unknown); a target that has not converged after ``max_iterations`` gets the
+        iterate whose step was smallest (:attr:`Inversion.converged` says which).
         """
-        targets = np.asarray(shapes, dtype=float)
-        past = np.asarray(past_kpa, dtype=float)
-        if past.ndim == 2:
-            past = past[:, None, :]
+        self._check_fitted()
+        targets = self._targets(shapes)
+        past = self._pasts(past_kpa, len(targets))
         c = len(self.pressure_columns)
-        if targets.ndim != 2 or targets.shape[1] != len(self.shape_columns):
-            raise ValueError(f"shapes must be (m, {len(self.shape_columns)}), got {targets.shape}")
-        if (
-            past.ndim != 3
-            or past.shape[0] != len(targets)
-            or past.shape[2] != c
-            or not past.shape[1]
-        ):
-            raise ValueError(
-                f"past_kpa must be (m={len(targets)}, L, {c}) or (m, {c}), got {np.shape(past_kpa)}"
-            )
-        if not (np.isfinite(targets).all() and np.isfinite(past).all()):
-            raise ValueError("shapes and past pressures must be finite")
         checks.positive("tol_kpa", tol_kpa)
         checks.integer("max_iterations", max_iterations, 1)
         start = past[:, -1]
@@ -262,10 +336,8 @@ class MemoryMap:
             active[index[step < tol_kpa]] = False
         converged = ~active
         final = np.where(converged[:, None], pressures, best)
-        query = rows.copy()
+        query = rows.copy()  # the target and the history of the move, pressures unknown
         query[:, len(self.schema) :] = self.relative(
             final, self.move.history(past, start, final, self.lags)
         )
-        query[:, self.pressure_columns] = final
-        outside = self.som_.outside(query) if self.som_ is not None else np.zeros(len(final), bool)
-        return Inversion(final, iterations, converged, outside)
+        return Inversion(final, iterations, converged, self._outside(query))

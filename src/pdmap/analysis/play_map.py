@@ -25,15 +25,16 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pdmap import checks
 from pdmap.acquisition.history import series_starts
 from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.analysis import prandtl_ishlinskii
 from pdmap.analysis.baselines import Predictor
-from pdmap.analysis.memory import Inversion, fit_predictor, training_rows
+from pdmap.analysis.memory import Inversion, MapWithMemory, fit_predictor, lattice_shape
 from pdmap.som import SOM
 
 
-class PlayMap:
+class PlayMap(MapWithMemory):
     """A map of [effective pressures y, shape] behind a fitted Prandtl-Ishlinskii compensation.
 
     ``predictor``: any predictor of :mod:`pdmap.analysis.baselines`, by default
@@ -48,8 +49,10 @@ class PlayMap:
         shape: tuple[int, ...] = (60, 60),
         thresholds_kpa: Sequence[float] = prandtl_ishlinskii.THRESHOLDS_KPA,
     ) -> None:
-        self.predictor, self.schema, self.shape = predictor, schema, tuple(shape)
-        self.thresholds_kpa = tuple(thresholds_kpa)
+        self.predictor, self.schema, self.shape = predictor, schema, lattice_shape(shape)
+        self.thresholds_kpa = tuple(
+            checks.distinct(thresholds_kpa, "threshold", lambda r: checks.number("threshold", r))
+        )
         self.pressure_columns = schema.index(schema.pressures)
         self.shape_columns = schema.index(schema.shape)
         self.som_: SOM | None = None
@@ -57,20 +60,21 @@ class PlayMap:
     def fit(self, X: ArrayLike, series: ArrayLike | None = None, seed: int = 0) -> PlayMap:
         """Fit the PI model and the map on the rows X ``(n, d)``, one run per ``series`` id
         (each from the vented robot)."""
-        X = training_rows(self.schema, X)
+        X, _ = self._training(X, series)
         p = X[:, self.pressure_columns]
         self.compensation_ = prandtl_ishlinskii.fit(
             p, X[:, self.shape_columns], series, self.thresholds_kpa
         )
-        self.pressure_range_ = (p.min(axis=0), p.max(axis=0))
         rows = X.copy()
-        rows[:, self.pressure_columns] = self.effective(p, series)
+        rows[:, self.pressure_columns] = self._effective(p, series)
         self.som_, self._complete = fit_predictor(rows, self.predictor, self.shape, seed)
         return self
 
     def effective(self, pressures_kpa: ArrayLike, series: ArrayLike | None = None) -> NDArray:
         """The effective pressures y ``(n, c)`` of runs of pressures ``(n, c)``, each from rest."""
-        p = np.asarray(pressures_kpa, dtype=float)
+        return self._effective(self._pressure_run(pressures_kpa), series)
+
+    def _effective(self, p: NDArray, series: ArrayLike | None) -> NDArray:
         starts = np.zeros(len(p), dtype=int) if series is None else series_starts(series)
         if len(starts) != len(p):
             raise ValueError(f"series has {len(starts)} ids for {len(p)} rows")
@@ -81,32 +85,28 @@ class PlayMap:
 
     def forward(self, pressures_kpa: ArrayLike, series: ArrayLike | None = None) -> NDArray:
         """The shape ``(n, k)`` at every sample of runs of pressures ``(n, c)`` (from rest)."""
-        rows = np.full((len(pressures_kpa), len(self.schema)), np.nan)
-        rows[:, self.pressure_columns] = self.effective(pressures_kpa, series)
+        y = self.effective(pressures_kpa, series)
+        rows = np.full((len(y), len(self.schema)), np.nan)
+        rows[:, self.pressure_columns] = y
         return self._complete(rows)[:, self.shape_columns]
 
     def inverse(self, shapes: ArrayLike, past_kpa: ArrayLike) -> Inversion:
         """The pressures ``(m, c)`` to command for each target shape ``(m, k)``, given each
         robot's run so far ``past_kpa`` ``(m, L, c)`` from the vented robot (pad a shorter
         run at its front with zeros). Clamped to the training range of the pressures."""
-        targets = np.asarray(shapes, dtype=float)
-        past = np.asarray(past_kpa, dtype=float)
-        c = len(self.pressure_columns)
-        if targets.ndim != 2 or targets.shape[1] != len(self.shape_columns):
-            raise ValueError(f"shapes must be (m, {len(self.shape_columns)}), got {targets.shape}")
-        if past.ndim != 3 or past.shape[0] != len(targets) or past.shape[2] != c:
-            raise ValueError(
-                f"past_kpa must be runs (m={len(targets)}, L, {c}), got shape {past.shape}"
-            )
+        self._check_fitted()
+        targets = self._targets(shapes)
+        past = self._pasts(past_kpa, len(targets))
         rows = np.full((len(targets), len(self.schema)), np.nan)
         rows[:, self.shape_columns] = targets
         wanted = self._complete(rows)[:, self.pressure_columns]
         commands = np.vstack(
             [self.compensation_.command(run, y) for run, y in zip(past, wanted, strict=True)]
         )
-        rows[:, self.pressure_columns] = wanted
-        outside = self.som_.outside(rows) if self.som_ is not None else np.zeros(len(rows), bool)
         n = len(targets)
         return Inversion(
-            np.clip(commands, *self.pressure_range_), np.zeros(n, int), np.ones(n, bool), outside
+            np.clip(commands, *self.pressure_range_),
+            np.zeros(n, int),
+            np.ones(n, bool),
+            self._outside(rows),
         )

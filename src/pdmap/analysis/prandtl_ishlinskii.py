@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
 from pdmap import checks
+from pdmap.acquisition.history import series_starts
 
 #: Play thresholds of a fitted model [kPa]: zero (the direct path) to 20 kPa in steps of 2,
 #: past the largest play half-width the robots of notebooks 05 and 09 are drawn with.
@@ -56,7 +57,7 @@ def play(
     state = (
         np.full(len(r), x[0] if len(x) else 0.0)
         if initial is None
-        else np.array(initial, dtype=float)
+        else _states(initial, len(r), "initial")
     )
     out = np.empty((len(x), len(r)))
     for t, value in enumerate(x):
@@ -74,6 +75,10 @@ class PrandtlIshlinskii:
 
     def __post_init__(self) -> None:
         r, w = np.asarray(self.thresholds, float), np.asarray(self.weights, float)
+        object.__setattr__(self, "thresholds", tuple(float(v) for v in r.ravel()))
+        object.__setattr__(self, "weights", tuple(float(v) for v in w.ravel()))
+        if not np.isfinite(r).all():
+            raise ValueError(f"thresholds must be finite, got {r}")
         if r.shape != w.shape or r.ndim != 1 or len(r) == 0:
             raise ValueError(
                 f"thresholds and weights must be two equal, non-empty lists, got {r}, {w}"
@@ -106,7 +111,7 @@ class PrandtlIshlinskii:
     def inverse_states(self, states: ArrayLike) -> NDArray[np.float64]:
         """The inverse model's play states ``(m',)`` that continue where this model's ``states``
         ``(m,)`` left off: z'_i = Σ_{j≤i} w_j z_i + Σ_{j>i} w_j z_j."""
-        z, w = np.asarray(states, float), np.asarray(self.weights)
+        z, w = _states(states, len(self.weights), "states"), np.asarray(self.weights)
         cumulative = np.cumsum(w)
         tail = np.concatenate([np.cumsum(w[::-1] * z[::-1])[::-1][1:], [0.0]])
         return cumulative * z + tail
@@ -117,6 +122,12 @@ class PressureCompensation:
     """One PI model per pressure channel: commanded pressures -> effective pressures, and back."""
 
     models: tuple[PrandtlIshlinskii, ...]
+
+    def __post_init__(self) -> None:
+        if not self.models or not all(isinstance(m, PrandtlIshlinskii) for m in self.models):
+            raise TypeError(
+                f"models must be one PrandtlIshlinskii per channel, got {self.models!r}"
+            )
 
     def effective(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """y ``(n, c)`` along a run of pressures ``(n, c)`` that starts at rest."""
@@ -130,9 +141,9 @@ class PressureCompensation:
         the plays' states at the end of the run, one move to the wanted y."""
         p = _run(past_kpa, len(self.models))
         wanted = np.asarray(effective_kpa, dtype=float).reshape(-1)
-        if wanted.shape != (len(self.models),):
+        if wanted.shape != (len(self.models),) or not np.isfinite(wanted).all():
             raise ValueError(
-                f"effective_kpa must hold {len(self.models)} values, got {wanted.shape}"
+                f"effective_kpa must hold {len(self.models)} finite values, got {wanted}"
             )
         out = np.empty(len(self.models))
         for c, model in enumerate(self.models):
@@ -140,6 +151,14 @@ class PressureCompensation:
             inverse = model.inverse()
             out[c] = inverse([wanted[c]], initial=model.inverse_states(states))[0]
         return out
+
+
+def _states(values: ArrayLike, m: int, name: str) -> NDArray[np.float64]:
+    """Play states ``(m,)``: one finite value per play."""
+    states = np.asarray(values, dtype=float)
+    if states.shape != (m,) or not np.isfinite(states).all():
+        raise ValueError(f"{name} must be {m} finite play states, got {states!r}")
+    return states
 
 
 def _run(pressures_kpa: ArrayLike, n_channels: int) -> NDArray[np.float64]:
@@ -154,6 +173,8 @@ def _run(pressures_kpa: ArrayLike, n_channels: int) -> NDArray[np.float64]:
 #: How much lower the held-out error of a fitted PI model must be than without plays for
 #: :func:`fit` to keep it (a share of the latter): free weights always fit a little noise.
 MIN_IMPROVEMENT = 0.05
+#: The fewest rows :func:`fit` accepts (each held-out half has at least half of them).
+MIN_ROWS = 20
 
 
 def fit(
@@ -182,10 +203,20 @@ def fit(
     if q.ndim != 2 or len(q) != len(p) or not np.isfinite(q).all():
         raise ValueError(f"shapes must be finite (n={len(p)}, k), got shape {q.shape}")
     checks.integer("degree", degree, 1)
-    r = np.asarray(thresholds_kpa, dtype=float)
+    if q.shape[1] == 0:
+        raise ValueError("shapes must have at least one column")
+    if len(p) < MIN_ROWS:
+        raise ValueError(f"fitting a PI model needs at least {MIN_ROWS} rows, got {len(p)}")
+    r = np.array(
+        checks.distinct(thresholds_kpa, "threshold", lambda v: checks.number("threshold", v)),
+        dtype=float,
+    )
+    if r[0] != 0 or (np.diff(r) <= 0).any() or not np.isfinite(r).all():
+        raise ValueError(f"thresholds_kpa must start at 0 and increase, got {r}")
     ids = np.zeros(len(p)) if series is None else np.asarray(series)
     if ids.shape != (len(p),):
         raise ValueError(f"series has {ids.shape} ids for {len(p)} rows")
+    series_starts(ids)  # a run id that comes back after another is refused
     runs = np.flatnonzero(np.concatenate([[True], ids[1:] != ids[:-1], [True]]))
     n_channels, m = p.shape[1], len(r)
     features = np.empty((n_channels, len(p), m))  # play states per channel, run by run from rest
@@ -198,16 +229,17 @@ def fit(
     weights = fit_rows.weights(everything)
     identity = np.zeros_like(weights)
     identity[:, 0] = 1.0
+    lengths = np.diff(runs)
     folds = (
         [ids == run for run in np.unique(ids)]
-        if len(runs) > 2
+        if len(lengths) > 1 and lengths.min() >= MIN_ROWS // 2
         else [np.arange(len(p)) < len(p) // 2, np.arange(len(p)) >= len(p) // 2]
     )
     fitted_error = identity_error = 0.0
     for held in folds:
         fitted_error += fit_rows.error(fit_rows.weights(~held), ~held, held)
         identity_error += fit_rows.error(identity, ~held, held)
-    if fitted_error > (1.0 - MIN_IMPROVEMENT) * identity_error:
+    if not fitted_error < (1.0 - MIN_IMPROVEMENT) * identity_error:  # NaN and 0 included
         weights = identity
     return PressureCompensation(
         tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels))
