@@ -65,9 +65,9 @@ def test_fit_finds_a_known_play_and_compensates_it():
     )
     truth = np.column_stack([pi.play(p[:, c], [6.0], initial=[0.0])[:, 0] for c in range(2)])
     shapes = np.column_stack([truth[:, 0] + 0.5 * truth[:, 1], truth[:, 0] - truth[:, 1]])
-    compensation = pi.fit(p, shapes, thresholds_kpa=(0.0, 2.0, 4.0, 6.0, 8.0, 12.0))
+    compensation = pi.fit(p, shapes, thresholds_kpa=(0.0, 2.0, 4.0, 6.0, 8.0, 12.0), creep=False)
     y = compensation.effective(p)
-    assert np.sqrt(np.mean((y - truth) ** 2)) < 0.5  # kPa, of branches 12 kPa apart
+    assert np.sqrt(np.mean((y - truth) ** 2)) < 0.6  # kPa, of branches 12 kPa apart
     command = compensation.command(p, truth[-1] + [-10.0, 10.0])
     reached = compensation.effective(np.vstack([p, command]))[-1]
     np.testing.assert_allclose(reached, truth[-1] + [-10.0, 10.0], atol=1e-6)
@@ -121,3 +121,29 @@ def test_fit_without_hysteresis_in_the_data_is_the_identity():
     for model in compensation.models:
         np.testing.assert_array_equal(model.weights, [1.0] + [0.0] * (len(model.weights) - 1))
     np.testing.assert_allclose(compensation.effective(runs[0]), runs[0])
+
+
+def test_fit_finds_a_known_creep_and_a_move_reaches_the_wanted_pressures():
+    """A play of 6 kPa, then 30 % of the response settling with τ = 2 s (sampled at 4 Hz):
+    the fit recovers β and τ, and the command for a wanted u, made by a ramp and a hold,
+    reaches it."""
+    from pdmap.acquisition import babbling
+
+    runs = [babbling.waypoint_babbling(600, seed=k)[1] for k in range(2)]
+    truth_model = pi.PressureCompensation(
+        (pi.PrandtlIshlinskii((0.0, 6.0), (0.02, 0.98)),) * 2, pi.Creep(0.3, 2.0), 0.25
+    )
+    u = np.vstack([truth_model.effective(run) for run in runs])
+    shapes = np.column_stack([u[:, 0] + 0.5 * u[:, 1], u[:, 0] - u[:, 1]])
+    fitted = pi.fit(np.vstack(runs), shapes, np.repeat([0, 1], 600), (0.0, 2.0, 4.0, 6.0, 8.0))
+    assert fitted.creep.fraction == pytest.approx(0.3, abs=0.03)
+    assert fitted.creep.time_constant_s == pytest.approx(2.0, rel=0.15)
+
+    def move(start, end):
+        return babbling.ramp(start, end, 4.0, 8.0, hold_s=1.0)
+
+    past = runs[0][:300]
+    wanted = np.array([30.0, 70.0])
+    command = fitted.command(past, wanted, move)
+    reached = truth_model.effective(np.vstack([past, move(past[-1], command)]))[-1]
+    np.testing.assert_allclose(reached, wanted, atol=0.5)

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
-from pdmap.acquisition.babbling import SLOW_RATE_KPA_PER_S
+from pdmap.acquisition.babbling import SLOW_RATE_KPA_PER_S, ramp
 from pdmap.acquisition.history import series_starts, with_history
 from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.analysis.baselines import Predictor
@@ -71,6 +71,10 @@ class Move:
         checks.positive("rate_kpa_per_s", self.rate_kpa_per_s)
         if not (np.isfinite(checks.number("hold_s", self.hold_s)) and self.hold_s >= 0):
             raise ValueError(f"hold_s must be zero or more, got {self.hold_s}")
+
+    def samples(self, start_kpa: ArrayLike, end_kpa: ArrayLike) -> NDArray[np.float64]:
+        """The commanded samples ``(k, c)`` of the move start -> end (its ramp, then the hold)."""
+        return ramp(start_kpa, end_kpa, self.sample_rate_hz, self.rate_kpa_per_s, self.hold_s)
 
     def history(
         self, past_kpa: NDArray, start_kpa: NDArray, end_kpa: NDArray, lags: Sequence[int]

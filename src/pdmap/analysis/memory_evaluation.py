@@ -157,8 +157,7 @@ def approach_targets(
 
 def _move(simulation: SegmentSimulation, start: NDArray, end: NDArray, move: Move) -> NDArray:
     """Make the move start -> end on ``simulation`` (advancing it); the shape [λ, κ] at its end."""
-    samples = babbling.ramp(start, end, move.sample_rate_hz, move.rate_kpa_per_s, move.hold_s)
-    ran = simulation.run(_command(samples), 1.0 / move.sample_rate_hz)
+    ran = simulation.run(_command(move.samples(start, end)), 1.0 / move.sample_rate_hz)
     return _shape(ran["q"][-1])[0]
 
 

@@ -30,7 +30,7 @@ from pdmap.acquisition.history import series_starts
 from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.analysis import prandtl_ishlinskii
 from pdmap.analysis.baselines import Predictor
-from pdmap.analysis.memory import Inversion, MapWithMemory, fit_predictor, lattice_shape
+from pdmap.analysis.memory import Inversion, MapWithMemory, Move, fit_predictor, lattice_shape
 from pdmap.som import SOM
 
 
@@ -39,7 +39,9 @@ class PlayMap(MapWithMemory):
 
     ``predictor``: any predictor of :mod:`pdmap.analysis.baselines`, by default
     ``SOM(shape=shape)`` with its local read-out (then :attr:`som_` is the fitted
-    map); ``thresholds_kpa``: the plays of the PI model.
+    map); ``thresholds_kpa``: the plays of the PI model; ``move``: how the robot is
+    moved to a command (its rows are sampled at ``move.sample_rate_hz``), which the
+    creep of the compensation needs to know.
     """
 
     def __init__(
@@ -48,11 +50,13 @@ class PlayMap(MapWithMemory):
         schema: Schema = PLANAR,
         shape: tuple[int, ...] = (60, 60),
         thresholds_kpa: Sequence[float] = prandtl_ishlinskii.THRESHOLDS_KPA,
+        move: Move | None = None,
     ) -> None:
         self.predictor, self.schema, self.shape = predictor, schema, lattice_shape(shape)
         self.thresholds_kpa = tuple(
             checks.distinct(thresholds_kpa, "threshold", lambda r: checks.number("threshold", r))
         )
+        self.move = move or Move()
         self.pressure_columns = schema.index(schema.pressures)
         self.shape_columns = schema.index(schema.shape)
         self.som_: SOM | None = None
@@ -63,7 +67,11 @@ class PlayMap(MapWithMemory):
         X, _ = self._training(X, series)
         p = X[:, self.pressure_columns]
         self.compensation_ = prandtl_ishlinskii.fit(
-            p, X[:, self.shape_columns], series, self.thresholds_kpa
+            p,
+            X[:, self.shape_columns],
+            series,
+            self.thresholds_kpa,
+            dt_s=1.0 / self.move.sample_rate_hz,
         )
         rows = X.copy()
         rows[:, self.pressure_columns] = self._effective(p, series)
@@ -101,7 +109,10 @@ class PlayMap(MapWithMemory):
         rows[:, self.shape_columns] = targets
         wanted = self._complete(rows)[:, self.pressure_columns]
         commands = np.vstack(
-            [self.compensation_.command(run, y) for run, y in zip(past, wanted, strict=True)]
+            [
+                self.compensation_.command(run, y, self.move.samples)
+                for run, y in zip(past, wanted, strict=True)
+            ]
         )
         n = len(targets)
         return Inversion(

@@ -24,7 +24,7 @@ of the shapes on y fits the babbling best.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,39 +118,111 @@ class PrandtlIshlinskii:
 
 
 @dataclass(frozen=True)
+class Creep:
+    """The slow share of a response: u = (1 - β) y + β z, z ← z + (1 - e^(-Δt/τ))(y - z),
+    z = y at rest. β = ``fraction``, τ = ``time_constant_s``; β = 0 is no creep."""
+
+    fraction: float = 0.0
+    time_constant_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(checks.number("fraction", self.fraction)) and 0 <= self.fraction < 1):
+            raise ValueError(f"the creep fraction must lie in [0, 1), got {self.fraction}")
+        checks.positive("time_constant_s", self.time_constant_s)
+
+    def apply(
+        self, y: NDArray, dt_s: float, slow: NDArray | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """u ``(n, c)`` along y ``(n, c)`` sampled every ``dt_s``, from the slow state
+        ``slow`` ``(c,)`` (default: at rest, zero), and the slow state after the last row."""
+        from scipy.signal import lfilter
+
+        y = np.asarray(y, dtype=float)
+        z0 = np.zeros(y.shape[1]) if slow is None else np.asarray(slow, dtype=float)
+        if self.fraction == 0 or not len(y):
+            return y.copy(), (y[-1].copy() if len(y) else z0)
+        a = 1.0 - np.exp(-dt_s / self.time_constant_s)
+        z, _ = lfilter([a], [1.0, a - 1.0], y, axis=0, zi=((1.0 - a) * z0)[None, :])
+        return (1.0 - self.fraction) * y + self.fraction * z, z[-1]
+
+
+@dataclass(frozen=True)
 class PressureCompensation:
-    """One PI model per pressure channel: commanded pressures -> effective pressures, and back."""
+    """One PI model per pressure channel, then a shared creep: commanded pressures ->
+    effective pressures u, and back. Runs are sampled every ``dt_s``."""
 
     models: tuple[PrandtlIshlinskii, ...]
+    creep: Creep = Creep()
+    dt_s: float = 0.25
 
     def __post_init__(self) -> None:
         if not self.models or not all(isinstance(m, PrandtlIshlinskii) for m in self.models):
             raise TypeError(
                 f"models must be one PrandtlIshlinskii per channel, got {self.models!r}"
             )
+        checks.positive("dt_s", self.dt_s)
+
+    def _plays(self, p: NDArray, states: list | None = None) -> tuple[NDArray, list]:
+        """y ``(n, c)`` of the plays along p from their ``states`` (default at rest), and
+        the states after the last row."""
+        states = states or [np.zeros(len(m.thresholds)) for m in self.models]
+        ran = [m.states(p[:, c], states[c]) for c, m in enumerate(self.models)]
+        y = np.column_stack(
+            [r @ np.asarray(m.weights) for r, m in zip(ran, self.models, strict=True)]
+        )
+        return y, [r[-1] for r in ran]
 
     def effective(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
-        """y ``(n, c)`` along a run of pressures ``(n, c)`` that starts at rest."""
-        p = _run(pressures_kpa, len(self.models))
-        rest = [np.zeros(len(model.thresholds)) for model in self.models]
-        return np.column_stack([m(p[:, c], rest[c]) for c, m in enumerate(self.models)])
+        """u ``(n, c)`` along a run of pressures ``(n, c)`` that starts at rest."""
+        y, _ = self._plays(_run(pressures_kpa, len(self.models)))
+        return self.creep.apply(y, self.dt_s)[0]
 
-    def command(self, past_kpa: ArrayLike, effective_kpa: ArrayLike) -> NDArray[np.float64]:
-        """The pressures ``(c,)`` that bring the effective pressures to ``effective_kpa`` ``(c,)``
-        after the run ``past_kpa`` ``(n, c)`` (from rest): the inverse model continued from
-        the plays' states at the end of the run, one move to the wanted y."""
+    def command(
+        self,
+        past_kpa: ArrayLike,
+        effective_kpa: ArrayLike,
+        move: Callable[[NDArray, NDArray], NDArray] | None = None,
+    ) -> NDArray[np.float64]:
+        """The pressures ``(c,)`` that bring the effective pressures to ``effective_kpa``
+        ``(c,)`` after the run ``past_kpa`` ``(n, c)`` (from rest).
+
+        The plays are inverted exactly (Kuhnen's inverse continued from their states at
+        the end of the run). With creep, the end of a move depends on its timing:
+        ``move(start, end) -> samples (k, c)`` says how the robot is moved (e.g. a
+        :func:`pdmap.acquisition.babbling.ramp` and a hold), and the wanted y is
+        corrected until the move's last u is the wanted one (a contraction: each
+        step removes at least the share 1 - β of the error)."""
         p = _run(past_kpa, len(self.models))
         wanted = np.asarray(effective_kpa, dtype=float).reshape(-1)
         if wanted.shape != (len(self.models),) or not np.isfinite(wanted).all():
             raise ValueError(
                 f"effective_kpa must hold {len(self.models)} finite values, got {wanted}"
             )
-        out = np.empty(len(self.models))
-        for c, model in enumerate(self.models):
-            states = model.states(p[:, c], np.zeros(len(model.thresholds)))[-1]
-            inverse = model.inverse()
-            out[c] = inverse([wanted[c]], initial=model.inverse_states(states))[0]
-        return out
+        y_past, states = self._plays(p)
+        _, slow = self.creep.apply(y_past, self.dt_s)
+        inverse_states = [m.inverse_states(z) for m, z in zip(self.models, states, strict=True)]
+        inverses = [m.inverse() for m in self.models]
+
+        def through_plays(y_goal: NDArray) -> NDArray:
+            return np.array(
+                [inv([y_goal[c]], initial=inverse_states[c])[0] for c, inv in enumerate(inverses)]
+            )
+
+        goal = wanted.copy()
+        command = through_plays(goal)
+        if self.creep.fraction == 0 or move is None:
+            return command
+        for _ in range(CREEP_ITERATIONS):
+            y_move, _ = self._plays(np.asarray(move(p[-1], command), dtype=float), list(states))
+            reached = self.creep.apply(y_move, self.dt_s, slow)[0][-1]
+            goal = goal + (wanted - reached)
+            command = through_plays(goal)
+        return command
+
+
+#: Corrections of the wanted y for creep in :meth:`PressureCompensation.command`: each
+#: removes at least the share 1 - β of the error (β < 0.6 is fitted), so 12 leave < 1e-4 of it.
+CREEP_ITERATIONS = 12
 
 
 def _states(values: ArrayLike, m: int, name: str) -> NDArray[np.float64]:
@@ -183,14 +255,17 @@ def fit(
     series: ArrayLike | None = None,
     thresholds_kpa: Sequence[float] = THRESHOLDS_KPA,
     degree: int = 4,
+    creep: bool = True,
+    dt_s: float = 0.25,
 ) -> PressureCompensation:
-    """PI weights per channel from babbling, or none if the data show no hysteresis.
+    """PI weights per channel and a creep from babbling, or none if the data show neither.
 
     The weights (non-negative, summing to one per channel, so that y is a pressure)
-    are those whose y = PI[p] a degree-``degree`` polynomial least-squares fit of
-    ``shapes`` on y explains best (residual in units of each shape column's standard
-    deviation). ``series`` (one id per row) restarts the plays at each run's start,
-    the robot vented before it. The fitted model is kept only if it also predicts
+    and, with ``creep``, the creep's β ≤ :data:`MAX_CREEP_FRACTION` and τ (the rows
+    sampled every ``dt_s``) are those whose u = creep(PI[p]) a degree-``degree``
+    polynomial least-squares fit of ``shapes`` on u explains best (residual in units
+    of each shape column's standard deviation). ``series`` (one id per row) restarts
+    the plays at each run's start, the robot vented before it. The fit is kept only if it also predicts
     better on data it was not fitted on: each run in turn (or, for one run, each
     half) is held out, the weights and the polynomial fitted on the rest, and the
     summed held-out error must be :data:`MIN_IMPROVEMENT` below that of no plays;
@@ -203,6 +278,7 @@ def fit(
     if q.ndim != 2 or len(q) != len(p) or not np.isfinite(q).all():
         raise ValueError(f"shapes must be finite (n={len(p)}, k), got shape {q.shape}")
     checks.integer("degree", degree, 1)
+    checks.positive("dt_s", dt_s)
     if q.shape[1] == 0:
         raise ValueError("shapes must have at least one column")
     if len(p) < MIN_ROWS:
@@ -224,11 +300,11 @@ def fit(
         for start, stop in itertools.pairwise(runs):
             features[c, start:stop] = play(p[start:stop, c], r, initial=np.zeros(m))
     scaled = (q - q.mean(axis=0)) / np.where(q.std(axis=0) > 0, q.std(axis=0), 1.0)
-    fit_rows = _WeightFit(features, scaled, degree)
+    fit_rows = _WeightFit(features, scaled, degree, runs, dt_s if creep else None)
     everything = np.ones(len(p), dtype=bool)
-    weights = fit_rows.weights(everything)
-    identity = np.zeros_like(weights)
-    identity[:, 0] = 1.0
+    fitted = fit_rows.fit(everything)
+    on_everything = fit_rows.last_parameters
+    identity = fit_rows.identity()
     lengths = np.diff(runs)
     folds = (
         [ids == run for run in np.unique(ids)]
@@ -236,21 +312,35 @@ def fit(
         else [np.arange(len(p)) < len(p) // 2, np.arange(len(p)) >= len(p) // 2]
     )
     fitted_error = identity_error = 0.0
-    for held in folds:
-        fitted_error += fit_rows.error(fit_rows.weights(~held), ~held, held)
+    for held in folds:  # each fold's search starts where the fit on everything ended
+        fitted_error += fit_rows.error(fit_rows.fit(~held, on_everything), ~held, held)
         identity_error += fit_rows.error(identity, ~held, held)
     if not fitted_error < (1.0 - MIN_IMPROVEMENT) * identity_error:  # NaN and 0 included
-        weights = identity
+        fitted = identity
+    weights, beta, tau = fitted
     return PressureCompensation(
-        tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels))
+        tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels)),
+        Creep(beta, tau),
+        dt_s,
     )
 
 
-class _WeightFit:
-    """The least-squares problem of :func:`fit` on precomputed play states ``(c, n, m)``."""
+#: The least weight of the direct path (r = 0) in a fitted model: Kuhnen's inverse divides
+#: by it, and a robot whose shape follows no pressure change at once is not a robot.
+MIN_DIRECT_WEIGHT = 0.02
+#: The largest creep fraction β :func:`fit` considers, and its range of time constants τ [s].
+MAX_CREEP_FRACTION = 0.6
+CREEP_TIME_CONSTANTS_S = (0.1, 30.0)
 
-    def __init__(self, features: NDArray, scaled: NDArray, degree: int) -> None:
-        self.features, self.scaled = features, scaled
+
+class _WeightFit:
+    """The least-squares problem of :func:`fit` on precomputed play states ``(c, n, m)``:
+    the weights (softmax-parametrised) and, if ``dt_s`` is given, the creep's β and log τ."""
+
+    def __init__(
+        self, features: NDArray, scaled: NDArray, degree: int, runs: NDArray, dt_s: float | None
+    ) -> None:
+        self.features, self.scaled, self.runs, self.dt_s = features, scaled, runs, dt_s
         n_channels = features.shape[0]
         self.powers = [
             combo
@@ -258,25 +348,60 @@ class _WeightFit:
             for combo in itertools.combinations_with_replacement(range(n_channels), k)
         ]
 
-    def _design(self, weights: NDArray, rows: NDArray) -> NDArray:
-        y = np.einsum("cnm,cm->nc", self.features[:, rows], weights) / 100.0  # O(1) for the fit
-        return np.column_stack([np.prod(y[:, list(combo)], axis=1) for combo in self.powers])
-
-    def error(self, weights: NDArray, train: NDArray, test: NDArray) -> float:
-        """Mean squared residual on ``test`` rows of the polynomial fitted on ``train`` rows."""
-        solution, *_ = np.linalg.lstsq(self._design(weights, train), self.scaled[train], rcond=None)
-        return float(np.mean((self._design(weights, test) @ solution - self.scaled[test]) ** 2))
-
-    def weights(self, rows: NDArray) -> NDArray:
-        """The softmax-parametrised weights ``(c, m)`` that minimise the error on ``rows``."""
+    def identity(self) -> tuple[NDArray, float, float]:
+        """All weight on r = 0 and no creep: the compensation that changes nothing."""
         n_channels, _, m = self.features.shape
+        weights = np.zeros((n_channels, m))
+        weights[:, 0] = 1.0
+        return weights, 0.0, 1.0
 
-        def weights_of(theta: NDArray) -> NDArray:
-            theta = theta.reshape(n_channels, m)
-            e = np.exp(theta - theta.max(axis=1, keepdims=True))
-            return e / e.sum(axis=1, keepdims=True)
+    def _effective(self, fitted: tuple[NDArray, float, float]) -> NDArray:
+        weights, beta, tau = fitted
+        y = np.einsum("cnm,cm->nc", self.features, weights)
+        if beta == 0:
+            return y
+        creep = Creep(beta, tau)
+        return np.vstack(
+            [creep.apply(y[a:b], self.dt_s)[0] for a, b in itertools.pairwise(self.runs)]
+        )
 
-        start = np.zeros(n_channels * m)
-        start.reshape(n_channels, m)[:, 0] = 2.0  # a start with weight on every play
-        best = minimize(lambda t: self.error(weights_of(t), rows, rows), start, method="L-BFGS-B")
-        return weights_of(best.x)
+    def _design(self, fitted: tuple[NDArray, float, float], rows: NDArray) -> NDArray:
+        u = self._effective(fitted)[rows] / 100.0  # O(1) for the fit
+        return np.column_stack([np.prod(u[:, list(combo)], axis=1) for combo in self.powers])
+
+    def error(self, fitted: tuple[NDArray, float, float], train: NDArray, test: NDArray) -> float:
+        """Mean squared residual on ``test`` rows of the polynomial fitted on ``train`` rows."""
+        solution, *_ = np.linalg.lstsq(self._design(fitted, train), self.scaled[train], rcond=None)
+        return float(np.mean((self._design(fitted, test) @ solution - self.scaled[test]) ** 2))
+
+    def fit(self, rows: NDArray, start: NDArray | None = None) -> tuple[NDArray, float, float]:
+        """The weights ``(c, m)`` and (with a ``dt_s``) the creep's β and τ that minimise
+        the error on ``rows``, searched together (plays of wide thresholds otherwise
+        stand in for the creep); ``start``: a parameter vector to begin from."""
+        n_channels, _, m = self.features.shape
+        creep = self.dt_s is not None
+
+        def unpack(theta: NDArray) -> tuple[NDArray, float, float]:
+            logits = theta[: n_channels * m].reshape(n_channels, m)
+            e = np.exp(logits - logits.max(axis=1, keepdims=True))
+            weights = (1.0 - MIN_DIRECT_WEIGHT) * e / e.sum(axis=1, keepdims=True)
+            weights[:, 0] += MIN_DIRECT_WEIGHT
+            return (
+                (weights, float(theta[-2]), float(np.exp(theta[-1])))
+                if creep
+                else (weights, 0.0, 1.0)
+            )
+
+        if start is None:
+            start = np.zeros(n_channels * m)
+            start.reshape(n_channels, m)[:, 0] = 2.0  # a start with weight on every play
+            if creep:  # and a little creep of 2 s
+                start = np.concatenate([start, [0.1, np.log(2.0)]])
+        bounds = [(None, None)] * (n_channels * m)
+        if creep:
+            bounds += [(0.0, MAX_CREEP_FRACTION), tuple(np.log(CREEP_TIME_CONSTANTS_S))]
+        best = minimize(
+            lambda t: self.error(unpack(t), rows, rows), start, method="L-BFGS-B", bounds=bounds
+        )
+        self.last_parameters = best.x
+        return unpack(best.x)
