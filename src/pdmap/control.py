@@ -275,11 +275,12 @@ class MemoryController(MapController):
     works in effective pressures y, its Prandtl-Ishlinskii compensation turns them into commands.
 
     The controller keeps every pressure it applied (from ``past_kpa``, by default the
-    vented robot), so it knows the play states: the feedforward asks the map for the
-    y* of the target and commands PI⁻¹ of it from the present states; a correction is
-    the map's damped least-squares step in y (the map's local Jacobian ∂q/∂y, times
-    the gain, limited to ``max_step_kpa``), commanded the same way. A reversal then
-    crosses the hysteresis band in one step instead of in several corrections.
+    vented robot), on the compensation's clock (each command held for ``settle_s``), so
+    it knows the play and creep states: the feedforward asks the map for the u* of the
+    target and commands the compensation's inverse of it for a step held ``settle_s``;
+    a correction is the map's damped least-squares step in u (the map's local Jacobian
+    ∂q/∂u, times the gain, limited to ``max_step_kpa``), commanded the same way. A
+    reversal then crosses the hysteresis band in one step instead of in several.
     """
 
     def __init__(
@@ -310,13 +311,20 @@ class MemoryController(MapController):
                 f"0 .. {rig.max_pressure_kpa:g} kPa"
             )
         self.history = list(np.clip(past, 0.0, rig.max_pressure_kpa))
+        # the compensation's clock: a command is held for settle_s, as that many samples
+        self._held_samples = max(1, round(self.settle_s / self.compensation.dt_s))
+
+    def _step(self, start: NDArray, end: NDArray) -> NDArray:  # noqa: ARG002 (a step has no path)
+        """How this controller moves the robot: a step to ``end``, held for ``settle_s``."""
+        return np.repeat(np.asarray(end, dtype=float)[None, :], self._held_samples, axis=0)
 
     def _apply(self, pressures: NDArray, target: NDArray) -> Step | None:
-        self.history.append(np.asarray(pressures, dtype=float).copy())
+        self.history.extend(self._step(self.history[-1], pressures))
         return super()._apply(pressures, target)
 
     def feedforward(self, target: NDArray) -> NDArray[np.float64]:
-        return self.compensation.command(np.array(self.history), super().feedforward(target))
+        wanted = super().feedforward(target)
+        return self.compensation.command(np.array(self.history), wanted, self._step)
 
     def next_pressures(
         self,
@@ -325,9 +333,9 @@ class MemoryController(MapController):
         target: NDArray,
     ) -> NDArray[np.float64]:
         history = np.array(self.history)
-        y = self.compensation.effective(history)[-1]
-        step = self._limited(self.gain * self.correction(y, measured, target))
-        return self.compensation.command(history, y + step)
+        u = self.compensation.effective(history)[-1]
+        step = self._limited(self.gain * self.correction(u, measured, target))
+        return self.compensation.command(history, u + step, self._step)
 
 
 class ModelController(Controller):
