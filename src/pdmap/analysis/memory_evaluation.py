@@ -241,7 +241,9 @@ def evaluate(
     """Every method on ``robot``: trained on ``n_runs`` babbling runs, scored on a held-out
     run (forward) and on ``n_targets`` targets per approach (inverse, reached shape).
 
-    One row per method and approach (``"all"`` pools the approaches), with the errors
+    One row per method and approach (``"all"`` pools the approaches; on a robot with
+    play, :data:`FAR_BEYOND` is the far targets moved further than 2h in every chamber,
+    whose pressures the shape determines), with the errors
     in % of the training range: ``p_rms``/``p_max`` (worse pressure coordinate),
     ``reached_rms``/``reached_max`` (worse shape coordinate) and, on the ``"all"`` row,
     ``forward_rms``/``forward_max``.
@@ -266,6 +268,10 @@ def evaluate(
             pooled_p.append(p_error)
             pooled_q.append(q_error)
             rows.append(_row(robot, method, target.approach, p_error, q_error))
+            if target.approach == "far" and robot.dynamics.hysteresis:
+                beyond = _beyond_the_band(robot, target)
+                if beyond.any():
+                    rows.append(_row(robot, method, FAR_BEYOND, p_error[beyond], q_error[beyond]))
         rows.append(
             _row(robot, method, "all", np.vstack(pooled_p), np.vstack(pooled_q), forward_error)
         )
@@ -284,6 +290,17 @@ def evaluate_robots(robots: list[UnseenRobot], workers: int | None = None, **opt
     with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
         results = list(pool.map(partial(evaluate, **options), robots))
     return [row for rows in results for row in rows]
+
+
+#: The row of :func:`evaluate` for the far targets whose move is longer than the play band
+#: 2h in every chamber: those whose pressures the shape determines.
+FAR_BEYOND = "far, beyond 2h"
+
+
+def _beyond_the_band(robot: UnseenRobot, target: Targets) -> NDArray[np.bool_]:
+    """Targets whose move p₀ -> p* is longer than the robot's play band 2h in every chamber."""
+    band = 2.0 * robot.dynamics.hysteresis_half_width_kpa
+    return (np.abs(target.pressures_kpa - target.start_kpa) > band).all(axis=1)
 
 
 def _row(robot, method, approach, p_error, q_error, forward_error=None) -> dict:
@@ -332,6 +349,7 @@ def hysteretic_robot() -> UnseenRobot:
 __all__ = [
     "APPROACHES",
     "APPROACH_KPA",
+    "FAR_BEYOND",
     "HYSTERETIC_DISTRIBUTION",
     "METHODS",
     "Method",
