@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import pdmap
 from pdmap.acquisition import babbling
 from pdmap.acquisition.history import with_history
 from pdmap.analysis import memory_evaluation as me
@@ -232,3 +233,14 @@ def test_memory_maps_name_what_is_wrong_with_their_arguments():
         babbling.waypoint_babbling(50, max_pressure_kpa=1.2)
     with pytest.raises(ValueError, match="units"):
         babbling.ramp([0.0], [1e5], 4.0, 0.001)
+
+
+def test_a_hold_of_half_a_sample_rounds_up_in_the_ramp_and_in_the_history_it_makes():
+    assert len(babbling.ramp([0.0], [8.0], 4.0, 8.0, hold_s=0.125)) == 4 + 1
+    move = Move(sample_rate_hz=4.0, rate_kpa_per_s=8.0, hold_s=0.125)
+    past = np.zeros((1, 1, 1))
+    sequence = np.vstack([np.zeros((20, 1)), move.samples([0.0], [8.0])])
+    np.testing.assert_allclose(
+        move.history(past, np.zeros((1, 1)), np.array([[8.0]]), [1, 2, 3]),
+        pdmap.with_history(sequence, [1, 2, 3], [0])[-1:, 1:],
+    )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -133,6 +134,12 @@ SLOW_RATE_KPA_PER_S = 8.0
 MAX_MOVE_SAMPLES = 360_000
 
 
+def hold_samples(hold_s: float, sample_rate_hz: float) -> int:
+    """The samples of a hold of ``hold_s`` at ``sample_rate_hz``, rounded half up (Python's
+    ``round`` takes 0.5 samples to none)."""
+    return math.floor(hold_s * sample_rate_hz + 0.5)
+
+
 def ramp(
     start_kpa: ArrayLike,
     end_kpa: ArrayLike,
@@ -164,7 +171,7 @@ def ramp(
     if not np.isfinite(distance) or not np.isfinite(start).all():
         raise ValueError(f"start {start} and end {end} must be finite")
     n_ramp = max(1, int(np.ceil(distance / rate_kpa_per_s * sample_rate_hz)))
-    n_hold = round(hold_s * sample_rate_hz)
+    n_hold = hold_samples(hold_s, sample_rate_hz)
     if n_ramp + n_hold > MAX_MOVE_SAMPLES:
         raise ValueError(
             f"a move of {distance:g} kPa at {rate_kpa_per_s:g} kPa/s and {sample_rate_hz:g} Hz "

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
-from pdmap.acquisition.babbling import SLOW_RATE_KPA_PER_S, ramp
+from pdmap.acquisition.babbling import SLOW_RATE_KPA_PER_S, hold_samples, ramp
 from pdmap.acquisition.history import series_starts, with_history
 from pdmap.acquisition.schema import PLANAR, Schema
 from pdmap.analysis.baselines import Predictor
@@ -101,7 +101,7 @@ class Move:
         lags = checks.distinct(lags, "lag", lambda lag: checks.integer("lag", lag, 1))
         distance = np.max(np.abs(end_kpa - start_kpa), axis=1)
         n_ramp = np.maximum(1, np.ceil(distance / self.rate_kpa_per_s * self.sample_rate_hz))
-        n_move = n_ramp + round(self.hold_s * self.sample_rate_hz)
+        n_move = n_ramp + hold_samples(self.hold_s, self.sample_rate_hz)
         columns = []
         for lag in lags:
             k = n_move - lag  # the move's sample at this lag (0: the start, before the move)

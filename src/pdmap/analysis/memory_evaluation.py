@@ -333,8 +333,9 @@ def over_robots(rows: list[dict], approach: str = "all") -> list[dict]:
         entry = {"method": method, "robots": len(mine)}
         for metric in metrics:
             values = np.array([row.get(metric, np.nan) for row in mine], dtype=float)
-            entry[f"{metric} median"] = float(np.nanmedian(values))
-            entry[f"{metric} worst"] = float(np.nanmax(values))
+            values = values[np.isfinite(values)]  # the forward errors are on pooled rows only
+            entry[f"{metric} median"] = float(np.median(values)) if len(values) else np.nan
+            entry[f"{metric} worst"] = float(np.max(values)) if len(values) else np.nan
         summary.append(entry)
     return summary
 
