@@ -65,11 +65,6 @@ def hysteresis_free(robot: UnseenRobot) -> UnseenRobot:
     return replace(robot, dynamics=dynamics, name=f"{robot.name} (no hysteresis)")
 
 
-def _command(pressures: NDArray) -> NDArray:
-    """Planar (p1, p23) -> the three chambers' commands (p1, p23, p23)."""
-    return np.column_stack([pressures[:, 0], pressures[:, 1], pressures[:, 1]])
-
-
 def _shape(q: NDArray) -> NDArray:
     return np.column_stack(kinematics.planar_state(np.atleast_2d(q)))
 
@@ -96,7 +91,7 @@ def babbling_runs(
             n_samples, sample_rate_hz, robot.segment.params.max_pressure_kpa, seed=seed * 1000 + run
         )
         ran = SegmentSimulation(robot.segment, robot.dynamics).run(
-            _command(commands), 1.0 / sample_rate_hz
+            PLANAR.chamber_command(commands), 1.0 / sample_rate_hz
         )
         clean.append(PLANAR.vector(ran["p_valve_kpa"], _shape(ran["q"])))
         ids.append(np.full(n_samples, run))
@@ -143,7 +138,10 @@ def approach_targets(
             np.zeros(2), p0, move.sample_rate_hz, move.rate_kpa_per_s, REST_AT_START_S
         )
         logged = np.vstack(
-            [np.zeros((1, 2)), simulation.run(_command(prefix), dt)["p_valve_kpa"][:, :2]]
+            [
+                np.zeros((1, 2)),
+                simulation.run(PLANAR.chamber_command(prefix), dt)["p_valve_kpa"][:, :2],
+            ]
         )
         pasts.append(logged)
         simulations.append(copy.deepcopy(simulation))
@@ -157,7 +155,9 @@ def approach_targets(
 
 def _move(simulation: SegmentSimulation, start: NDArray, end: NDArray, move: Move) -> NDArray:
     """Make the move start -> end on ``simulation`` (advancing it); the shape [λ, κ] at its end."""
-    ran = simulation.run(_command(move.samples(start, end)), 1.0 / move.sample_rate_hz)
+    ran = simulation.run(
+        PLANAR.chamber_command(move.samples(start, end)), 1.0 / move.sample_rate_hz
+    )
     return _shape(ran["q"][-1])[0]
 
 
