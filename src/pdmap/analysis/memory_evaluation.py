@@ -38,7 +38,14 @@ from pdmap.analysis.baselines import POLYNOMIAL, predictor_for
 from pdmap.analysis.memory import MemoryMap, Move
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.play_map import PlayMap
-from pdmap.analysis.robots import ROBOT_DISTRIBUTION, P, Q, UnseenRobot, measured
+from pdmap.analysis.robots import (
+    ROBOT_DISTRIBUTION,
+    P,
+    Q,
+    UnseenRobot,
+    measured,
+    simulate_schedule,
+)
 from pdmap.physics import kinematics
 from pdmap.physics.dynamics import SegmentSimulation
 from pdmap.som import SOM
@@ -65,10 +72,6 @@ def hysteresis_free(robot: UnseenRobot) -> UnseenRobot:
     return replace(robot, dynamics=dynamics, name=f"{robot.name} (no hysteresis)")
 
 
-def _shape(q: NDArray) -> NDArray:
-    return np.column_stack(kinematics.planar_state(np.atleast_2d(q)))
-
-
 def babbling_runs(
     robot: UnseenRobot,
     n_runs: int,
@@ -76,28 +79,36 @@ def babbling_runs(
     sample_rate_hz: float = 4.0,
     seed: int = 0,
     noise_seed: int | None = None,
+    first_run: int = 0,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
-    """``n_runs`` waypoint-babbling runs on ``robot``, each from the vented robot.
+    """``n_runs`` waypoint-babbling runs on ``robot``, each from the vented robot: runs
+    ``first_run``, ``first_run + 1``, ... of ``seed`` (run ``k`` of a seed is the same
+    schedule in every call).
 
     Returns the clean training vectors ``(n_runs * n_samples, 4)`` [p1, p23, λ, κ]
     (valve pressures, as a rig logs them), the same with measurement noise (seeded by
-    ``noise_seed``, by default ``seed``), and the run id of each row. Run ``k`` of seed
-    ``s`` is the same whatever ``n_runs`` is.
+    ``noise_seed``, by default ``seed``), and the run id of each row.
     """
     checks.integer("n_runs", n_runs, 1)
-    clean, ids = [], []
-    for run in range(n_runs):
-        _, commands = babbling.waypoint_babbling(
-            n_samples, sample_rate_hz, robot.segment.params.max_pressure_kpa, seed=seed * 1000 + run
-        )
-        ran = SegmentSimulation(robot.segment, robot.dynamics).run(
-            PLANAR.chamber_command(commands), 1.0 / sample_rate_hz
-        )
-        clean.append(PLANAR.vector(ran["p_valve_kpa"], _shape(ran["q"])))
-        ids.append(np.full(n_samples, run))
-    clean_rows = np.vstack(clean)
-    noisy = measured(robot, clean_rows, seed if noise_seed is None else noise_seed)
-    return clean_rows, noisy, np.concatenate(ids)
+    checks.integer("first_run", first_run, 0)
+    runs = range(first_run, first_run + n_runs)
+    clean = np.vstack(
+        [
+            simulate_schedule(
+                robot,
+                babbling.waypoint_babbling(
+                    n_samples,
+                    sample_rate_hz,
+                    robot.segment.params.max_pressure_kpa,
+                    seed=seed * 1000 + run,
+                )[1],
+                sample_rate_hz,
+            )
+            for run in runs
+        ]
+    )
+    noisy = measured(robot, clean, seed if noise_seed is None else noise_seed)
+    return clean, noisy, np.repeat(np.array(runs), n_samples)
 
 
 @dataclass
@@ -158,7 +169,7 @@ def _move(simulation: SegmentSimulation, start: NDArray, end: NDArray, move: Mov
     ran = simulation.run(
         PLANAR.chamber_command(move.samples(start, end)), 1.0 / move.sample_rate_hz
     )
-    return _shape(ran["q"][-1])[0]
+    return np.array(kinematics.planar_state(ran["q"][-1]))
 
 
 def reached_after(targets: Targets, pressures_kpa: NDArray, move: Move) -> NDArray[np.float64]:
@@ -347,27 +358,6 @@ def hysteretic_robot() -> UnseenRobot:
     return next(robot for robot in unseen_robots() if robot.name == "hysteretic")
 
 
-__all__ = [
-    "APPROACHES",
-    "APPROACH_KPA",
-    "FAR_BEYOND",
-    "HYSTERETIC_DISTRIBUTION",
-    "METHODS",
-    "Method",
-    "Targets",
-    "approach_targets",
-    "babbling_runs",
-    "drift_with_memory",
-    "evaluate",
-    "evaluate_robots",
-    "hysteresis_free",
-    "hysteretic_robot",
-    "lag_sweep",
-    "over_robots",
-    "reached_after",
-]
-
-
 def drift_with_memory(
     robot: UnseenRobot,
     n_runs: int = 2,
@@ -396,8 +386,7 @@ def drift_with_memory(
 
     def rerun(of: UnseenRobot, k: int, noise: int) -> NDArray:
         """Run k's schedule again on the robot ``of``, with fresh noise."""
-        _, again, ids = babbling_runs(of, k + 1, n_samples, seed=seed, noise_seed=noise)
-        return again[ids == k]
+        return babbling_runs(of, 1, n_samples, seed=seed, noise_seed=noise, first_run=k)[1]
 
     validation = rerun(robot, 0, seed + 100)
     tested = [
@@ -463,3 +452,24 @@ def lag_sweep(
                 }
             )
     return rows
+
+
+__all__ = [
+    "APPROACHES",
+    "APPROACH_KPA",
+    "FAR_BEYOND",
+    "HYSTERETIC_DISTRIBUTION",
+    "METHODS",
+    "Method",
+    "Targets",
+    "approach_targets",
+    "babbling_runs",
+    "drift_with_memory",
+    "evaluate",
+    "evaluate_robots",
+    "hysteresis_free",
+    "hysteretic_robot",
+    "lag_sweep",
+    "over_robots",
+    "reached_after",
+]

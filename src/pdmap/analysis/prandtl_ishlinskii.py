@@ -302,8 +302,7 @@ def fit(
     scaled = (q - q.mean(axis=0)) / np.where(q.std(axis=0) > 0, q.std(axis=0), 1.0)
     fit_rows = _WeightFit(features, scaled, degree, runs, dt_s if creep else None)
     everything = np.ones(len(p), dtype=bool)
-    fitted = fit_rows.fit(everything)
-    on_everything = fit_rows.last_parameters
+    fitted, on_everything = fit_rows.fit(everything)
     identity = fit_rows.identity()
     lengths = np.diff(runs)
     folds = (
@@ -313,7 +312,7 @@ def fit(
     )
     fitted_error = identity_error = 0.0
     for held in folds:  # each fold's search starts where the fit on everything ended
-        fitted_error += fit_rows.error(fit_rows.fit(~held, on_everything), ~held, held)
+        fitted_error += fit_rows.error(fit_rows.fit(~held, on_everything)[0], ~held, held)
         identity_error += fit_rows.error(identity, ~held, held)
     if not fitted_error < (1.0 - MIN_IMPROVEMENT) * identity_error:  # NaN and 0 included
         fitted = identity
@@ -374,10 +373,13 @@ class _WeightFit:
         solution, *_ = np.linalg.lstsq(self._design(fitted, train), self.scaled[train], rcond=None)
         return float(np.mean((self._design(fitted, test) @ solution - self.scaled[test]) ** 2))
 
-    def fit(self, rows: NDArray, start: NDArray | None = None) -> tuple[NDArray, float, float]:
+    def fit(
+        self, rows: NDArray, start: NDArray | None = None
+    ) -> tuple[tuple[NDArray, float, float], NDArray]:
         """The weights ``(c, m)`` and (with a ``dt_s``) the creep's β and τ that minimise
         the error on ``rows``, searched together (plays of wide thresholds otherwise
-        stand in for the creep); ``start``: a parameter vector to begin from."""
+        stand in for the creep), and the parameter vector they came from (``start``:
+        one to begin from)."""
         n_channels, _, m = self.features.shape
         creep = self.dt_s is not None
 
@@ -403,5 +405,4 @@ class _WeightFit:
         best = minimize(
             lambda t: self.error(unpack(t), rows, rows), start, method="L-BFGS-B", bounds=bounds
         )
-        self.last_parameters = best.x
-        return unpack(best.x)
+        return unpack(best.x), best.x

@@ -208,6 +208,18 @@ def simulate_babbling(
     measurement noise with :func:`measured`.
     """
     _, commands = babbling.planar_babbling(n_samples, sample_rate_hz, max_pressure_kpa)
+    return simulate_schedule(robot, commands, sample_rate_hz)
+
+
+def simulate_schedule(
+    robot: UnseenRobot, commands_kpa: NDArray, sample_rate_hz: float
+) -> NDArray[np.float64]:
+    """Noise-free training vectors [p1, p23, λ, κ] of a run of commanded chamber pressures
+    ``(n, 3)`` (or planar (p1, p23) pairs ``(n, 2)``) on ``robot``, from the vented robot:
+    through its valve, hysteresis and creep models, the valves' pressures as a rig logs them."""
+    commands = np.asarray(commands_kpa, dtype=float)
+    if commands.ndim == 2 and commands.shape[1] == len(PLANAR.pressures):
+        commands = PLANAR.chamber_command(commands)
     ran = SegmentSimulation(robot.segment, robot.dynamics).run(commands, 1.0 / sample_rate_hz)
     return PLANAR.vector(ran["p_valve_kpa"], np.column_stack(kinematics.planar_state(ran["q"])))
 
