@@ -302,12 +302,7 @@ class SOM:
                 f"column {c}: values span {lo[c]:g} .. {hi[c]:g}, wider than a float holds"
             )
         new = self.clone()
-        new.offset_, new.scale_ = lo, np.where(hi > lo, hi - lo, 1.0)
-        scaled = new._to_scaled(data)
-        new.rng_ = np.random.default_rng(self.seed)
-        new.weights_ = initial_weights(
-            self.init, self.lattice, scaled, new.offset_, new.scale_, new.rng_
-        )
+        scaled = new._start(data)
         new.feature_names = list(feature_names) if feature_names is not None else None
         new.sigma_, new.gamma_, new.n_updates_ = self.initial_sigma(), float(self.gamma), 0
         new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
@@ -321,6 +316,29 @@ class SOM:
             data, mode=mode, epochs=int(epochs), shuffle=shuffle, feature_names=new.feature_names
         )
         return self._adopt(new)
+
+    def _start(self, data: NDArray) -> NDArray[np.float64]:
+        """Set the column scaling, the random generator and the initial weights that
+        ``fit`` starts from on ``data`` (physical units); returns ``data`` scaled."""
+        lo, hi = data.min(axis=0), data.max(axis=0)
+        self.offset_, self.scale_ = lo, np.where(hi > lo, hi - lo, 1.0)
+        scaled = self._to_scaled(data)
+        self.rng_ = np.random.default_rng(self.seed)
+        self.weights_ = initial_weights(
+            self.init, self.lattice, scaled, self.offset_, self.scale_, self.rng_
+        )
+        return scaled
+
+    def initial_codebook(self, X: ArrayLike) -> NDArray[np.float64]:
+        """The weights ``fit(X)`` starts from, in physical units ``(*shape, d)``, before
+        its first update (the map itself is not changed)."""
+        self._check_parameters()
+        data = _rows(X, allow_nan=False)
+        if len(data) < 2:
+            raise ValueError(f"training needs at least 2 samples, got {len(data)}")
+        start = self.clone()
+        start._start(data)
+        return start.offset_ + start.scale_ * start.weights_
 
     def partial_fit(
         self,

@@ -7,7 +7,7 @@ epoch by epoch, with the schedule, the sample order and a callback.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -124,3 +124,21 @@ def training_curve(
     som.fit(X, mode=mode, epochs=epochs, on_epoch=trace, **fit_options)
     table = np.array(rows)
     return {"epoch": table[:, 0], "seconds": table[:, 1], "qe": table[:, 2], "te": table[:, 3]}
+
+
+def snapshots(
+    som: SOM, X: ArrayLike, at: Sequence[int], **fit_options
+) -> dict[int, NDArray[np.float64]]:
+    """The codebook (physical units, ``(*shape, d)``) of ``som`` fitted on X, at each epoch
+    of ``at``: 0 is where training starts (:meth:`pdmap.SOM.initial_codebook`), e the
+    weights after e epochs of a fit of ``max(at)`` epochs. ``fit_options`` go to ``fit``."""
+    wanted = sorted(checks.distinct(at, "epoch", lambda e: checks.integer("epoch", e, 0)))
+    taken = {0: som.initial_codebook(X)} if wanted[0] == 0 else {}
+
+    def keep(epoch: int, trained: SOM) -> None:
+        if epoch in wanted:
+            taken[epoch] = trained.codebook.copy()
+
+    if wanted[-1] > 0:
+        som.fit(X, epochs=wanted[-1], on_epoch=keep, **fit_options)
+    return taken
