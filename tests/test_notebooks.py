@@ -20,7 +20,13 @@ SMALL = {
     "00_overview": {},
     "01_kinematics": {"grid_points": 7, "ramp_time_s": 4.0, "hold_time_s": 2.0, "dt_s": 0.1},
     "02_data_collection": {},  # replays the whole shipped recording (734 frames)
-    "03_som_training": {"map_sizes": [4, 8], "epochs": 4, "trace_every": 2},
+    "03_som_training": {
+        "map_sizes": [4, 8],
+        "epochs": 4,
+        "trace_every": 2,
+        "organise_side": 6,
+        "organise_epochs": 3,
+    },
     "04_umatrix_and_clusters": {"map_sizes": [4, 6, 8, 12], "epochs": 5, "symbol_every": 4},
     "05_prediction_error": {
         "n_targets": 30,

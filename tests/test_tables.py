@@ -2,6 +2,8 @@
 
 import csv
 
+import pytest
+
 from pdmap._repo import tables
 
 
@@ -26,3 +28,14 @@ def test_csv_cells_with_commas_and_quotes_read_back_as_written(tmp_path):
 def test_markdown_escapes_a_bar_inside_a_cell(tmp_path):
     path = tables.write_markdown([{"a": "x | y", "b": 2}], tmp_path / "t")
     assert path.read_text().splitlines()[2] == "| x \\| y | 2 |"
+
+
+def test_show_displays_the_rows_as_a_markdown_table(monkeypatch):
+    import IPython.display
+
+    shown = []
+    monkeypatch.setattr(IPython.display, "display", shown.append)
+    tables.show([{"a": 1.23456, "b": "x|y"}, {"a": float("nan"), "b": "z"}], digits=2)
+    assert shown[0].data == "| a | b |\n|---|---|\n| 1.23 | x\\|y |\n|  | z |\n"
+    with pytest.raises(ValueError, match="row 1 has columns"):
+        tables.show([{"a": 1}, {"b": 2}])

@@ -1,4 +1,5 @@
-"""The one way a notebook writes a table: CSV for machines, Markdown for the README, atomically."""
+"""The one way a notebook writes a table: CSV for machines, Markdown for the README, atomically;
+and shows one, as a table."""
 
 from __future__ import annotations
 
@@ -44,8 +45,18 @@ def write(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
 def write_markdown(rows: Sequence[dict], path: str | Path, digits: int = 2) -> Path:
     """Write ``rows`` as a Markdown table at ``path`` (.md), for the README and for reading."""
     path = Path(path).with_suffix(".md")
-    columns, body = _columns_and_cells(rows, path, digits)
+    atomic.write_text(path, _markdown(*_columns_and_cells(rows, path, digits)))
+    return path
+
+
+def show(rows: Sequence[dict], digits: int = 3) -> None:
+    """Display ``rows`` as a table in the notebook (Markdown; plain text elsewhere)."""
+    from IPython.display import Markdown, display
+
+    display(Markdown(_markdown(*_columns_and_cells(rows, "the table shown", digits))))
+
+
+def _markdown(columns: list, body: list) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in r) + " |" for r in body]
-    atomic.write_text(path, "\n".join(lines) + "\n")
-    return path
+    return "\n".join(lines) + "\n"
