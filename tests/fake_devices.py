@@ -6,6 +6,9 @@ the real error codes, and record every call so tests can check the order.
 
 from __future__ import annotations
 
+import time
+from types import SimpleNamespace
+
 import numpy as np
 from Phidget22.ErrorCode import ErrorCode
 from Phidget22.ErrorEventCode import ErrorEventCode
@@ -194,3 +197,100 @@ class RenderingCamera(FakeCamera):
         color, depth = render.render(self.scene, backbone)
         self.frame_number += 1
         return Frameset(self.frame_number, 33.3 * self.frame_number, color, depth, self.intrinsics)
+
+
+class StreamingRealSense:
+    """Stands in for the pyrealsense2 module that :class:`LiveCamera` drives: a camera that
+    streams ``fps`` framesets a second on the wall clock, whether anyone reads them or not.
+
+    ``wait_for_frames`` returns the newest frameset (the ones a slow reader missed are
+    dropped, as a pipeline drops them), and ``streamed`` counts every frame the camera
+    produced: what librealsense's own recorder (``config.enable_record_to_file``) would
+    have written to the file. ``images(k)`` gives frame k's colour (bgr8) and depth (z16).
+    """
+
+    class stream:
+        color, depth = "color", "depth"
+
+    class format:
+        bgr8, z16 = "bgr8", "z16"
+
+    def __init__(self, images, intrinsics: CameraIntrinsics, fps: float = 30.0):
+        self.images, self.intrinsics, self.fps = images, intrinsics, fps
+        self.streamed = 0
+        self.recorded_to: str | None = None
+
+    def config(self):
+        return _Config(self)
+
+    def pipeline(self):
+        return _Pipeline(self)
+
+    def align(self, _to):
+        return SimpleNamespace(process=lambda frames: frames)
+
+
+class _Config:
+    def __init__(self, api):
+        self.api = api
+
+    def enable_device(self, _serial):
+        pass
+
+    def enable_stream(self, *_args):
+        pass
+
+    def enable_record_to_file(self, path):
+        self.api.recorded_to = str(path)
+
+
+class _Frame:
+    def __init__(self, number, timestamp_ms, data):
+        self.number, self.timestamp_ms, self.data = number, timestamp_ms, data
+
+    def get_frame_number(self):
+        return self.number
+
+    def get_timestamp(self):
+        return self.timestamp_ms
+
+    def as_video_frame(self):
+        return self
+
+    def get_data(self):
+        return self.data
+
+
+class _Pipeline:
+    def __init__(self, api):
+        self.api = api
+
+    def start(self, _config):
+        self.t0 = time.monotonic()
+        self.last = 0
+        k = self.api.intrinsics
+        intrinsics = SimpleNamespace(
+            width=k.width, height=k.height, fx=k.fx, fy=k.fy, ppx=k.ppx, ppy=k.ppy
+        )
+        stream = SimpleNamespace(
+            as_video_stream_profile=lambda: SimpleNamespace(get_intrinsics=lambda: intrinsics)
+        )
+        sensor = SimpleNamespace(get_depth_scale=lambda: 0.001)
+        device = SimpleNamespace(first_depth_sensor=lambda: sensor)
+        return SimpleNamespace(get_device=lambda: device, get_stream=lambda _kind: stream)
+
+    def wait_for_frames(self, _timeout_ms):
+        """The newest frame, after waiting for the next one if it has not come yet."""
+        while (number := int((time.monotonic() - self.t0) * self.api.fps) + 1) <= self.last:
+            time.sleep(0.2 / self.api.fps)
+        self.api.streamed = number
+        self.last = number
+        color, depth = self.api.images(number)
+        stamp = 1e3 * number / self.api.fps
+        color_frame, depth_frame = _Frame(number, stamp, color), _Frame(number, stamp, depth)
+        return SimpleNamespace(
+            get_color_frame=lambda: color_frame, get_depth_frame=lambda: depth_frame
+        )
+
+    def stop(self):
+        pass

@@ -77,3 +77,35 @@ def test_the_live_camera_pipeline_aligns_depth_to_colour(small_recording):
         assert np.median(f.depth_mm[body]) == pytest.approx(500.0, abs=1.0)
         assert np.median(f.depth_mm[~body]) == pytest.approx(900.0, abs=1.0)
     assert [f.frame_number for f in frames] == sorted(f.frame_number for f in frames)
+
+
+def test_a_live_recording_keeps_one_pair_per_grab_however_many_the_camera_streams(tmp_path):
+    """A pipeline streams a 60-frame file at 30 fps while we grab three framesets:
+    librealsense's own recorder would keep every streamed frame (the pipeline drops
+    the ones we are too slow for); pdmap's keeps the three grabbed, under the frame
+    numbers grab returned, so that a session log matches its camera file."""
+    streamed = tmp_path / "streamed.db3"
+    with VirtualCamera(INTRINSICS, record_to=streamed) as source:
+        for k in range(60):
+            source.push(*images(k % 40), timestamp_ms=33.3 * k)
+    path = tmp_path / "camera.db3"
+    camera = LiveCamera(from_file=streamed, width=320, height=240, record_to=path)
+    try:
+        grabbed = [camera.grab(timeout_ms=5000) for _ in range(3)]
+    finally:
+        camera.close()
+    camera.close()  # twice is harmless
+    assert recorded_frame_counts(streamed) == {"color": 60, "depth": 60}
+    assert recorded_frame_counts(path) == {"color": 3, "depth": 3}
+    played = list(play_recording(path))
+    assert [f.frame_number for f in played] == [f.frame_number for f in grabbed] == [1, 2, 3]
+    for live, replay in zip(grabbed, played, strict=True):
+        np.testing.assert_array_equal(replay.color_bgr, live.color_bgr)
+        np.testing.assert_array_equal(replay.depth_raw, live.depth_raw)
+        assert replay.timestamp_ms == pytest.approx(live.timestamp_ms)
+        assert replay.intrinsics == live.intrinsics
+
+
+def test_a_live_recording_must_be_a_db3(small_recording, tmp_path):
+    with pytest.raises(ValueError, match=r"\.db3"):
+        LiveCamera(from_file=small_recording / "camera.db3", record_to=tmp_path / "camera.bag")

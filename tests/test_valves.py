@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from fake_devices import Board, FakeCamera, phidget_api
+from fake_devices import Board, FakeCamera, StreamingRealSense, phidget_api
 from Phidget22.PhidgetException import PhidgetException
 
 from pdmap.acquisition import session
@@ -217,6 +217,41 @@ def test_a_detach_mid_recording_stops_safely_and_keeps_the_samples(tmp_path):
     # reached (a VPPE whose setpoint cable is cut exhausts by itself, Festo manual)
     still_attached = [ch for i, ch in enumerate(board.channels) if i != 1]
     assert all(ch.voltage == 0.0 and not ch.is_open for ch in still_attached)
+
+
+def test_a_lab_session_with_a_recording_camera_reloads_complete(tmp_path):
+    """The lab path end to end: LabRig on fake valves, its camera a LiveCamera on a fake
+    RealSense that streams 30 framesets a second whether read or not (librealsense's own
+    recorder would keep them all). The session reloads as complete, with one colour +
+    depth pair per logged sample, and replays every logged frame under its number."""
+    from test_camera import INTRINSICS, images
+
+    from pdmap.hardware.camera import LiveCamera, recorded_frame_counts
+
+    board = Board()
+    realsense = StreamingRealSense(lambda k: images(k % 40), INTRINSICS)
+
+    def rig_for(camera_file):
+        camera = LiveCamera(width=320, height=240, record_to=camera_file, api=realsense)
+        rig = LabRig(lab_config(), valve_api=phidget_api(board), camera=camera)
+        rig._valves.vent_settle_s = 0.0
+        return rig
+
+    times = np.arange(4) * 0.1
+    commands = np.array([[0.0, 0, 0], [20, 0, 0], [40, 10, 10], [0, 30, 30]])
+    folder = session.record(rig_for, tmp_path / "lab", times, commands, {"name": "test"})
+    assert realsense.streamed >= 3 * 4  # the camera streamed ~3 framesets per sample
+    assert realsense.recorded_to is None  # not librealsense's every-frame recorder
+    recording = session.load_recording(folder)
+    assert recording.complete
+    assert len(recording) == 4
+    assert recorded_frame_counts(folder / session.CAMERA_FILE) == {"color": 4, "depth": 4}
+    np.testing.assert_array_equal(recording.log["frame_number"], [1, 2, 3, 4])
+    np.testing.assert_allclose(recording.log["p1_cmd_kpa"], commands[:, 0])
+    replayed = list(recording.framesets())
+    assert [f.frame_number for f in replayed] == [1, 2, 3, 4]
+    assert all(f.color_bgr.shape == (240, 320, 3) for f in replayed)
+    assert all(ch.voltage == 0.0 for ch in board.channels if hasattr(ch, "enabled"))
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,7 @@ intrinsics, depth scale, frame number, timestamp), so everything after the
 camera is the same whichever produced the frames.
 
 * :class:`LiveCamera`: a pyrealsense2 pipeline, colour + depth aligned to colour,
-  optionally recording to ``.db3``.
+  optionally recording each frameset it returns (one per sample) to ``.db3``.
 * :class:`VirtualCamera`: a pyrealsense2 ``software_device`` with a depth and a
   colour sensor, fed with rendered images and read back from frame queues;
   with ``record_to`` it writes a genuine RealSense recording.
@@ -22,7 +22,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Self
+from typing import Any, Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -222,6 +222,15 @@ class LiveCamera:
     ``.db3`` file as if it were live (``from_file``, played once at the
     recorded rate: frames the consumer is too slow for are dropped, as with a
     camera; use :func:`play_recording` to get every frame).
+
+    ``record_to`` (a ``.db3``) keeps exactly the framesets :meth:`grab` returns,
+    one colour + aligned depth pair each, written through a
+    :class:`VirtualCamera`: the frame numbers ``grab`` returns are the file's.
+    librealsense's own recorder (``enable_record_to_file``) keeps every frame the
+    camera streams, about 8 pairs (12 MB) a sample at 30 fps for a babbling
+    sample every 0.25 s, none of which a logged sample could be matched to.
+    Depth is stored in millimetres (the D400 cameras' own unit; a camera with
+    finer depth units is rounded to 1 mm).
     """
 
     def __init__(
@@ -232,8 +241,11 @@ class LiveCamera:
         fps: int = 30,
         record_to: str | Path | None = None,
         from_file: str | Path | None = None,
+        api: Any = None,
     ) -> None:
-        import pyrealsense2 as rs
+        if api is None:
+            import pyrealsense2 as api
+        rs = api  # ``api``: a stand-in for the pyrealsense2 module, for tests
 
         config = rs.config()
         if from_file is not None:
@@ -244,25 +256,46 @@ class LiveCamera:
             config.enable_device(serial)
         config.enable_stream(rs.stream.color, width, height, rs.format.bgr8, fps)
         config.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
-        if record_to is not None:
-            config.enable_record_to_file(str(record_to))
+        if record_to is not None and Path(record_to).suffix != ".db3":
+            raise ValueError(f"{record_to}: RealSense recordings must end in .db3")
         self._pipeline = rs.pipeline()
         profile = self._pipeline.start(config)
-        self.depth_scale_m = profile.get_device().first_depth_sensor().get_depth_scale()
-        color = profile.get_stream(rs.stream.color).as_video_stream_profile()
-        self.intrinsics = CameraIntrinsics.from_rs(color.get_intrinsics())
-        self._align = rs.align(rs.stream.color)
         self._open = True
+        self._recorder: VirtualCamera | None = None
+        try:
+            self.depth_scale_m = profile.get_device().first_depth_sensor().get_depth_scale()
+            color = profile.get_stream(rs.stream.color).as_video_stream_profile()
+            self.intrinsics = CameraIntrinsics.from_rs(color.get_intrinsics())
+            self._align = rs.align(rs.stream.color)
+            if record_to is not None:
+                self._recorder = VirtualCamera(self.intrinsics, record_to, "pdmap-lab-recording")
+        except BaseException:
+            self.close()
+            raise
 
     def grab(self, timeout_ms: int = 5000) -> Frameset:
+        """The next colour + aligned depth pair; recorded first when ``record_to`` was given."""
         frames = self._align.process(self._pipeline.wait_for_frames(timeout_ms))
-        return _frameset(
+        got = _frameset(
             frames.get_color_frame(), frames.get_depth_frame(), self.intrinsics, self.depth_scale_m
         )
+        if self._recorder is None:
+            return got
+        if got.depth_scale_m == DEPTH_UNITS_M:
+            depth_mm = got.depth_raw
+        else:
+            depth_mm = np.clip(np.rint(got.depth_mm), 0, np.iinfo(np.uint16).max).astype(np.uint16)
+        return self._recorder.push(got.color_bgr, depth_mm, got.timestamp_ms)
 
     def close(self) -> None:
-        if self._open:
-            self._open = False
+        """Stop streaming and finish the recording; safe to call twice."""
+        if not self._open:
+            return
+        self._open = False
+        try:
+            if self._recorder is not None:
+                self._recorder.close()
+        finally:
             self._pipeline.stop()
 
 
