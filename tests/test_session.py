@@ -190,3 +190,32 @@ def test_a_schedule_above_the_rigs_maximum_is_recorded_as_clamped(tmp_path):
     rec = session.load_recording(folder)
     assert rec.meta["max_commanded_kpa"] == 120.0
     assert rec.log["p1_cmd_kpa"].max() == 120.0
+
+
+def test_a_failed_start_leaves_nothing_and_the_retry_works(tmp_path):
+    """The rig fails to start (no camera): nothing was recorded, so the folder goes, and
+    the same command run again records."""
+    times, commands = babbling.planar_babbling(3, 2.0, 100.0)
+
+    def no_camera(_camera_file):
+        raise RuntimeError("No device connected")
+
+    with pytest.raises(RuntimeError, match="No device connected"):
+        session.record(no_camera, tmp_path / "s", times, commands, {"name": "t"})
+    assert not (tmp_path / "s").exists()
+    session.record(lambda cam: SimulatedRig(record_to=cam), tmp_path / "s", times, commands, {})
+    assert len(session.load_recording(tmp_path / "s")) == len(times)
+
+
+def test_an_existing_session_is_refused_saying_what_it_holds(small_recording, tmp_path):
+    times, commands = babbling.planar_babbling(3, 2.0, 100.0)
+    with pytest.raises(FileExistsError, match=r"exists \(complete, 12 samples\); record under"):
+        session.record(
+            lambda cam: SimulatedRig(record_to=cam), small_recording, times, commands, {}
+        )
+    (tmp_path / "junk").mkdir()
+    with pytest.raises(FileExistsError, match="not a readable pdmap recording"):
+        session.record(
+            lambda cam: SimulatedRig(record_to=cam), tmp_path / "junk", times, commands, {}
+        )
+    assert list((tmp_path / "junk").iterdir()) == []

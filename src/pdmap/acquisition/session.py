@@ -126,7 +126,55 @@ def record(
     """
     folder = Path(folder)
     times, commands = babbling.checked_schedule(times_s, commands_kpa)  # before the rig moves
-    folder.mkdir(parents=True, exist_ok=False)
+    if folder.exists():
+        raise FileExistsError(
+            f"{folder}: a recording of this name exists ({_state_of(folder)}); record under "
+            f"another name or move it away (pdmap never writes over a recording)"
+        )
+    folder.mkdir(parents=True)
+    try:
+        return _record_into(
+            folder, rig_factory, times, commands, protocol, seed, progress, on_sample
+        )
+    except BaseException:
+        _remove_if_nothing_taken(folder)
+        raise
+
+
+def _state_of(folder: Path) -> str:
+    """What a session folder holds, in words, for the error that refuses to record into it."""
+    try:
+        meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
+        rows = (folder / LOG_FILE).read_text(encoding="utf-8").count("\n") - 1
+    except (OSError, ValueError):
+        return "not a readable pdmap recording"
+    if not isinstance(meta, dict):
+        return "not a readable pdmap recording"
+    if meta.get("complete"):
+        return f"complete, {meta.get('n_samples')} samples"
+    return f"incomplete, {max(rows, 0)} samples taken"
+
+
+def _remove_if_nothing_taken(folder: Path) -> None:
+    """After a failed start (the rig never delivered a sample), remove what :func:`record`
+    wrote, so that a retry under the same name works; a folder with any sample logged, or
+    with files pdmap did not write, is kept as it is."""
+    try:
+        lines = (folder / LOG_FILE).read_text(encoding="utf-8").count("\n")
+    except FileNotFoundError:
+        lines = 0
+    except OSError:
+        return
+    ours = {META_FILE, LOG_FILE, CAMERA_FILE}
+    if lines > 1 or any(p.name not in ours for p in folder.iterdir()):
+        return
+    for name in ours:
+        (folder / name).unlink(missing_ok=True)
+    folder.rmdir()
+
+
+def _record_into(folder, rig_factory, times, commands, protocol, seed, progress, on_sample) -> Path:
+    """:func:`record` into the new, empty ``folder``."""
     meta: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "name": folder.name,
