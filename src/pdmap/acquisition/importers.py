@@ -402,9 +402,9 @@ def _plain(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else str(value)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "python -m pdmap.acquisition.importers") -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m pdmap.acquisition.importers",
+        prog=prog,
         description="Turn a RealSense recording and a pressure log into a pdmap session folder.",
     )
     parser.add_argument("recording", type=Path, help="RealSense .db3 recording")

@@ -15,16 +15,17 @@ from typing import Any, Self
 
 import cv2
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-from pdmap import atomic
+from pdmap import atomic, optional
 from pdmap.acquisition.schema import PLANAR
 from pdmap.acquisition.session import Recording
 from pdmap.hardware.camera import Frameset
 from pdmap.physics import kinematics
 from pdmap.vision import Measurement
+
+rr = optional.require("rerun", "Rerun logging")
+rrb = optional.require("rerun.blueprint", "Rerun logging")
 
 PRESSURE_NAMES = ["p1 [kPa]", "p2 [kPa]", "p3 [kPa]"]
 

@@ -27,7 +27,7 @@ from typing import Any, Self
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap import checks
+from pdmap import checks, optional
 
 DEPTH_UNITS_M = 0.001
 
@@ -58,7 +58,7 @@ class CameraIntrinsics:
         return cls(640, 480, 615.0, 615.0, 320.0, 240.0)
 
     def to_rs(self):
-        import pyrealsense2 as rs
+        rs = optional.require("pyrealsense2", "the RealSense camera")
 
         intr = rs.intrinsics()
         intr.width, intr.height = self.width, self.height
@@ -109,8 +109,7 @@ class VirtualCamera:
         record_to: str | Path | None = None,
         serial: str = "pdmap-virtual",
     ) -> None:
-        import pyrealsense2 as rs
-
+        rs = optional.require("pyrealsense2", "the RealSense camera")
         self._rs = rs
         self.intrinsics = intrinsics
         self._device = rs.software_device()
@@ -243,9 +242,8 @@ class LiveCamera:
         from_file: str | Path | None = None,
         api: Any = None,
     ) -> None:
-        if api is None:
-            import pyrealsense2 as api
-        rs = api  # ``api``: a stand-in for the pyrealsense2 module, for tests
+        # ``api``: a stand-in for the pyrealsense2 module, for tests
+        rs = api or optional.require("pyrealsense2", "the RealSense camera")
 
         config = rs.config()
         if from_file is not None:
@@ -322,8 +320,7 @@ def play_recording(path: str | Path, timeout_s: float = 20.0) -> Iterator[Frames
     frame queues, with playback paused before the first starts and resumed
     after all have, and ``real_time`` off; pairs are matched by frame number.
     """
-    import pyrealsense2 as rs
-
+    rs = optional.require("pyrealsense2", "RealSense playback")
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: RealSense recording not found")

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pdmap import checks
+from pdmap import checks, optional
 from pdmap.errors import ValveError
 
 log = logging.getLogger(__name__)
@@ -78,12 +78,15 @@ class Channel:
 
 
 def _phidget_classes():
-    from Phidget22.Devices.VoltageInput import VoltageInput
-    from Phidget22.Devices.VoltageOutput import VoltageOutput
-    from Phidget22.ErrorCode import ErrorCode
-    from Phidget22.PhidgetException import PhidgetException
+    def load(module: str, name: str):
+        return getattr(optional.require(f"Phidget22.{module}", "the valves"), name)
 
-    return VoltageOutput, VoltageInput, PhidgetException, ErrorCode
+    return (
+        load("Devices.VoltageOutput", "VoltageOutput"),
+        load("Devices.VoltageInput", "VoltageInput"),
+        load("PhidgetException", "PhidgetException"),
+        load("ErrorCode", "ErrorCode"),
+    )
 
 
 #: Phidget22.ErrorEventCode.EEPHIDGET_FAILSAFE: the failsafe timer expired and the output went to 0 V.

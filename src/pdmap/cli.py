@@ -1,0 +1,209 @@
+"""The ``pdmap`` command: a lab's first-day checks, importing its data, reproducing the results.
+
+    pdmap preview --config lab.toml   grab one camera frame; write it with the colour
+                                      masks and the measured arc drawn, and print λ, κ
+    pdmap jog --config lab.toml --chamber 1 --kpa 20
+                                      set one chamber, hold, read the valve's actual
+                                      pressure back, vent
+    pdmap import RECORDING LOG FOLDER ...
+                                      a lab's RealSense recording and pressure log into
+                                      a session folder (``pdmap import --help``)
+    pdmap reproduce [NN ...]          run the notebooks (in a checkout), as ``make reproduce``
+
+Every command takes ``--help``. Errors are one line naming the file or the
+setting; the exit status is 1 on an error, 2 on a wrong command line. The
+valves are vented on every way out of ``jog``, Ctrl-C included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pdmap import atomic, vision
+from pdmap._repo import paths
+from pdmap.errors import RecordingError, ValveError
+from pdmap.hardware.camera import LiveCamera
+from pdmap.hardware.lab_config import LabConfig, load_lab_config
+from pdmap.hardware.valves import ValveBank, voltage_to_pressure
+
+#: What ``jog`` holds a chamber for, unless told [s].
+JOG_HOLD_S = 2.0
+#: Colours of the preview's drawing (BGR): the fitted arc, the base and the tip.
+ARC_BGR, BASE_BGR, TIP_BGR = (0, 255, 255), (255, 255, 255), (0, 255, 0)
+
+
+def preview(config: LabConfig, camera: Any, out: Path) -> vision.Measurement:
+    """Grab one frameset from ``camera``, measure it with the configuration's calibration,
+    and write ``out`` (PNG): the frame with the body mask tinted blue, the marker
+    magenta, the base a white cross, the measured arc yellow and the tip green."""
+    frames = camera.grab()
+    measured = vision.measure(frames, config.calibration)
+    rgb = vision.mask_overlay(frames.color_bgr, config.calibration.segmentation)
+    image = np.ascontiguousarray(rgb[..., ::-1])  # to BGR for OpenCV
+    base = tuple(round(float(v)) for v in config.calibration.base_px)
+    cv2.drawMarker(image, base, BASE_BGR, cv2.MARKER_CROSS, 16, 2)
+    if measured.found and measured.arc_px is not None:
+        arc = np.round(measured.arc_px).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(image, [arc], isClosed=False, color=ARC_BGR, thickness=2)
+        tip = tuple(round(float(v)) for v in measured.tip_px)
+        cv2.circle(image, tip, 6, TIP_BGR, 2)
+    ok, png = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"{out}: OpenCV could not encode the preview")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic.replacing(out, "wb") as stream:
+        stream.write(png.tobytes())
+    return measured
+
+
+def jog(
+    config: LabConfig, chamber: int, pressure_kpa: float, hold_s: float, valve_api: Any = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Set ``chamber`` (1-based) to ``pressure_kpa`` (clamped to the robot's maximum), the
+    others to 0, hold ``hold_s`` refreshing the failsafe, read the actual pressures (None
+    without inputs), and vent. Returns (commanded, actual) [kPa]."""
+    if not 1 <= chamber <= len(config.outputs):
+        raise ValueError(f"chamber must be 1-{len(config.outputs)}, got {chamber}")
+    if not np.isfinite(pressure_kpa) or pressure_kpa < 0:
+        raise ValueError(f"the pressure must be a finite number >= 0 kPa, got {pressure_kpa}")
+    if not 0 <= hold_s <= 60:
+        raise ValueError(f"the hold must lie in 0-60 s, got {hold_s}")
+    wanted = np.zeros(len(config.outputs))
+    wanted[chamber - 1] = pressure_kpa
+    bank = ValveBank(
+        list(config.outputs),
+        config.full_scale_kpa,
+        config.max_pressure_kpa,
+        inputs=list(config.inputs) or None,
+        input_gain=config.input_gain,
+        failsafe_ms=config.failsafe_ms,
+        api=valve_api,
+    )
+    try:
+        volts = bank.set_pressures(wanted)
+        sent = voltage_to_pressure(volts, config.full_scale_kpa)  # what the valves were told
+        end = time.monotonic() + hold_s
+        while (left := end - time.monotonic()) > 0:
+            bank.refresh()
+            time.sleep(min(left, config.failsafe_ms / 4000.0))
+        actual = bank.actual_pressures()
+    finally:
+        bank.vent()
+    return sent, actual
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pdmap",
+        description="pdmap: a lab's first-day checks, importing its data, reproducing the results.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = commands.add_parser(
+        "preview", help="grab one frame; write it with the masks and the measured arc"
+    )
+    p.add_argument("--config", required=True, type=Path, help="the lab configuration (TOML)")
+    p.add_argument("--out", type=Path, default=Path("preview.png"), help="PNG to write")
+    j = commands.add_parser("jog", help="set one chamber, read the valve back, vent")
+    j.add_argument("--config", required=True, type=Path, help="the lab configuration (TOML)")
+    j.add_argument("--chamber", required=True, type=int, help="1, 2 or 3")
+    j.add_argument("--kpa", required=True, type=float, help="pressure to set [kPa]")
+    j.add_argument("--hold-s", type=float, default=JOG_HOLD_S, help="seconds to hold")
+    commands.add_parser(
+        "import", help="a lab's recording and pressure log into a session", add_help=False
+    )
+    commands.add_parser("reproduce", help="run the notebooks (in a checkout)", add_help=False)
+    return parser
+
+
+def main(argv: list[str] | None = None, camera: Any = None, valve_api: Any = None) -> int:
+    """Run the command in ``argv``; ``camera`` and ``valve_api`` replace the devices (tests)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "import":
+        return _reporting("import", lambda: _import(argv[1:]))
+    if argv and argv[0] == "reproduce":
+        return _reporting("reproduce", lambda: _reproduce(argv[1:]))
+    args = _parser().parse_args(argv)
+    if args.command == "preview":
+        return _reporting("preview", lambda: _preview(args, camera))
+    return _reporting("jog", lambda: _jog(args, valve_api))
+
+
+def _reporting(command: str, run) -> int:
+    try:
+        return run()
+    except (
+        ValueError,
+        TypeError,
+        FileNotFoundError,
+        FileExistsError,
+        RecordingError,
+        ValveError,
+        ImportError,
+        RuntimeError,
+    ) as error:
+        print(f"pdmap {command}: error: {error}", file=sys.stderr)
+        return 1
+
+
+def _config(path: Path) -> LabConfig:
+    return load_lab_config(
+        paths.resolve(path) if not path.is_absolute() and not path.exists() else path
+    )
+
+
+def _preview(args: argparse.Namespace, camera: Any) -> int:
+    config = _config(args.config)
+    own = camera is None
+    camera = camera or LiveCamera(config.camera_serial)
+    try:
+        m = preview(config, camera, args.out)
+    finally:
+        if own:
+            camera.close()
+    if m.found:
+        print(
+            f"{args.out}: λ = {m.lambda_mm:.1f} mm, κ = {1e3 * m.kappa_per_mm:+.2f} 1/m, "
+            f"tip at ({m.tip_px[0]:.0f}, {m.tip_px[1]:.0f}) px"
+        )
+    else:
+        print(f"{args.out}: not measured: {m.reason}")
+    return 0
+
+
+def _jog(args: argparse.Namespace, valve_api: Any) -> int:
+    config = _config(args.config)
+    sent, actual = jog(config, args.chamber, args.kpa, args.hold_s, valve_api)
+    sent_kpa = round(float(sent[args.chamber - 1]), 6)
+    asked = f"chamber {args.chamber}: asked {args.kpa:g} kPa, sent {sent_kpa:g} kPa"
+    if sent_kpa < args.kpa:
+        asked += f" (clamped to max_pressure_kpa = {config.max_pressure_kpa:g})"
+    if actual is None:
+        print(f"{asked}; no actual-value inputs configured; vented")
+    else:
+        readings = ", ".join(f"p{i + 1} {v:.1f}" for i, v in enumerate(actual))
+        print(f"{asked}; the valves read back {readings} kPa after {args.hold_s:g} s; vented")
+    return 0
+
+
+def _import(argv: list[str]) -> int:
+    from pdmap.acquisition import importers
+
+    return importers.main(argv, prog="pdmap import")
+
+
+def _reproduce(argv: list[str]) -> int:
+    if not paths.IS_CHECKOUT:
+        raise FileNotFoundError(
+            f"{paths.ROOT}: not a pdmap checkout; reproduce runs the repository's notebooks "
+            "(git clone the repository, or set PDMAP_HOME to a checkout)"
+        )
+    from pdmap._repo import notebooks
+
+    return notebooks.main(argv)

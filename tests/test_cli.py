@@ -1,0 +1,204 @@
+"""The pdmap command: preview, jog, import, reproduce; and pdmap installed outside a checkout."""
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import cv2
+import pytest
+from fake_devices import Board, FakeCamera, RenderingCamera, phidget_api
+
+from pdmap import cli, optional
+from pdmap._repo import paths
+from pdmap.hardware.valves import Channel, ValveBank
+from pdmap.physics.robot import SimulatedSegment
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = """
+[valves]
+part_number = "VPPE-3-1-1/8-2-010-E1"
+outputs = [{ serial = 527000, channel = 0 }, { serial = 527000, channel = 1 },
+           { serial = 527000, channel = 2 }]
+{inputs}
+[robot]
+max_pressure_kpa = 100
+
+[calibration]
+base_px = [320, 60]
+"""
+INPUTS = """inputs = [{ serial = 527000, channel = 3 }, { serial = 527000, channel = 4 },
+          { serial = 527000, channel = 5 }]"""
+
+
+@pytest.fixture
+def config_file(tmp_path):
+    path = tmp_path / "lab.toml"
+    path.write_text(CONFIG.replace("{inputs}", INPUTS))
+    return path
+
+
+def test_preview_writes_the_frame_with_its_arc_and_prints_the_measured_shape(
+    config_file, tmp_path, capsys
+):
+    """The fake camera films a simulated segment at the pressures the fake valves hold
+    (chamber 1 at 40 kPa): the preview measures its λ and κ back within 1 mm and 0.3 1/m."""
+    board = Board(actual_volts=0.0)
+    segment = SimulatedSegment.with_fabrication_errors(1)
+    bank = ValveBank([Channel(527000, c) for c in range(3)], 200.0, 100.0, api=phidget_api(board))
+    try:
+        bank.set_pressures([40.0, 0.0, 0.0])
+        out = tmp_path / "check" / "preview.png"
+        argv = ["preview", "--config", str(config_file), "--out", str(out)]
+        assert cli.main(argv, camera=RenderingCamera(board, segment)) == 0
+    finally:
+        bank.vent()
+    printed = capsys.readouterr().out
+    image = cv2.imread(str(out))
+    assert image.shape == (480, 640, 3)
+    assert (image == cli.ARC_BGR).all(axis=2).sum() > 50  # the arc is drawn
+    lam, kx, _ = segment.equilibrium([40.0, 0.0, 0.0])
+    measured_lambda = float(printed.split("λ = ")[1].split(" mm")[0])
+    measured_kappa = float(printed.split("κ = ")[1].split(" 1/m")[0])
+    assert measured_lambda == pytest.approx(lam, abs=1.0)
+    assert measured_kappa == pytest.approx(-1e3 * kx, abs=0.3)  # pdmap's κ_planar = -κx
+    assert measured_kappa > 2.0  # a real bend, not a straight robot
+
+
+def test_preview_says_why_a_frame_was_not_measured(config_file, tmp_path, capsys):
+    out = tmp_path / "preview.png"
+    assert (
+        cli.main(["preview", "--config", str(config_file), "--out", str(out)], camera=FakeCamera())
+        == 0
+    )
+    assert "not measured" in capsys.readouterr().out
+    assert out.is_file()
+
+
+def test_jog_sets_one_chamber_reads_it_back_and_vents(config_file, capsys):
+    board = Board(actual_volts=1.5)
+    argv = [
+        "jog",
+        "--config",
+        str(config_file),
+        "--chamber",
+        "2",
+        "--kpa",
+        "30",
+        "--hold-s",
+        "0.05",
+    ]
+    assert cli.main(argv, valve_api=phidget_api(board)) == 0
+    outputs = board.channels[:3]
+    volts = [(ch, args[0]) for ch, _, method, args in board.calls if method == "setVoltage"]
+    assert max(v for _, v in volts) == pytest.approx(10.0 * 30.0 / 200.0)  # VPPE 2 bar, 0-10 V
+    assert all(ch.voltage == 0.0 for ch in outputs)  # vented
+    printed = capsys.readouterr().out
+    assert "sent 30 kPa" in printed
+    assert "read back p1 30.0, p2 30.0, p3 30.0 kPa" in printed  # 1.5 V on every input
+
+
+def test_jog_clamps_and_refuses_what_it_cannot_do(config_file, capsys):
+    board = Board()
+    argv = ["jog", "--config", str(config_file), "--chamber", "1", "--kpa", "500", "--hold-s", "0"]
+    assert cli.main(argv, valve_api=phidget_api(board)) == 0
+    assert "sent 100 kPa (clamped to max_pressure_kpa = 100)" in capsys.readouterr().out
+    for chamber, kpa, message in [
+        ("4", "10", "chamber must be 1-3"),
+        ("1", "-5", ">= 0 kPa"),
+        ("1", "nan", ">= 0 kPa"),
+    ]:
+        argv = ["jog", "--config", str(config_file), "--chamber", chamber, "--kpa", kpa]
+        assert cli.main(argv, valve_api=phidget_api(Board())) == 1
+        assert message in capsys.readouterr().err
+    assert cli.main(["jog", "--config", "missing.toml", "--chamber", "1", "--kpa", "1"]) == 1
+    assert "lab configuration not found" in capsys.readouterr().err
+
+
+def test_every_command_has_help_and_a_wrong_command_line_exits_2(capsys):
+    for command in (["--help"], ["preview", "--help"], ["jog", "--help"], ["import", "--help"]):
+        with pytest.raises(SystemExit) as exit_:
+            cli.main(command)
+        assert exit_.value.code == 0
+        assert "usage: pdmap" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["jog", "--chamber", "1"])
+    assert exit_.value.code == 2
+
+
+def test_reproduce_outside_a_checkout_says_what_it_needs(monkeypatch, capsys):
+    monkeypatch.setattr(paths, "IS_CHECKOUT", False)
+    assert cli.main(["reproduce"]) == 1
+    assert "not a pdmap checkout" in capsys.readouterr().err
+
+
+def test_a_missing_driver_names_the_extra_that_installs_it(monkeypatch):
+    from pdmap.hardware.camera import LiveCamera
+
+    monkeypatch.setitem(sys.modules, "pyrealsense2", None)
+    with pytest.raises(
+        ImportError,
+        match=r"the RealSense camera needs pyrealsense2, which is not installed: pip install 'pdmap\[lab\]'",
+    ):
+        LiveCamera()
+    monkeypatch.setitem(sys.modules, "rerun", None)
+    monkeypatch.setitem(sys.modules, "rerun.blueprint", None)
+    with pytest.raises(ImportError, match=r"pdmap\[viewer\]"):
+        optional.require("rerun.blueprint", "Rerun logging")
+
+
+def test_pdmap_installed_outside_the_checkout_keeps_data_where_it_runs(tmp_path):
+    """pip install of the built wheel into a folder of its own: the package imports from
+    there, its data and results live under the working directory (or $PDMAP_HOME), the
+    `pdmap` command is declared, and reproduce says it needs a checkout."""
+    wheels = tmp_path / "wheels"
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run(
+        [*pip, "wheel", "--no-deps", "-w", str(wheels), str(ROOT)], check=True, timeout=600
+    )
+    (wheel,) = wheels.glob("pdmap-*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        entry_points = next(n for n in archive.namelist() if n.endswith("entry_points.txt"))
+        assert "pdmap = pdmap.cli:main" in archive.read(entry_points).decode()
+    site = tmp_path / "site"
+    subprocess.run(
+        [*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True, timeout=600
+    )
+    elsewhere = tmp_path / "lab"
+    elsewhere.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    env.pop("PDMAP_HOME", None)
+    code = "import pdmap; from pdmap._repo import paths; print(pdmap.__file__); print(paths.ROOT); print(paths.IS_CHECKOUT)"
+    run = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=elsewhere,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    where, root, checkout = run.stdout.split("\n")[:3]
+    assert Path(where).is_relative_to(site)
+    assert Path(root) == elsewhere.resolve()
+    assert checkout == "False"
+    home = tmp_path / "home"
+    run = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=elsewhere,
+        env={**env, "PDMAP_HOME": str(home)},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert Path(run.stdout.split("\n")[1]) == home.resolve()
+    run = subprocess.run(
+        [sys.executable, "-m", "pdmap", "reproduce"],
+        check=False,
+        cwd=elsewhere,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 1
+    assert "not a pdmap checkout" in run.stderr
