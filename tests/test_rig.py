@@ -149,3 +149,48 @@ def test_a_key_given_twice_in_json_is_refused(tmp_path):
     text = json.dumps(GOOD)[:-1] + ', "robot": {"max_pressure_kpa": 190}}'
     with pytest.raises(ValueError, match=r"lab\.json: \(file\): key 'robot' is given twice"):
         load_lab_config(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    ("camera", "match"),
+    [
+        ("width = 1920\nheight = 1080", "not a colour \\+ depth mode of a RealSense D400"),
+        ("width = 1280\nheight = 720\nfps = 60", "60 fps is not a rate of the 1280x720 mode"),
+        ("width = 424\nheight = 240", "base_px: \\(320, 260\\) lies outside the 424x240 image"),
+    ],
+)
+def test_the_camera_mode_is_one_the_camera_streams(tmp_path, camera, match):
+    path = tmp_path / "lab.toml"
+    path.write_text(_lab_toml(camera, base_px="[320, 260]"))
+    with pytest.raises(ValueError, match=match):
+        load_lab_config(path)
+
+
+def test_the_camera_mode_reaches_the_rig(tmp_path):
+    path = tmp_path / "lab.toml"
+    path.write_text(_lab_toml("width = 848\nheight = 480\nfps = 15", base_px="[400, 60]"))
+    config = load_lab_config(path)
+    assert (config.camera_width, config.camera_height, config.camera_fps) == (848, 480, 15)
+    assert config.valve_part_number == "VPPE-3-1-1/4-2-010-E1"  # as Festo writes it
+    assert config.valve.port == "1/4"
+    default = tmp_path / "default.toml"
+    default.write_text(_lab_toml("", base_px="[320, 60]"))
+    loaded = load_lab_config(default)
+    assert (loaded.camera_width, loaded.camera_height, loaded.camera_fps) == (640, 480, 30)
+
+
+def _lab_toml(camera: str, base_px: str) -> str:
+    return f"""
+[valves]
+part_number = "vppe-3-1-1/4-2-010-e1"
+outputs = [{{ serial = 1, channel = 0 }}, {{ serial = 1, channel = 1 }}, {{ serial = 1, channel = 2 }}]
+
+[robot]
+max_pressure_kpa = 100
+
+[camera]
+{camera}
+
+[calibration]
+base_px = {base_px}
+"""

@@ -18,6 +18,7 @@ from pdmap.hardware.valves import (
     ValveError,
     full_scale_kpa,
     pressure_to_voltage,
+    valve_model,
     voltage_to_pressure,
 )
 from pdmap.vision import Calibration
@@ -42,6 +43,48 @@ def test_full_scale_from_the_part_number():
         full_scale_kpa("VPPE-3-1-1/8-2-420-E1")
     with pytest.raises(ValueError, match="unknown Festo"):
         full_scale_kpa("VPPE-3-1-1")
+
+
+@pytest.mark.parametrize(
+    ("part_number", "full_scale", "port", "setpoint", "actual"),
+    [
+        ("VPPE-3-1-1/8-2-010-E1", 200.0, "1/8", (0.0, 10.0), (0.0, 10.0)),
+        ("vppe-3-1-1/4-6-010-e1", 600.0, "1/4", (0.0, 10.0), (0.0, 10.0)),
+        (" VPPE-3-1-1/8-10-005-F1A ", 1000.0, "1/8", (0.0, 5.0), (1.0, 5.0)),
+    ],
+)
+def test_every_voltage_variant_of_the_data_sheet_is_understood(
+    part_number, full_scale, port, setpoint, actual
+):
+    model = valve_model(part_number)
+    assert model.part_number == part_number.strip().upper()
+    assert (model.full_scale_kpa, model.port) == (full_scale, port)
+    assert (model.setpoint_v, model.actual_v) == (setpoint, actual)
+    # half the full scale is half the setpoint range, and reads back as half
+    np.testing.assert_allclose(model.to_setpoint([full_scale / 2], full_scale), [setpoint[1] / 2])
+    np.testing.assert_allclose(model.from_actual([(actual[0] + actual[1]) / 2]), [full_scale / 2])
+
+
+def test_a_0_5_v_valve_bank_sends_half_the_volts_and_reads_1_5_v_back():
+    board = Board(actual_volts=3.0)  # mid-range of the 1-5 V actual value
+    valves = ValveBank(
+        OUTPUTS,
+        valve_model("VPPE-3-1-1/8-6-005-F1A"),
+        300.0,
+        inputs=[Channel(527000, c) for c in range(3, 6)],
+        api=phidget_api(board),
+        vent_settle_s=0.0,
+    )
+    np.testing.assert_allclose(valves.set_pressures([150.0, 600.0, 0.0]), [1.25, 2.5, 0.0])
+    np.testing.assert_allclose(valves.actual_pressures(), [300.0] * 3)
+    valves.vent()
+
+
+def test_a_current_loop_valve_is_refused_saying_why():
+    with pytest.raises(ValueError, match="current-loop output"):
+        valve_model("VPPE-3-1-1/8-2-420-E1")
+    with pytest.raises(ValueError, match="unknown Festo VPPE part number"):
+        valve_model("VPPE-3-1-3/8-2-010-E1")
 
 
 def test_pressure_is_clamped_before_it_becomes_a_voltage():

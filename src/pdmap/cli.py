@@ -79,7 +79,7 @@ def jog(
     wanted[chamber - 1] = pressure_kpa
     bank = ValveBank(
         list(config.outputs),
-        config.full_scale_kpa,
+        config.valve,
         config.max_pressure_kpa,
         inputs=list(config.inputs) or None,
         input_gain=config.input_gain,
@@ -88,7 +88,8 @@ def jog(
     )
     try:
         volts = bank.set_pressures(wanted)
-        sent = voltage_to_pressure(volts, config.full_scale_kpa)  # what the valves were told
+        # what the valves were told
+        sent = voltage_to_pressure(volts, config.full_scale_kpa, config.valve.setpoint_v[1])
         end = time.monotonic() + hold_s
         while (left := end - time.monotonic()) > 0:
             bank.refresh()
@@ -161,7 +162,9 @@ def _config(path: Path) -> LabConfig:
 def _preview(args: argparse.Namespace, camera: Any) -> int:
     config = _config(args.config)
     own = camera is None
-    camera = camera or LiveCamera(config.camera_serial)
+    camera = camera or LiveCamera(
+        config.camera_serial, config.camera_width, config.camera_height, config.camera_fps
+    )
     try:
         m = preview(config, camera, args.out)
     finally:

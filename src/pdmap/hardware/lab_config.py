@@ -16,6 +16,9 @@ A lab writes one file (TOML, so that it can comment it; JSON still loads)::
 
     [camera]
     serial = "843112070000"
+    width = 640                              # optional: a colour + depth mode (CAMERA_MODES)
+    height = 480
+    fps = 30
 
     [calibration]
     base_px = [320, 60]
@@ -54,7 +57,7 @@ from pydantic import (
 )
 
 from pdmap import checks
-from pdmap.hardware.valves import FAILSAFE_RANGE_MS, Channel, full_scale_kpa
+from pdmap.hardware.valves import FAILSAFE_RANGE_MS, Channel, ValveModel, valve_model
 from pdmap.vision import Calibration, Segmentation
 
 
@@ -141,8 +144,7 @@ def _distinct(channels: tuple[ChannelSection, ...]) -> tuple[ChannelSection, ...
 
 
 def _part_number(value: Any) -> str:
-    full_scale_kpa(_text(value))  # a ValueError names the part numbers it knows
-    return value
+    return valve_model(_text(value)).part_number  # a ValueError says what it knows
 
 
 class ValvesSection(_Section):
@@ -158,8 +160,37 @@ class RobotSection(_Section):
     max_pressure_kpa: Positive
 
 
+#: Resolutions a RealSense D400 streams both colour and depth at (the camera streams the two
+#: at one size, depth then aligned to colour), and their frame rates.
+CAMERA_MODES = {
+    (424, 240): (6, 15, 30, 60, 90),
+    (640, 360): (6, 15, 30, 60, 90),
+    (640, 480): (6, 15, 30, 60, 90),
+    (848, 480): (6, 15, 30, 60, 90),
+    (1280, 720): (6, 15, 30),
+}
+
+
 class CameraSection(_Section):
     serial: Text | None = None
+    width: Annotated[int, _integer(1)] = 640
+    height: Annotated[int, _integer(1)] = 480
+    fps: Annotated[int, _integer(1)] = 30
+
+    @model_validator(mode="after")
+    def _a_mode_the_camera_has(self) -> CameraSection:
+        rates = CAMERA_MODES.get((self.width, self.height))
+        if rates is None:
+            modes = ", ".join(f"{w}x{h}" for w, h in CAMERA_MODES)
+            raise ValueError(
+                f"{self.width}x{self.height} is not a colour + depth mode of a RealSense "
+                f"D400; use one of {modes}"
+            )
+        if self.fps not in rates:
+            raise ValueError(
+                f"{self.fps} fps is not a rate of the {self.width}x{self.height} mode; use one of {rates}"
+            )
+        return self
 
 
 class CalibrationSection(_Section):
@@ -196,11 +227,17 @@ class LabFile(_Section):
 
     @model_validator(mode="after")
     def _within_the_valve(self) -> LabFile:
-        full_scale = full_scale_kpa(self.valves.part_number)
+        full_scale = valve_model(self.valves.part_number).full_scale_kpa
         if self.robot.max_pressure_kpa > full_scale:
             raise ValueError(
                 f"robot.max_pressure_kpa: {self.robot.max_pressure_kpa} kPa exceeds the valve's "
                 f"{full_scale} kPa"
+            )
+        x, y = self.calibration.base_px
+        if not (0 <= x < self.camera.width and 0 <= y < self.camera.height):
+            raise ValueError(
+                f"calibration.base_px: ({x:g}, {y:g}) lies outside the "
+                f"{self.camera.width}x{self.camera.height} image"
             )
         return self
 
@@ -243,11 +280,16 @@ class LabConfig:
     input_gain: float = 1.0  # valve volts per volt read on the inputs (2.0 behind a 2:1 divider)
     camera_serial: str | None = None
     failsafe_ms: int = 1000
+    camera_width: int = 640
+    camera_height: int = 480
+    camera_fps: int = 30
     full_scale_kpa: float = field(init=False)
+    valve: ValveModel = field(init=False)  # what the part number's signals mean
 
     def __post_init__(self) -> None:
         """The checks of the configuration file, for a configuration built in code too."""
-        object.__setattr__(self, "full_scale_kpa", full_scale_kpa(self.valve_part_number))
+        object.__setattr__(self, "valve", valve_model(self.valve_part_number))
+        object.__setattr__(self, "full_scale_kpa", self.valve.full_scale_kpa)
         checks.positive("max_pressure_kpa", self.max_pressure_kpa)
         if self.max_pressure_kpa > self.full_scale_kpa:
             raise ValueError(
@@ -290,6 +332,9 @@ def load_lab_config(path: str | Path) -> LabConfig:
         calibration=calibration,
         camera_serial=parsed.camera.serial,
         failsafe_ms=parsed.failsafe_ms,
+        camera_width=parsed.camera.width,
+        camera_height=parsed.camera.height,
+        camera_fps=parsed.camera.fps,
     )
 
 

@@ -176,7 +176,7 @@ class LabRig(Rig):
         self.calibration = config.calibration
         self._valves = ValveBank(
             list(config.outputs),
-            config.full_scale_kpa,
+            config.valve,
             config.max_pressure_kpa,
             inputs=list(config.inputs) or None,
             input_gain=config.input_gain,
@@ -188,7 +188,13 @@ class LabRig(Rig):
         # (a hard kill is left to the hardware failsafe)
         atexit.register(self.vent)
         try:
-            self._camera = camera or LiveCamera(config.camera_serial, record_to=record_to)
+            self._camera = camera or LiveCamera(
+                config.camera_serial,
+                config.camera_width,
+                config.camera_height,
+                config.camera_fps,
+                record_to=record_to,
+            )
         except BaseException:
             self.vent()
             raise
@@ -239,6 +245,7 @@ class LabRig(Rig):
             "outputs": [asdict(ch) for ch in c.outputs],
             "inputs": [asdict(ch) for ch in c.inputs],
             "camera_serial": c.camera_serial,
+            "camera_mode": [c.camera_width, c.camera_height, c.camera_fps],
             "calibration": asdict(c.calibration),
             "hardware_failsafe": self._valves.hardware_failsafe,
         }

@@ -1,9 +1,11 @@
 """Festo VPPE proportional pressure regulators driven by Phidget22 analog outputs.
 
-Pressure to setpoint voltage (voltage variants, 0-10 V ↔ 0 to full scale):
-V = 10 V · p / p_FS, with p first clamped to [0, min(p_robot_max, p_FS)] so
-that no pressure above the robot's limit and no negative voltage is ever
-sent (Phidget outputs can go to -10 V). Below 0.1 V the VPPE exhausts.
+Pressure to setpoint voltage, V = V_FS · p / p_FS (V_FS = 10 V for the -010-
+variants, 5 V for the -005- ones), with p first clamped to [0, min(p_robot_max,
+p_FS)] so that no pressure above the robot's limit and no negative voltage is
+ever sent (Phidget outputs can go to -10 V). Below 1 % of V_FS the VPPE exhausts.
+The actual-value output reads back p = p_FS (V - V_0) / (V_1 - V_0): 0-10 V on the
+-010- variants, 1-5 V on the -005- ones (:class:`ValveModel`, from the data sheet).
 
 Safety: the Phidget failsafe timer is enabled on every
 output and refreshed by every setpoint, so the outputs drop to 0 V if the
@@ -32,20 +34,61 @@ from pdmap.errors import ValveError
 log = logging.getLogger(__name__)
 
 SETPOINT_FULL_SCALE_V = 10.0
-#: Festo part-number pattern of the VPPE voltage variants: VPPE-3-1-1/8-<bar>-010-E1
-_VPPE = re.compile(r"^VPPE-3-1-1/8-(?P<bar>2|6|10)-(?P<signal>010|420|005)-(?P<rest>[A-Z0-9]+)$")
+#: Festo VPPE part numbers: VPPE-3-1-<port>-<bar>-<signal>-<variant>, e.g. VPPE-3-1-1/8-2-010-E1
+_VPPE = re.compile(
+    r"^VPPE-3-1-(?P<port>1/8|1/4)-(?P<bar>2|6|10)-(?P<signal>010|420|005)-(?P<rest>[A-Z0-9]+)$"
+)
+#: Setpoint and actual-value ranges [V] of each signal code (Festo data sheet 557776 and the
+#: VPPE catalogue): -010- takes 0-10 V and reports 0-10 V, -005- takes 0-5 V and reports 1-5 V.
+SIGNALS = {"010": ((0.0, 10.0), (0.0, 10.0)), "005": ((0.0, 5.0), (1.0, 5.0))}
+
+
+@dataclass(frozen=True)
+class ValveModel:
+    """A Festo VPPE variant, from its part number: what its setpoint and actual-value
+    signals mean (:func:`valve_model`)."""
+
+    part_number: str  # as Festo writes it (upper case)
+    full_scale_kpa: float  # p_FS: 200, 600 or 1000 kPa (2, 6, 10 bar)
+    port: str  # "1/8" or "1/4" (G thread)
+    setpoint_v: tuple[float, float] = (0.0, 10.0)  # volts at 0 and at p_FS
+    actual_v: tuple[float, float] = (0.0, 10.0)  # actual-value output at 0 and at p_FS
+
+    def to_setpoint(self, pressures_kpa: ArrayLike, max_pressure_kpa: float) -> NDArray:
+        """Setpoint volts for each pressure, clamped first to the robot's and the valve's limit."""
+        return pressure_to_voltage(
+            pressures_kpa, self.full_scale_kpa, max_pressure_kpa, self.setpoint_v[1]
+        )
+
+    def from_actual(self, volts: ArrayLike) -> NDArray[np.float64]:
+        """Pressures [kPa] read on the actual-value output."""
+        v0, v1 = self.actual_v
+        return self.full_scale_kpa * (np.asarray(volts, dtype=float) - v0) / (v1 - v0)
+
+
+def valve_model(part_number: str) -> ValveModel:
+    """The :class:`ValveModel` of a Festo VPPE part number (any letter case, spaces around
+    ignored). 4-20 mA variants (-420-) are refused: they need current outputs, and pdmap
+    drives Phidget voltage outputs."""
+    text = str(part_number).strip().upper()
+    match = _VPPE.match(text)
+    if not match:
+        raise ValueError(
+            f"unknown Festo VPPE part number {part_number!r}; expected "
+            "VPPE-3-1-<1/8|1/4>-<2|6|10>-<010|005>-<variant>, e.g. 'VPPE-3-1-1/8-2-010-E1'"
+        )
+    if match["signal"] not in SIGNALS:
+        raise ValueError(
+            f"{text}: a 4-20 mA variant needs a current-loop output; pdmap drives Phidget "
+            "voltage outputs, so use a 0-10 V (-010-) or 0-5 V (-005-) variant"
+        )
+    setpoint, actual = SIGNALS[match["signal"]]
+    return ValveModel(text, 100.0 * float(match["bar"]), match["port"], setpoint, actual)
 
 
 def full_scale_kpa(part_number: str) -> float:
     """The regulation full scale of a Festo VPPE from its part number [kPa]."""
-    match = _VPPE.match(part_number.strip())
-    if not match:
-        raise ValueError(
-            f"unknown Festo VPPE part number {part_number!r}; expected e.g. 'VPPE-3-1-1/8-2-010-E1'"
-        )
-    if match["signal"] != "010":
-        raise ValueError(f"{part_number}: only the 0-10 V variants (-010-) are supported")
-    return 100.0 * float(match["bar"])
+    return valve_model(part_number).full_scale_kpa
 
 
 def clamp_pressure(pressures_kpa: ArrayLike, max_pressure_kpa: float) -> NDArray[np.float64]:
@@ -55,17 +98,23 @@ def clamp_pressure(pressures_kpa: ArrayLike, max_pressure_kpa: float) -> NDArray
 
 
 def pressure_to_voltage(
-    pressures_kpa: ArrayLike, full_scale: float, max_pressure_kpa: float
+    pressures_kpa: ArrayLike,
+    full_scale: float,
+    max_pressure_kpa: float,
+    setpoint_full_v: float = SETPOINT_FULL_SCALE_V,
 ) -> NDArray:
-    """Setpoint voltage for each pressure, after clamping to the robot's and the valve's limit."""
+    """Setpoint voltage for each pressure, V = V_FS p / p_FS, after clamping p to the robot's
+    and the valve's limit."""
     limit = min(max_pressure_kpa, full_scale)
-    volts = SETPOINT_FULL_SCALE_V * clamp_pressure(pressures_kpa, limit) / full_scale
-    return np.clip(volts, 0.0, SETPOINT_FULL_SCALE_V)
+    volts = setpoint_full_v * clamp_pressure(pressures_kpa, limit) / full_scale
+    return np.clip(volts, 0.0, setpoint_full_v)
 
 
-def voltage_to_pressure(volts: ArrayLike, full_scale: float) -> NDArray[np.float64]:
-    """Pressure read from a VPPE actual-value output (same slope as the setpoint)."""
-    return full_scale * np.asarray(volts, dtype=float) / SETPOINT_FULL_SCALE_V
+def voltage_to_pressure(
+    volts: ArrayLike, full_scale: float, setpoint_full_v: float = SETPOINT_FULL_SCALE_V
+) -> NDArray[np.float64]:
+    """The pressure a setpoint voltage asks for (the inverse of :func:`pressure_to_voltage`)."""
+    return full_scale * np.asarray(volts, dtype=float) / setpoint_full_v
 
 
 @dataclass(frozen=True)
@@ -190,7 +239,7 @@ class ValveBank:
     def __init__(
         self,
         outputs: list[Channel],
-        full_scale: float,
+        full_scale: float | ValveModel,
         max_pressure_kpa: float,
         inputs: list[Channel] | None = None,
         input_gain: float = 1.0,
@@ -201,12 +250,18 @@ class ValveBank:
     ) -> None:
         if inputs and len(inputs) != len(outputs):
             raise ValueError("give one actual-value input per output, or none")
-        self.full_scale = checks.positive("full_scale", full_scale)
+        # a number: a 0-10 V valve of that full scale [kPa]
+        self.model = (
+            full_scale
+            if isinstance(full_scale, ValveModel)
+            else ValveModel("", checks.positive("full_scale", full_scale), "1/8")
+        )
+        self.full_scale = self.model.full_scale_kpa
         self.max_pressure_kpa = checks.positive("max_pressure_kpa", max_pressure_kpa)
         if self.max_pressure_kpa > self.full_scale:
             raise ValueError(
                 f"max_pressure_kpa = {max_pressure_kpa} exceeds the valve's full scale "
-                f"({full_scale} kPa): the setpoints would be clipped without a word"
+                f"({self.full_scale:g} kPa): the setpoints would be clipped without a word"
             )
         # valve volts per volt read (2.0 behind a 2:1 divider)
         self.input_gain = checks.positive("input_gain", input_gain)
@@ -309,7 +364,7 @@ class ValveBank:
     def set_pressures(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
         self._raise_on_fault()
-        volts = pressure_to_voltage(pressures_kpa, self.full_scale, self.max_pressure_kpa)
+        volts = self.model.to_setpoint(pressures_kpa, self.max_pressure_kpa)
         if volts.shape != (len(self._outputs),):
             raise ValueError(f"expected {len(self._outputs)} pressures, got {volts.shape}")
         with self._lock:  # a vent (the watchdog's) cannot start between the check and the set
@@ -334,7 +389,7 @@ class ValveBank:
         if not self._inputs:
             return None
         volts = [self.input_gain * ch.getVoltage() for ch in self._inputs]
-        return voltage_to_pressure(volts, self.full_scale)
+        return self.model.from_actual(volts)
 
     def vent(self) -> None:
         """Setpoints to 0 V, wait for the exhaust, disable and close every channel.
