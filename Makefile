@@ -3,6 +3,7 @@
 #   make test        set up .venv, run the test suite (notebooks included, small sizes)
 #   make lab         open JupyterLab on notebooks/
 #   make bench       speed against peers: the SOM, prediction, the simulated rig, vision (benchmarks/README.md)
+#   make docs        the course as a static site in build/docs/html (run make reproduce first for outputs)
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
@@ -11,7 +12,7 @@ TIMEOUT ?= 3600
 
 export MPLBACKEND := Agg
 
-.PHONY: reproduce test lab bench clean-venv
+.PHONY: reproduce test lab bench docs clean-venv
 
 # Re-install only when the pins or the package metadata change.
 $(STAMP): environment.txt pyproject.toml
@@ -35,6 +36,15 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulator.py
 	$(BIN)/python benchmarks/bench_vision.py
 	$(BIN)/python benchmarks/bench_history.py
+
+# The course site (docs/conf.py): the notebooks, the lecturer's pack, README, the API.
+# Notebooks are not executed here: each shows the outputs of its copy in results/notebooks/,
+# so run `make reproduce` first; one without a copy, or whose copy ran other code, is shown
+# without outputs and its page says so. -E reads every page at every build, so that -W
+# (warnings are errors: a broken docstring fails) sees every warning, not only new ones.
+docs: $(STAMP)
+	$(BIN)/python -m sphinx -b html -W --keep-going -E -q -d build/docs/doctrees docs build/docs/html
+	@echo "the site: build/docs/html/index.html"
 
 lab: $(STAMP)
 	env -u MPLBACKEND $(BIN)/jupyter lab --notebook-dir=notebooks  # figures inline, not Agg

@@ -1,5 +1,7 @@
 """The ``pdmap`` command: a lab's first-day checks, importing its data, reproducing the results.
 
+The commands::
+
     pdmap preview --config lab.toml   grab one camera frame; write it with the colour
                                       masks and the measured arc drawn, and print λ, κ
     pdmap jog --config lab.toml --chamber 1 --kpa 20

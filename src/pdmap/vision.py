@@ -5,7 +5,7 @@ Method: segment the body (orange) and the tip marker
 rig: the base point b in the image and the base tangent t; n is t turned
 towards where the tip moves under p1 alone, so κ > 0 is pdmap's sign. With
 d = (tip - b) in mm (mm/px = Z/fx, Z the median depth over the body) and
-a = t·d, c = n·d, the constant-curvature arc through b with tangent t gives
+a = t·d, c = n·d, the constant-curvature arc through b with tangent t gives::
 
     κ = 2c / |d|²,   λ = atan2(κ a, 1 - κ c) / κ   (→ a as κ → 0).
 

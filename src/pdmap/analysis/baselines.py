@@ -34,8 +34,8 @@ from pdmap.som import SOM, local_linear
 
 #: A predictor is trained on X (n, d) with a seed and returns complete(rows with NaN) -> filled rows.
 Predictor = Callable[[NDArray, int], Callable[[NDArray], NDArray]]
-#: A regression of unknown columns from known ones: (inputs, outputs, seed, **setting) ->
-#: (predict(inputs) -> outputs, a description of what it fitted, "" if the setting says it all).
+#: A regression of unknown columns from known ones: ``(inputs, outputs, seed, **setting)``
+#: -> (predict(inputs) -> outputs, a description of what it fitted, "" if the setting says it all).
 Regression = Callable[..., tuple[Callable[[NDArray], NDArray], str]]
 
 

@@ -1,6 +1,6 @@
 """The prediction metric of the paper (section 3.3), and scoring a predictor with it.
 
-For each coordinate c,
+For each coordinate c::
 
     e_c = 100 · |x̂_c - x_c| / (max_k x^k_c - min_k x^k_c)   [% of range]
 
@@ -34,7 +34,7 @@ PAPER_MAX_ERROR_PCT = {"p1": 17.3, "p23": 15.1, "lambda": 3.57, "kappa": 5.38}
 
 
 def percent_of_range(predicted: NDArray, true: NDArray, span: NDArray) -> NDArray[np.float64]:
-    """|predicted - true| as a percentage of each column's ``span``, ``(n, c)``."""
+    """abs(predicted - true) as a percentage of each column's ``span``, ``(n, c)``."""
     predicted, true, span = (np.asarray(a, dtype=float) for a in (predicted, true, span))
     if predicted.shape != true.shape or predicted.shape[-1:] != span.shape:
         raise ValueError(
@@ -151,7 +151,7 @@ def inverse_rms_pct(som: SOM, pressures: NDArray, states: NDArray, span: NDArray
 
 
 def shape_error_pct(reached: NDArray, target: NDArray, span: NDArray) -> float:
-    """The worse coordinate of |reached − target| for shapes (λ, κ), in % of their ranges."""
+    """The worse coordinate of abs(reached − target) for shapes (λ, κ), in % of their ranges."""
     return float(
         np.max(100.0 * np.abs(np.asarray(reached) - np.asarray(target)) / np.asarray(span))
     )

@@ -4,7 +4,7 @@ Babbling samples come in slow ramps: a sample and its neighbour in time are
 nearly the same point, so a random split would leak the answer from the
 training fold into the test fold. The folds here are contiguous blocks of the
 babbling (:func:`contiguous_folds`); a setting's error is the RMS, over the
-test rows of every fold and over the unknown columns, of
+test rows of every fold and over the unknown columns, of::
 
     e_c = 100 · |x̂_c - x_c| / span_c    [% of the training range]
 

@@ -1,6 +1,6 @@
 """What makes a real rig differ from the steady-state map: valve lag, hysteresis, creep.
 
-The chain for each chamber, stepped at a fixed time step:
+The chain for each chamber, stepped at a fixed time step::
 
     commanded p ──valve (first-order lag τ_v, slew limit)──> p_valve
                 ──play operator (half-width h)──────────────> p_effective

@@ -4,7 +4,7 @@ This is the stand-in for the paper's unknown robot. The SOM never sees it,
 only what a rig records of it.
 
 State q = (λ, κx, κy) [mm, 1/mm, 1/mm], the curvature-vector form of
-(λ, κ, ψ) with κ = |(κx, κy)|, ψ = atan2(κy, κx); it has no singularity
+(λ, κ, ψ) with κ = ‖(κx, κy)‖, ψ = atan2(κy, κx); it has no singularity
 at κ = 0. Chamber lengths are l_i = λ (1 - r_i (κx cos φ_i + κy sin φ_i)),
 equation 2 with per-chamber offsets r_i and angles φ_i.
 
@@ -15,7 +15,7 @@ Energy, in µJ (= kPa·mm³ = mN·mm):
 * U_axial = A_m λ0 W(λ/λ0), the Gent law W(s) = -(μ J_m / 2) ln(1 - (I1 - 3)/J_m),
   I1 = s² + 2/s, J_m = s_max² + 2/s_max - 3: neo-Hookean at small stretch,
   stiffening without bound as the braid locks at s_max;
-* U_bend = ½ E I λ |κ - κ0|², with a rest curvature κ0 from fabrication;
+* U_bend = ½ E I λ ‖κ - κ0‖², with a rest curvature κ0 from fabrication;
 * U_gravity = -w ĝ·x_com(q) - w_tip ĝ·x_tip(q), the weight w acting at the
   arc's mean point, ĝ the gravity direction in the base frame (the mount);
 * the pneumatic term is exactly linear in p (gauge pressure, rigid chamber
