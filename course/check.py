@@ -587,7 +587,7 @@ def _w4_step(m: ModuleType) -> str:
             got.append(
                 f(_jacobian(som, p), target.copy(), measured.copy(), p_scale, q_scale, damping)
             )
-        details.append(close(f"Δp [kPa] of 6 cases, μ = {damping}", got, want, atol=1e-9))
+        details.append(close(f"Δp [kPa] of 6 cases, ρ = {damping}", got, want, atol=1e-9))
     return "; ".join(details)
 
 
@@ -616,7 +616,7 @@ def _w4_next(m: ModuleType) -> str:
                 )
             )
         label = (
-            f"μ = {controller.damping:g}, g = {controller.gain:g}, "
+            f"ρ = {controller.damping:g}, g = {controller.gain:g}, "
             f"max step {controller.max_step_kpa:g} kPa"
         )
         details.append(close(f"p_(k+1) [kPa] of 6 cases ({label})", got, want, atol=1e-9))

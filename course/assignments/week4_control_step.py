@@ -33,7 +33,7 @@ def damped_step(jacobian, target, measured, p_scale, q_scale, damping):
 
     With J̃ the scaled Jacobian and ẽ = (q̄ - q_k) / q_scale the scaled error,
 
-        Δp̃ = (J̃ᵀ J̃ + μ I)⁻¹ J̃ᵀ ẽ,    Δp = p_scale Δp̃     (μ = ``damping``).
+        Δp̃ = (J̃ᵀ J̃ + ρ I)⁻¹ J̃ᵀ ẽ,    Δp = p_scale Δp̃     (ρ = ``damping``).
 
     Hint: solve the 2x2 linear system rather than forming the inverse.
     """

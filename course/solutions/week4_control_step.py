@@ -26,9 +26,9 @@ def damped_step(jacobian, target, measured, p_scale, q_scale, damping):
 
     With J̃ the scaled Jacobian and ẽ = (q̄ - q_k) / q_scale the scaled error,
 
-        Δp̃ = (J̃ᵀ J̃ + μ I)⁻¹ J̃ᵀ ẽ,   Δp = p_scale Δp̃.
+        Δp̃ = (J̃ᵀ J̃ + ρ I)⁻¹ J̃ᵀ ẽ,   Δp = p_scale Δp̃.
 
-    μ (``damping``) keeps the step bounded where J̃ is nearly singular.
+    ρ (``damping``) keeps the step bounded where J̃ is nearly singular.
     """
     j = scaled_jacobian(jacobian, p_scale, q_scale)
     e = (np.asarray(target) - np.asarray(measured)) / np.asarray(q_scale)

@@ -12,7 +12,7 @@ venting apply, on the simulated rig and the lab rig alike):
    (percent of its range), or when the error stops shrinking;
 4. correct with the map's local Jacobian J = ∂q/∂p at p_k
    (``SOM.jacobian``), by a damped least-squares step in the map's scaled
-   units, Δp = (JᵀJ + μ I)⁻¹ Jᵀ e (e averaged over a few frames, so that camera
+   units, Δp = (JᵀJ + ρ I)⁻¹ Jᵀ e (ρ = ``damping``) (e averaged over a few frames, so that camera
    noise is not chased), limited to ``max_step_kpa`` and clamped to
    [0, the rig's maximum pressure]; go to 2.
 
@@ -79,7 +79,7 @@ class Controller:
     ``settle_s`` between applying pressures and measuring (default 5 s: more
     than twice the creep time constant of the simulated segment; on a real
     robot, measure it with a step as in notebook 01), ``frames_per_step``
-    averaged measurements, and ``gain`` < 1 on each correction (default 0.7):
+    averaged measurements, and ``gain`` g in (0, 1] on each correction (default 0.7):
     an overshoot must be undone through the hysteresis band (2h of dead
     pressure on every reversal), so an under-relaxed step converges in fewer
     iterations than a full Newton step.

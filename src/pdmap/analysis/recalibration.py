@@ -48,21 +48,22 @@ def dynamic_som_update(
     """Adapt a trained map with the dynamic SOM rule (Rougier and Boniface, *Dynamic
     self-organising map*, Neurocomputing 74, 2011), in place; returns the map.
 
-    For each sample x (in the map's scaled units) with winner s:
+    For each sample x (in the map's scaled units) with winner i:
 
-        w^j ← w^j + ε ‖x − w^j‖ h^{sj} (x − w^j),
-        h^{sj} = exp(−‖r^s − r^j‖² / (η² ‖x − w^s‖²)),
+        w^j ← w^j + ε ‖x − w^j‖ h^{ij} (x − w^j),
+        h^{ij} = exp(−‖r^i − r^j‖² / (ζ² ‖x − w^i‖²)),
 
     with lattice positions r in the unit square (the unit cube on a 3-D lattice), ε = ``learning_rate`` and
-    η = ``elasticity`` (defaults: the paper's ε = 0.1, η = 1). Both are
+    ζ = ``elasticity`` (Rougier and Boniface's η; pdmap keeps η for equation 8)
+    (defaults: the paper's ε = 0.1, ζ = 1). Both are
     constant: plasticity comes from the error itself. The factor
-    ε ‖x − w^j‖ h^{sj} is capped at 1, so that no update overshoots the sample
+    ε ‖x − w^j‖ h^{ij} is capped at 1, so that no update overshoots the sample
     (Rougier and Boniface's data lie in the unit square; pdmap's scaled
-    vectors can be farther apart than 1/ε). The width η ‖x − w^s‖ is capped
+    vectors can be farther apart than 1/ε). The width ζ ‖x − w^i‖ is capped
     at ``max_reach`` (lattice units, the side is 1): without the cap a single
     sample far from the map (a large change, an outlier of the vision step)
     gives h ≈ 1 on every node and pulls the whole map onto itself.
-    A sample the map already represents (‖x − w^s‖ → 0) changes nothing; a sample far from it (the robot changed) moves the winner and a
+    A sample the map already represents (‖x − w^i‖ → 0) changes nothing; a sample far from it (the robot changed) moves the winner and a
     wide neighbourhood. There is no schedule to restart.
     """
     scaled = som.check_new_samples(X, "dynamic_som_update")

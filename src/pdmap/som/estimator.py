@@ -545,9 +545,17 @@ class SOM:
         """
         prediction.check_options(method, on_outside, neighbours, ridge)
         data = self._validate_partial(X)
-        flat, support = self.readout_weights() if method == "local" else self._flat(), self.support_
+        flat = self.readout_weights() if method == "local" else self._flat()
         return prediction.complete(
-            flat, self.offset_, self.scale_, support, data, method, neighbours, ridge, on_outside
+            flat,
+            self.offset_,
+            self.scale_,
+            self.support_,
+            data,
+            method,
+            neighbours,
+            ridge,
+            on_outside,
         )
 
     def jacobian(
