@@ -53,7 +53,7 @@ def test_a_csv_given_in_the_wrong_unit_warns_and_a_bad_cell_names_its_row(tmp_pa
         importers.import_csv(path, mapping)
     with pytest.raises(ValueError, match="unknown unit 'furlong'"):
         importers.import_csv(path, mapping, {"lambda_mm": "furlong"})
-    with pytest.raises(ValueError, match="missing"):
+    with pytest.raises(ValueError, match="need at least one pressure"):
         importers.import_csv(path, {"p1_kpa": "a"})
 
 
@@ -205,3 +205,69 @@ def test_an_import_never_interpolates_across_a_gap_and_warns_about_a_unit(
     imported = session.load_recording(folder)  # loads although frames were left out
     assert len(imported) < len(original)
     assert len(imported.meta["frames_without_log"]) == len(original) - len(imported)
+
+
+def test_a_foreign_robot_three_inputs_a_tip_position_bar_and_ms_goes_end_to_end(tmp_path):
+    """The README's bring-your-own-robot path on a robot unlike pdmap's: three independent
+    chambers in bar, a tip position in metres, a clock in ms and trial labels. The import
+    keeps every column in pdmap's units under a schema of its own, the dataset file round
+    trips, and a map trained on some trials predicts the tip of the held-out ones from
+    their pressures far better than the mean tip does."""
+    from pdmap import SOM
+    from pdmap.acquisition.datasets import load_dataset, write_dataset
+    from pdmap.analysis.robots import split_held_out
+    from pdmap.physics import kinematics
+    from pdmap.physics.robot import SimulatedSegment
+
+    segment = SimulatedSegment.with_fabrication_errors(3)
+    rng = np.random.default_rng(0)
+    trials, per_trial = 12, 40
+    walk = np.clip(np.cumsum(rng.normal(0, 0.06, (trials * per_trial, 3)), axis=0) % 2.0, 0, 2)
+    p_bar = np.abs(walk - 1.0)  # a slow walk inside the 0-1 bar cube
+    tips = []
+    for p in p_bar:
+        lam, kx, ky = segment.equilibrium(100.0 * p)
+        tip = kinematics.backbone(lam, np.hypot(kx, ky), np.arctan2(ky, kx), n_points=2)[-1]
+        tips.append(tip[:2] / 1e3 + rng.normal(0, 2e-4, 2))  # metres, 0.2 mm of noise
+    path = tmp_path / "arm.csv"
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["t [ms]", "trial", "P1 (bar)", "P2 (bar)", "P3 (bar)", "tip x", "tip y"])
+        for k, (p, tip) in enumerate(zip(p_bar, tips, strict=True)):
+            writer.writerow([80 * k, f"T{k // per_trial}", *p, *tip])
+    names = {"p1_kpa": "P1 (bar)", "p2_kpa": "P2 (bar)", "p3_kpa": "P3 (bar)"}
+    names |= {"tip_x_mm": "tip x", "tip_y_mm": "tip y"}
+    units_of = {"p1_kpa": "bar", "p2_kpa": "bar", "p3_kpa": "bar", "tip_x_mm": "m", "tip_y_mm": "m"}
+    data = importers.import_csv(path, names, units_of, time="t [ms]", time_unit="ms", run="trial")
+    assert data.schema.names == tuple(names)
+    assert data.schema.pressures == ("p1_kpa", "p2_kpa", "p3_kpa")
+    assert [data.schema[n].chambers for n in data.schema.pressures] == [(0,), (1,), (2,)]
+    np.testing.assert_allclose(data.X[:, :3], 100.0 * p_bar, rtol=1e-12)
+    np.testing.assert_allclose(data.X[:, 3:], 1e3 * np.array(tips), rtol=1e-12)
+    np.testing.assert_allclose(data.time_s[:3], [0.0, 0.08, 0.16])
+    np.testing.assert_array_equal(np.unique(data.run_id), np.arange(trials))
+    again = load_dataset(write_dataset(tmp_path / "arm_dataset.csv", data))
+    assert again.schema.names == data.schema.names
+    np.testing.assert_allclose(again.X, data.X, rtol=0, atol=5.1e-5)  # 4 decimals: kPa, mm
+    np.testing.assert_array_equal(again.run_id, data.run_id)
+    # predict the tip of held-out trials from their pressures
+    train, _, _ = split_held_out(data.X, 0.25, seed=1, run_id=data.run_id)
+    held = np.array([r for r in data.X if not (train == r).all(axis=1).any()])
+    som = SOM(20, 20, seed=0).fit(train, feature_names=list(data.schema.names))
+    query = data.schema.query(**{n: held[:, j] for j, n in enumerate(data.schema.pressures)})
+    predicted = som.complete(query, on_outside="ignore")[:, 3:]
+    error = np.sqrt(np.mean((predicted - held[:, 3:]) ** 2))
+    baseline = np.sqrt(np.mean((train[:, 3:].mean(axis=0) - held[:, 3:]) ** 2))
+    assert error < 0.2 * baseline, (error, baseline)
+
+
+def test_an_import_without_a_pressure_or_a_shape_says_what_it_needs(tmp_path):
+    path = tmp_path / "a.csv"
+    path.write_text("a,b\n1,2\n3,4\n")
+    for columns in ({"p1_kpa": "a", "p2_kpa": "b"}, {"tip_x_mm": "a"}):
+        with pytest.raises(ValueError, match="need at least one pressure"):
+            importers.import_csv(path, columns)
+    with pytest.raises(ValueError, match="units_of names columns that columns does not map"):
+        importers.import_csv(path, {"p1_kpa": "a", "tip_mm": "b"}, {"tip_x_mm": "m"})
+    with pytest.raises(ValueError, match="no pdmap unit to convert 'V' to"):
+        importers.import_csv(path, {"p1_kpa": "a", "tip_mm": "b", "count": "a"}, {"count": "V"})

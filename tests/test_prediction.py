@@ -173,10 +173,23 @@ def test_aggregate_over_seeds_and_the_held_out_split_by_hand():
     assert table[0]["err_sd"] == 1.0  # population sd of 1 and 3
     assert table[0]["seeds"] == 2
     assert np.isnan(table[1]["err_sd"])  # one seed: no spread
-    X = np.arange(40.0).reshape(10, 4)
+
+
+def test_held_out_samples_are_whole_runs_or_one_contiguous_block():
+    X = np.arange(400.0).reshape(100, 4)
     train, pressures, states = evaluation.split_held_out(X, 0.2, seed=0)
-    assert len(train) == 8
-    assert len(pressures) == len(states) == 2
-    held = {tuple(r) for r in np.column_stack([pressures, states])}
-    assert held.isdisjoint({tuple(r) for r in train})
-    assert held | {tuple(r) for r in train} == {tuple(r) for r in X}
+    held = np.column_stack([pressures, states])
+    assert len(train) == 80
+    assert len(held) == 20
+    rows = (held[:, 0] / 4).astype(int)
+    np.testing.assert_array_equal(rows, np.arange(rows[0], rows[0] + 20))  # one block
+    assert {tuple(r) for r in held} | {tuple(r) for r in train} == {tuple(r) for r in X}
+    runs = np.repeat(np.arange(10), 10)
+    train, pressures, _ = evaluation.split_held_out(X, 0.2, seed=3, run_id=runs)
+    held_runs = set(runs[(pressures[:, 0] / 4).astype(int)])
+    assert len(pressures) == 10 * len(held_runs) >= 20  # whole runs, at least a fifth
+    assert not held_runs & set(runs[(train[:, 0] / 4).astype(int)])
+    with pytest.raises(ValueError, match="one run per row"):
+        evaluation.split_held_out(X, 0.2, run_id=runs[:-1])
+    with pytest.raises(ValueError, match="too few"):
+        evaluation.split_held_out(X[:6], 0.2)

@@ -36,7 +36,7 @@ import pdmap
 from pdmap import atomic
 from pdmap.acquisition import session
 from pdmap.acquisition.schema import PLANAR, Schema
-from pdmap.acquisition.session import DATASET_COLUMNS, Dataset, RecordingError
+from pdmap.acquisition.session import Dataset, RecordingError
 from pdmap.errors import UnitsWarning
 from pdmap.hardware.camera import play_recording, recorded_frame_counts
 
@@ -51,8 +51,9 @@ UNIT_FACTORS = {
         "MPa": 1e3,
         "psi": 6.894757,
     },
-    "mm": {"mm": 1.0, "cm": 10.0, "m": 1e3, "um": 1e-3},
+    "mm": {"mm": 1.0, "cm": 10.0, "m": 1e3, "um": 1e-3, "in": 25.4},
     "per_mm": {"1/mm": 1.0, "1/cm": 0.1, "1/m": 1e-3},
+    "rad": {"rad": 1.0, "deg": np.pi / 180.0},
     "s": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9},
 }
 
@@ -105,15 +106,21 @@ def import_csv(
     time_unit: str = "s",
     run: str | None = None,
 ) -> Dataset:
-    """A dataset from a CSV with other column names or units.
+    """A dataset from a CSV with other column names or units, for any robot.
 
-    ``columns`` maps each of pdmap's columns (``p1_kpa``, ``p23_kpa``,
-    ``lambda_mm``, ``kappa_per_mm``) to the source's column name, or to a list
-    of names to average (``"p23_kpa": ["p2", "p3"]``). ``units_of`` gives the
-    source unit of a pdmap column where it is not pdmap's (``{"p1_kpa": "bar",
-    "kappa_per_mm": "1/m"}``; see :data:`UNIT_FACTORS`). Values are converted,
-    checked for plausibility (:meth:`pdmap.acquisition.schema.Schema.check`) and returned;
-    errors name the file, the row and the column.
+    ``columns`` maps each column of the dataset to make to the source's column
+    name, or to a list of names to average (``"p23_kpa": ["p2", "p3"]``). The
+    dataset's names say what each column is and its unit, by their suffix
+    (:meth:`pdmap.acquisition.schema.Schema.from_names`): ``_kpa`` a pressure (one
+    chamber each, in the order given), ``_mm``, ``_per_mm``, ``_rad`` a shape
+    coordinate. pdmap's planar columns (``p1_kpa``, ``p23_kpa``, ``lambda_mm``,
+    ``kappa_per_mm``) give the planar dataset every notebook reads; any other
+    set (three chambers and a tip position: ``p1_kpa, p2_kpa, p3_kpa, tip_x_mm,
+    tip_y_mm``) gives a dataset of its own schema, for :class:`pdmap.SOM`.
+    ``units_of`` gives the source unit of a column where it is not pdmap's
+    (``{"p1_kpa": "bar", "tip_x_mm": "m"}``; see :data:`UNIT_FACTORS`). Values
+    are converted, checked for plausibility (:meth:`~pdmap.acquisition.schema.Schema.check`)
+    and returned; errors name the file, the row and the column.
 
     ``time`` names the source's clock column (in ``time_unit``: s, ms, us or ns),
     kept as the dataset's ``time_s`` (from 0 at the first row); ``run`` names a
@@ -124,25 +131,19 @@ def import_csv(
     """
     path = Path(path)
     units_of = units_of or {}
-    missing = [c for c in DATASET_COLUMNS if c not in columns]
-    extra = [c for c in list(columns) + list(units_of) if c not in DATASET_COLUMNS]
-    if missing or extra:
-        raise ValueError(
-            f"columns must map exactly {list(DATASET_COLUMNS)}; missing {missing}, unknown {extra}"
-        )
-    factors = {
-        name: unit_factor(_quantity(name), units_of.get(name, _default_unit(name)))
-        for name in DATASET_COLUMNS
-    }
+    schema = _schema_of(list(columns), units_of)
+    factors = {name: _factor(name, units_of) for name in schema.names}
     header, rows = _read_table(path)
     if not rows:
         raise ValueError(f"{path}: no samples")
-    out = np.empty((len(rows), 4))
-    for j, name in enumerate(DATASET_COLUMNS):
+    out = np.empty((len(rows), len(schema)))
+    for j, name in enumerate(schema.names):
         sources = [columns[name]] if isinstance(columns[name], str) else list(columns[name])
+        if not sources:
+            raise ValueError(f"columns[{name!r}] names no source column")
         values = np.mean([_column(path, header, rows, s) for s in sources], axis=0)
         out[:, j] = values * factors[name]
-    PLANAR.check(out, str(path))
+    schema.check(out, str(path))
     if time is None and time_unit != "s":
         raise ValueError(f"time_unit {time_unit!r} is given but no time column: name it, time=...")
     run_id = (
@@ -171,7 +172,7 @@ def import_csv(
                 UnitsWarning,
                 stacklevel=2,
             )
-    return Dataset(out, time_s=time_s, run_id=run_id)
+    return Dataset(out, time_s=time_s, run_id=run_id, schema=schema)
 
 
 def _run_ids(path: Path, header: list[str], rows: list[list[str]], name: str) -> NDArray[np.int64]:
@@ -197,7 +198,38 @@ def _run_ids(path: Path, header: list[str], rows: list[list[str]], name: str) ->
 
 
 def _default_unit(column: str) -> str:
-    return {"kpa": "kPa", "mm": "mm", "per_mm": "1/mm"}[_quantity(column)]
+    return {"kpa": "kPa", "mm": "mm", "per_mm": "1/mm", "rad": "rad", "s": "s"}[_quantity(column)]
+
+
+def _schema_of(names: list[str], units_of: dict[str, str]) -> Schema:
+    """The schema of the dataset :func:`import_csv` makes from these names: the planar one
+    for pdmap's planar columns (in its order), else the names' own."""
+    unknown = [c for c in units_of if c not in names]
+    if unknown:
+        raise ValueError(f"units_of names columns that columns does not map: {unknown}")
+    if set(names) == set(PLANAR.names) and len(names) == len(PLANAR.names):
+        return PLANAR
+    schema = Schema.from_names(names, "imported")
+    if not schema.pressures or not schema.shape:
+        raise ValueError(
+            f"columns {names} need at least one pressure (a name ending in _kpa) and one "
+            "shape coordinate (_mm, _per_mm, _rad), or pdmap's planar columns "
+            f"{list(PLANAR.names)}"
+        )
+    return schema
+
+
+def _factor(name: str, units_of: dict[str, str]) -> float:
+    """The factor from the source unit of column ``name`` to pdmap's unit."""
+    quantity = _quantity(name)
+    if quantity not in UNIT_FACTORS:
+        if name in units_of:
+            raise ValueError(
+                f"column {name!r} has no pdmap unit to convert {units_of[name]!r} to: end its "
+                "name in _kpa, _mm, _per_mm or _rad"
+            )
+        return 1.0
+    return unit_factor(quantity, units_of.get(name, _default_unit(name)))
 
 
 def import_session(
