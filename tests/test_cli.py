@@ -7,6 +7,7 @@ import zipfile
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 from fake_devices import Board, FakeCamera, RenderingCamera, phidget_api
 
@@ -202,3 +203,28 @@ def test_pdmap_installed_outside_the_checkout_keeps_data_where_it_runs(tmp_path)
     )
     assert run.returncode == 1
     assert "not a pdmap checkout" in run.stderr
+
+
+def test_calibrate_finds_the_view_from_two_frames_on_the_rig_and_vents(config_file, capsys):
+    """Wrong base and normal in the file; the fake rig films the simulated segment at the
+    pressures its valves hold: calibrate prints the rendered rig's base (320, 60) px,
+    tangent (0, 1) and normal (-1, 0), and leaves every valve at 0 V."""
+    text = config_file.read_text().replace(
+        "base_px = [320, 60]", "base_px = [300, 80]\nnormal = [1, 0]"
+    )
+    config_file.write_text(text)
+    board = Board(actual_volts=0.0)
+    camera = RenderingCamera(board, SimulatedSegment())
+    argv = ["calibrate", "--config", str(config_file), "--kpa", "40", "--settle-s", "0"]
+    assert cli.main(argv, camera=camera, valve_api=phidget_api(board)) == 0
+    printed = capsys.readouterr().out
+
+    def pair(key):
+        line = next(x for x in printed.splitlines() if x.startswith(f"{key} = "))
+        return [float(v) for v in line.split("[")[1].split("]")[0].split(",")]
+
+    np.testing.assert_allclose(pair("base_px"), [320.0, 60.0], atol=1.5)
+    np.testing.assert_allclose(pair("tangent"), [0.0, 1.0], atol=0.02)
+    np.testing.assert_allclose(pair("normal"), [-1.0, 0.0], atol=0.02)
+    assert "# was [300.0, 80.0]" in printed
+    assert all(ch.voltage == 0.0 for ch in board.channels[:3])

@@ -7,6 +7,9 @@ The commands::
     pdmap jog --config lab.toml --chamber 1 --kpa 20
                                       set one chamber, hold, read the valve's actual
                                       pressure back, vent
+    pdmap calibrate --config lab.toml   a frame at rest and one with chamber 1 pressurised:
+                                      print the calibration (base pixel, tangent,
+                                      normal) to paste into the configuration
     pdmap import RECORDING LOG FOLDER ...
                                       a lab's RealSense recording and pressure log into
                                       a session folder (``pdmap import --help``)
@@ -30,6 +33,7 @@ import numpy as np
 
 from pdmap import atomic, vision
 from pdmap._repo import paths
+from pdmap.calibrate import calibration_from_frames
 from pdmap.errors import RecordingError, ValveError
 from pdmap.hardware.camera import LiveCamera
 from pdmap.hardware.lab_config import LabConfig, load_lab_config
@@ -79,7 +83,40 @@ def jog(
         raise ValueError(f"the hold must lie in 0-60 s, got {hold_s}")
     wanted = np.zeros(len(config.outputs))
     wanted[chamber - 1] = pressure_kpa
-    bank = ValveBank(
+    bank = _valves(config, valve_api)
+    try:
+        volts = bank.set_pressures(wanted)
+        # what the valves were told
+        sent = voltage_to_pressure(volts, config.full_scale_kpa, config.valve.setpoint_v[1])
+        _hold(bank, hold_s, config.failsafe_ms)
+        actual = bank.actual_pressures()
+    finally:
+        bank.vent()
+    return sent, actual
+
+
+def calibrate(
+    config: LabConfig, camera: Any, pressure_kpa: float, settle_s: float, valve_api: Any = None
+) -> vision.Calibration:
+    """The camera calibration from the rig itself (:mod:`pdmap.calibrate`): a frame with every
+    chamber vented, then one with chamber 1 at ``pressure_kpa`` after ``settle_s``; vents."""
+    if not np.isfinite(pressure_kpa) or pressure_kpa <= 0:
+        raise ValueError(f"the pressure must be a finite number > 0 kPa, got {pressure_kpa}")
+    bank = _valves(config, valve_api)
+    try:
+        bank.set_pressures(np.zeros(len(config.outputs)))
+        _hold(bank, settle_s, config.failsafe_ms)
+        rest = camera.grab()
+        bank.set_pressures(np.eye(len(config.outputs))[0] * pressure_kpa)
+        _hold(bank, settle_s, config.failsafe_ms)
+        bent = camera.grab()
+    finally:
+        bank.vent()
+    return calibration_from_frames(rest, bent, like=config.calibration)
+
+
+def _valves(config: LabConfig, valve_api: Any) -> ValveBank:
+    return ValveBank(
         list(config.outputs),
         config.valve,
         config.max_pressure_kpa,
@@ -88,18 +125,14 @@ def jog(
         failsafe_ms=config.failsafe_ms,
         api=valve_api,
     )
-    try:
-        volts = bank.set_pressures(wanted)
-        # what the valves were told
-        sent = voltage_to_pressure(volts, config.full_scale_kpa, config.valve.setpoint_v[1])
-        end = time.monotonic() + hold_s
-        while (left := end - time.monotonic()) > 0:
-            bank.refresh()
-            time.sleep(min(left, config.failsafe_ms / 4000.0))
-        actual = bank.actual_pressures()
-    finally:
-        bank.vent()
-    return sent, actual
+
+
+def _hold(bank: ValveBank, seconds: float, failsafe_ms: int) -> None:
+    """Wait ``seconds``, refreshing the failsafe well within its period."""
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        bank.refresh()
+        time.sleep(min(left, failsafe_ms / 4000.0))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -118,6 +151,12 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--chamber", required=True, type=int, help="1, 2 or 3")
     j.add_argument("--kpa", required=True, type=float, help="pressure to set [kPa]")
     j.add_argument("--hold-s", type=float, default=JOG_HOLD_S, help="seconds to hold")
+    c = commands.add_parser(
+        "calibrate", help="find the base pixel, tangent and normal from two frames on the rig"
+    )
+    c.add_argument("--config", required=True, type=Path, help="the lab configuration (TOML)")
+    c.add_argument("--kpa", type=float, default=40.0, help="chamber 1's pressure for the bend")
+    c.add_argument("--settle-s", type=float, default=2.0, help="seconds to settle before a frame")
     commands.add_parser(
         "import", help="a lab's recording and pressure log into a session", add_help=False
     )
@@ -135,6 +174,8 @@ def main(argv: list[str] | None = None, camera: Any = None, valve_api: Any = Non
     args = _parser().parse_args(argv)
     if args.command == "preview":
         return _reporting("preview", lambda: _preview(args, camera))
+    if args.command == "calibrate":
+        return _reporting("calibrate", lambda: _calibrate(args, camera, valve_api))
     return _reporting("jog", lambda: _jog(args, valve_api))
 
 
@@ -164,9 +205,7 @@ def _config(path: Path) -> LabConfig:
 def _preview(args: argparse.Namespace, camera: Any) -> int:
     config = _config(args.config)
     own = camera is None
-    camera = camera or LiveCamera(
-        config.camera_serial, config.camera_width, config.camera_height, config.camera_fps
-    )
+    camera = camera or _camera(config)
     try:
         m = preview(config, camera, args.out)
     finally:
@@ -179,6 +218,33 @@ def _preview(args: argparse.Namespace, camera: Any) -> int:
         )
     else:
         print(f"{args.out}: not measured: {m.reason}")
+    return 0
+
+
+def _camera(config: LabConfig) -> LiveCamera:
+    return LiveCamera(
+        config.camera_serial, config.camera_width, config.camera_height, config.camera_fps
+    )
+
+
+def _calibrate(args: argparse.Namespace, camera: Any, valve_api: Any) -> int:
+    config = _config(args.config)
+    own = camera is None
+    camera = camera or _camera(config)
+    try:
+        found = calibrate(config, camera, args.kpa, args.settle_s, valve_api)
+    finally:
+        if own:
+            camera.close()
+
+    def pair(values: tuple[float, float], digits: int) -> str:
+        return f"[{values[0]:.{digits}f}, {values[1]:.{digits}f}]"
+
+    old = config.calibration
+    print("[calibration]  # from pdmap calibrate: paste into the lab configuration")
+    print(f"base_px = {pair(found.base_px, 1)}  # was {pair(old.base_px, 1)}")
+    print(f"tangent = {pair(found.tangent, 4)}  # was {pair(old.tangent, 4)}")
+    print(f"normal = {pair(found.normal, 4)}  # was {pair(old.normal, 4)}")
     return 0
 
 
