@@ -9,9 +9,16 @@ training vectors x = [p1, p23, λ, κ] (:data:`pdmap.acquisition.schema.PLANAR`,
   parameters) or without thresholds (:func:`grown_clusters`: agglomerative
   clustering of the codebook restricted to lattice neighbours);
 * how the two rules compare (:func:`compare_labels`, :func:`border_contrast`);
-* deformation trajectories (Figures 2J-L): the best-matching units of a
-  stretch of samples in time order (:func:`trajectory`) and how continuous
-  they are on the lattice (:func:`neighbour_share`).
+* what the U-matrix's ridges are on a given map (:func:`ridge_statistics`):
+  beside the nodes that win samples (:func:`steps_to_hits`), or on the borders
+  between L, C and R;
+* the size of the deformation weights measured from the middle of their
+  ranges (Figure 2F, :func:`deformation_size`), and which clusters its largest
+  values fall in (:func:`label_shares`);
+* deformation trajectories (Figures 2J-L): the sample times of a dataset's
+  rows (:func:`sample_times`), the best-matching units of a stretch of samples
+  in time order (:func:`trajectory`) and how continuous they are on the
+  lattice (:func:`neighbour_share`).
 
 Signs as in :mod:`pdmap.physics.kinematics`: κ > 0 bends right (R, p1 alone), κ < 0
 left (L, p23 alone).
@@ -20,9 +27,11 @@ left (L, p23 alone).
 from __future__ import annotations
 
 import heapq
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
 
 from pdmap.acquisition.schema import PLANAR
 from pdmap.som import SOM
@@ -37,13 +46,18 @@ def planar_weight(som: SOM, name: str) -> NDArray[np.float64]:
     """One planar column of the map's codebook by name (``"kappa_per_mm"``), ``shape``, in
     physical units. The map's feature names say where the column is; an unnamed map
     must hold the four planar columns, in their order."""
+    return som.codebook[..., _planar_column(som, name)]
+
+
+def _planar_column(som: SOM, name: str) -> int:
+    """Where the map keeps the planar column ``name``."""
     names = list(som.feature_names or PLANAR.names)
-    if name not in names or len(names) != som.codebook.shape[-1]:
+    if name not in names or len(names) != som.check_fitted().shape[-1]:
         raise ValueError(
             f"the map's columns {names} hold no {name!r}; the clusters of Figure 2 need "
             f"the planar columns {list(PLANAR.names)}"
         )
-    return som.codebook[..., names.index(name)]
+    return names.index(name)
 
 
 def deformation_labels(som: SOM, bend_fraction: float = 1 / 3) -> NDArray[np.int64]:
@@ -184,6 +198,155 @@ def border_contrast(umatrix: NDArray, labels: NDArray) -> tuple[float, float]:
     return on_border, inside
 
 
+def steps_to_hits(hits: ArrayLike) -> NDArray[np.int64]:
+    """Lattice steps from every node to the nearest node that wins a sample, ``hits.shape``.
+
+    ``hits`` is the count of samples each node wins (:meth:`pdmap.SOM.hits`). A step
+    goes to any of the 8 neighbours, diagonals included (Chebyshev distance, as in
+    :func:`neighbour_share`): 0 on a node that wins samples, 1 beside one, and so on.
+    """
+    won = np.asarray(hits) > 0
+    if not won.any():
+        raise ValueError("no node wins a sample: nothing to measure the steps from")
+    return ndimage.distance_transform_cdt(~won, metric="chessboard").astype(np.int64)
+
+
+def top_nodes(values: ArrayLike, share: float = 0.1) -> NDArray[np.bool_]:
+    """The nodes whose value is at or above the ``1 - share`` quantile of ``values`` (linear
+    interpolation between nodes; nodes tied at that level all count): the brightest
+    ``share`` of a U-matrix, about ``share`` of the nodes."""
+    if not 0.0 < share < 1.0:
+        raise ValueError(f"share must lie in (0, 1), got {share}")
+    values = np.asarray(values, dtype=float)
+    return values >= np.quantile(values, 1.0 - share)
+
+
+def ridge_statistics(
+    umatrix: ArrayLike, hits: ArrayLike, labels: ArrayLike, top_share: float = 0.1, reach: int = 2
+) -> dict[str, Any]:
+    """What the ridges of a U-matrix are: beside the babbled samples, or between clusters.
+
+    The ridges are the :func:`top_nodes` of ``umatrix`` (its top ``top_share``). For them
+    and, as the reference, for all nodes, the shares that
+
+    * win samples themselves (``top_on_hits``, ``all_on_hits``: 0 :func:`steps_to_hits`),
+    * lie beside a node that wins samples (``top_beside_hits``, ``all_beside_hits``:
+      1 to ``reach`` steps, diagonals included),
+    * lie on a border between two labels of ``labels``, e.g. L, C, R
+      (``top_on_border``, ``all_on_border``: :func:`border_mask`).
+
+    Ridges that mark borders between the clusters have ``top_on_border`` well above
+    ``all_on_border``; ridges beside the samples, ``top_beside_hits`` well above
+    ``all_beside_hits``. Also returned: ``top_nodes`` (how many), ``border_to_inside``
+    (the mean U on the borders over the mean inside the clusters, :func:`border_contrast`),
+    and the mean U on the nodes that win samples (``u_on_hits``), beside them
+    (``u_beside_hits``) and farther (``u_farther``; NaN where no node is that far).
+    """
+    u = np.asarray(umatrix, dtype=float)
+    labels = np.asarray(labels)
+    if not (u.shape == np.shape(hits) == labels.shape):
+        raise ValueError(
+            f"umatrix, hits and labels must have one shape, got {u.shape}, "
+            f"{np.shape(hits)} and {labels.shape}"
+        )
+    if int(reach) != reach or reach < 1:
+        raise ValueError(f"reach must be a whole number of steps >= 1, got {reach}")
+    steps = steps_to_hits(hits)
+    top = top_nodes(u, top_share)
+    on_hits, beside = steps == 0, (steps >= 1) & (steps <= reach)
+    farther = steps > reach
+    border = border_mask(labels)
+    on_border, inside = border_contrast(u, labels)
+    return {
+        "top_nodes": int(top.sum()),
+        "top_on_hits": float(on_hits[top].mean()),
+        "all_on_hits": float(on_hits.mean()),
+        "top_beside_hits": float(beside[top].mean()),
+        "all_beside_hits": float(beside.mean()),
+        "top_on_border": float(border[top].mean()),
+        "all_on_border": float(border.mean()),
+        "border_to_inside": on_border / inside,
+        "u_on_hits": float(u[on_hits].mean()),
+        "u_beside_hits": float(u[beside].mean()) if beside.any() else float("nan"),
+        "u_farther": float(u[farther].mean()) if farther.any() else float("nan"),
+    }
+
+
+def deformation_size(som: SOM, centre: float = 0.5) -> NDArray[np.float64]:
+    """The size of each node's deformation weights [w³, w⁴] = [λ, κ], ``(rows, cols)``, in
+    the map's scaled units, measured from ``centre`` in both columns: ‖[λ, κ] − centre‖.
+
+    The map scales every column to [0, 1] by its training range. Measured from 0, the
+    size counts from the shortest length and the most *left* (most negative)
+    curvature: left bendings come out small and the largest values go to right
+    bendings whatever the map learned. From the default ``centre`` ½, the middle of
+    each column's range, both extremes of each column (the shortest and the longest
+    shape, the most bent either way) lie at the same distance ½.
+    """
+    w = som.check_fitted()
+    columns = [_planar_column(som, "lambda_mm"), _planar_column(som, "kappa_per_mm")]
+    return np.linalg.norm(w[..., columns] - centre, axis=-1)
+
+
+def label_shares(labels: ArrayLike, mask: ArrayLike, n_labels: int = 3) -> NDArray[np.float64]:
+    """The share of each label 0 .. n_labels - 1 among the nodes in ``mask``, ``(n_labels,)``
+    (e.g. how many of the largest deformations are L, C and R)."""
+    labels, mask = np.asarray(labels), np.asarray(mask, dtype=bool)
+    if labels.shape != mask.shape:
+        raise ValueError(
+            f"labels and mask must have one shape, got {labels.shape} and {mask.shape}"
+        )
+    if not mask.any():
+        raise ValueError("the mask selects no node")
+    return np.bincount(labels[mask], minlength=n_labels)[:n_labels] / mask.sum()
+
+
+def bent_samples(X: ArrayLike, bend_fraction: float = 1 / 3) -> NDArray[np.bool_]:
+    """Which planar samples (rows of [p1, p23, λ, κ]) are bent: κ beyond ``bend_fraction`` of
+    the most bent sample on its side, the rule of :func:`deformation_labels` applied to the
+    samples. The others are the nearly straight shapes, the data of cluster C."""
+    if not 0.0 < bend_fraction < 1.0:
+        raise ValueError(f"bend_fraction must lie in (0, 1), got {bend_fraction}")
+    kappa = PLANAR.take(X, "kappa_per_mm")
+    right, left = max(kappa.max(), 0.0), min(kappa.min(), 0.0)
+    return ((kappa > 0) & (kappa > bend_fraction * right)) | (
+        (kappa < 0) & (kappa < bend_fraction * left)
+    )
+
+
+def sample_times(dataset: Any, recording: Any = None) -> tuple[NDArray[np.float64], str]:
+    """The time of each row of a dataset, to cut its ramps by the babbling schedule
+    (:func:`pdmap.acquisition.babbling.planar_motion_rows`), and where it came from.
+
+    ``dataset`` is a :class:`pdmap.acquisition.datasets.Dataset`, ``recording`` the
+    session it was measured from (:func:`pdmap.acquisition.session.load_recording`) or
+    None. In order:
+
+    * ``"recording"``: every row names a camera frame (frame number ≥ 0): the time the
+      recording's log gives that frame [s]. A frame the log lacks is a ``ValueError``
+      naming it (the dataset comes from another recording);
+    * ``"dataset"``: the dataset's own clock [s], where it knows every row's time;
+    * ``"rows"``: neither (frame number -1 and no times: a format-1 CSV without its
+      frames sidecar, an import without a time column): the row number, in samples,
+      which cuts the same ramps when the rows are evenly spaced samples of one run in
+      time order.
+    """
+    frames = np.asarray(dataset.frame_numbers)
+    if recording is not None and len(frames) and np.all(frames >= 0):
+        try:
+            rows = recording.rows_of(frames)
+        except KeyError as error:
+            raise ValueError(
+                f"the dataset's frame {error.args[0]} is not in the recording's log: "
+                "give the recording the dataset was measured from"
+            ) from None
+        return np.asarray(recording.log["time_s"], dtype=float)[rows], "recording"
+    times = np.asarray(dataset.time_s, dtype=float)
+    if len(times) and np.all(np.isfinite(times)):
+        return times.copy(), "dataset"
+    return np.arange(len(frames), dtype=float), "rows"
+
+
 def trajectory(som: SOM, X: ArrayLike) -> NDArray[np.int64]:
     """The lattice positions (row, column) ``(n, 2)`` of the best-matching units of X, in order."""
     return som.lattice_position(som.bmu(X))
@@ -201,7 +364,7 @@ def neighbour_share(positions: ArrayLike, reach: int = 1) -> float:
 
 def samples_per_shared_node(som: SOM, X: ArrayLike) -> int:
     """How many samples of left (κ < 0) and right (κ > 0) bending win a node that also
-    wins samples of the other side (footnote 2: small maps merge L and R)."""
+    wins samples of the other side (the paper's section 3.2: small maps merge L and R)."""
     X = np.asarray(X, dtype=float)
     winners = som.bmu(X)
     kappa = PLANAR.take(X, "kappa_per_mm")
