@@ -18,6 +18,7 @@ import pytest
 from fake_devices import Board, FakeCamera, phidget_api
 from test_valves import lab_config
 
+from pdmap import errors as pdmap_errors
 from pdmap.hardware.rig import LabRig
 
 BURSTS = {
@@ -166,10 +167,10 @@ def test_free_running_signal_storms_never_leave_pressure():
         stop = threading.Event()
         storm = threading.Thread(target=_storm, args=(seed, stop))
         outcome = "ran"
-        storm.start()
+        armed.set()  # before the storm starts: a signal may land while it starts
         try:
-            armed.set()
             try:
+                storm.start()
                 with rig:
                     for _ in range(4):
                         rig.command([90.0, 40.0, 40.0])
@@ -179,7 +180,8 @@ def test_free_running_signal_storms_never_leave_pressure():
         except (KeyboardInterrupt, SystemExit) as error:
             outcome = type(error).__name__
         stop.set()
-        storm.join()
+        if storm.ident is not None:  # a signal may have stopped start() before the thread ran
+            storm.join()
         time.sleep(0.005)  # let the last signals reach their (now quiet) handler
         _assert_safe(board, rig)
         stopped_by.append(outcome)
@@ -193,6 +195,7 @@ sys.path.insert(0, sys.argv[1])
 signal.signal(signal.SIGINT, signal.default_int_handler)  # a terminal's Ctrl-C; SIGTERM: default
 from fake_devices import Board, FakeCamera, phidget_api
 from test_valves import lab_config
+from pdmap import errors as pdmap_errors
 from pdmap.hardware.rig import LabRig
 
 
@@ -267,3 +270,34 @@ def test_a_watchdog_vent_overlapping_the_exit_leaves_signals_working():
         signal.raise_signal(signal.SIGTERM)
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert signal.getsignal(signal.SIGTERM) is _terminate
+
+
+@pytest.mark.usefixtures("user_handlers")
+@pytest.mark.parametrize(
+    ("signum", "raised"), [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, SystemExit)]
+)
+def test_a_signal_caught_inside_a_garbage_collector_callback_still_stops_the_program(
+    signum, raised
+):
+    """CPython swallows an exception raised inside a gc callback (Hypothesis registers
+    one). A Ctrl-C landing there vents the valves, but its KeyboardInterrupt is lost and
+    the program would go on: the rig's next call raises it instead (not a ValveError)."""
+    board, rig = _pressurised_rig()
+    fired = []
+
+    def callback(phase, _info):
+        if phase == "start" and not fired:
+            fired.append(phase)
+            signal.raise_signal(signum)  # the handler runs here, inside the callback
+
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()  # the signal's exception is swallowed in here
+    finally:
+        gc.callbacks.remove(callback)
+    assert fired
+    _assert_safe(board, rig)  # vented at once
+    with pytest.raises(raised):
+        rig.command([90.0, 40.0, 40.0])
+    with pytest.raises(pdmap_errors.ValveError):  # raised once: then the bank is just closed
+        rig.command([90.0, 40.0, 40.0])

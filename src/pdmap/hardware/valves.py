@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import re
 import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -171,6 +172,7 @@ class _SignalGuard:
         self._vent = vent
         self.venting: set[int] = set()  # the threads inside a vent now
         self.caught: list[int] = []
+        self.lost: BaseException | None = None  # a delivery CPython swallowed (_LostSignals)
         self._previous: dict[int, object] = {}
         self._mask_at_open = _MASK(signal.SIG_BLOCK, ()) if _MASK else None  # (reads it)
         if threading.current_thread() is not threading.main_thread():
@@ -221,12 +223,51 @@ class _SignalGuard:
             return
         signum = signal.SIGTERM if signal.SIGTERM in caught else caught[0]
         previous = self._previous.get(signum, signal.getsignal(signum))
-        if callable(previous) and previous not in (self._handle, signal.default_int_handler):
-            previous(signum, None)
-        elif signum == signal.SIGINT and previous is not signal.SIG_IGN:
-            raise KeyboardInterrupt
-        elif previous is not signal.SIG_IGN:
-            raise SystemExit(128 + signum)
+        try:
+            if callable(previous) and previous not in (self._handle, signal.default_int_handler):
+                previous(signum, None)
+            elif signum == signal.SIGINT and previous is not signal.SIG_IGN:
+                raise KeyboardInterrupt
+            elif previous is not signal.SIG_IGN:
+                raise SystemExit(128 + signum)
+        except BaseException as delivered:
+            _LOST_SIGNALS.watch(delivered, self)
+            raise
+
+
+class _LostSignals:
+    """The exceptions of signals that CPython swallowed, kept for the valve bank to raise.
+
+    A signal handler runs wherever the main thread is between two bytecodes, and that
+    can be inside a garbage-collector callback (libraries register them: Hypothesis
+    does), where an exception is not raised but reported as "unraisable"
+    (``sys.unraisablehook``) and lost. The valves are vented by then, but the program
+    would go on as if no Ctrl-C or SIGTERM had come. The guard registers each exception
+    it raises for a signal; this hook recognises one that was swallowed and gives it
+    back to its guard, whose valve bank raises it at its next call (the next command,
+    refresh or vent), so the program stops as the signal asked.
+    """
+
+    def __init__(self) -> None:
+        self._raised: tuple[BaseException, _SignalGuard] | None = None
+        self._previous_hook = None
+
+    def watch(self, raised: BaseException, guard: _SignalGuard) -> None:
+        """``raised`` is leaving ``guard``'s delivery: the latest only, one at a time."""
+        if self._previous_hook is None:
+            self._previous_hook, sys.unraisablehook = sys.unraisablehook, self._hook
+        self._raised = (raised, guard)
+
+    def _hook(self, unraisable) -> None:
+        if self._raised is not None and unraisable.exc_value is self._raised[0]:
+            raised, guard = self._raised
+            self._raised = None
+            guard.lost = raised
+            return
+        self._previous_hook(unraisable)
+
+
+_LOST_SIGNALS = _LostSignals()
 
 
 class ValveBank:
@@ -361,8 +402,15 @@ class ValveBank:
     def hardware_failsafe(self) -> bool:
         return self._software_watchdog is None
 
+    def _raise_lost(self) -> None:
+        """Raise the exception of a signal that CPython swallowed (:class:`_LostSignals`)."""
+        lost, self._guard.lost = self._guard.lost, None
+        if lost is not None:
+            raise lost
+
     def set_pressures(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """Clamp, convert and send one setpoint per chamber; returns the volts sent."""
+        self._raise_lost()
         self._raise_on_fault()
         volts = self.model.to_setpoint(pressures_kpa, self.max_pressure_kpa)
         if volts.shape != (len(self._outputs),):
@@ -377,6 +425,7 @@ class ValveBank:
 
     def refresh(self) -> None:
         """Keep the failsafe from tripping while holding the current setpoints."""
+        self._raise_lost()
         self._raise_on_fault()
         with self._lock:
             if self.hardware_failsafe:
@@ -425,6 +474,7 @@ class ValveBank:
         if pending is not None:
             raise pending
         guard.deliver()
+        self._raise_lost()
 
     def _vent_channels(self) -> BaseException | None:
         """One pass of venting; returns the first interrupt it held back, if any."""
