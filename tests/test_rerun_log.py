@@ -94,3 +94,45 @@ def test_logged_frames_are_jpegs_that_decode_to_the_frame(tmp_path):
     assert (
         np.abs(decoded.astype(int) - frame).mean() < 3
     )  # JPEG at quality 85, channels not swapped
+
+
+def test_a_live_view_shows_every_recorded_sample_as_it_comes(tmp_path):
+    """A session recorded on the simulated rig with a live view; the view's stream is
+    saved to a file here (a viewer in the lab) and read back: one camera frame, one
+    measured arc and one backbone per sample, the pressures the valves reported."""
+    import rerun as rr
+
+    from pdmap.acquisition import babbling, session
+    from pdmap.drawing.rerun_log import LiveView
+    from pdmap.hardware.rig import SimulatedRig
+    from pdmap.vision import Calibration
+
+    path = tmp_path / "live.rrd"
+    stream = rr.RecordingStream("pdmap", recording_id="live-test")
+    stream.save(path)
+    view = LiveView(Calibration(base_px=(320.0, 60.0)), "live-test", stream=stream)
+    times, commands = babbling.planar_babbling(5, 2.0, 80.0)
+    session.record(
+        lambda camera: SimulatedRig(record_to=camera),
+        tmp_path / "s",
+        times,
+        commands,
+        {"name": "live"},
+        on_sample=view.on_sample,
+    )
+    view.close()
+    rows, tables = read(path)
+    assert rows["/camera/image"] == rows["/robot/backbone"] == rows["/camera/arc"] == 5
+    logged = tables["/pressure"].sort_by("frame").column("Scalars:scalars").to_pylist()
+    recorded = session.load_recording(tmp_path / "s").log
+    np.testing.assert_allclose([p[0] for p in logged], recorded["p1_actual_kpa"], atol=1e-6)
+
+
+def test_a_live_view_refuses_an_address_it_cannot_use():
+    import pytest
+
+    from pdmap.drawing.rerun_log import LiveView
+    from pdmap.vision import Calibration
+
+    with pytest.raises(ValueError, match="'spawn' or a viewer's address"):
+        LiveView(Calibration(base_px=(320.0, 60.0)), "x", where="localhost:9876")

@@ -9,6 +9,7 @@ Open the file with the pinned viewer: ``.venv/bin/rerun results/rerun/x.rrd``.
 from __future__ import annotations
 
 import os
+import time
 import weakref
 from pathlib import Path
 from typing import Any, Self
@@ -17,12 +18,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap import atomic, optional
+from pdmap import atomic, optional, vision
 from pdmap.acquisition.schema import PLANAR
 from pdmap.acquisition.session import Recording
 from pdmap.hardware.camera import Frameset
+from pdmap.hardware.rig import Capture
 from pdmap.physics import kinematics
-from pdmap.vision import Measurement
+from pdmap.vision import Calibration, Measurement
 
 rr = optional.require("rerun", "Rerun logging")
 rrb = optional.require("rerun.blueprint", "Rerun logging")
@@ -112,6 +114,36 @@ class _RrdFile:
             self._discard()
 
 
+def _session_series(stream: rr.RecordingStream) -> None:
+    """The names of a session's time series (static)."""
+    stream.log("/pressure", rr.SeriesLines(names=PRESSURE_NAMES), static=True)
+    stream.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
+    stream.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
+
+
+def _log_sample(
+    s: rr.RecordingStream,
+    frame_number: int,
+    time_s: float,
+    color_bgr: NDArray[np.uint8],
+    pressures_kpa: NDArray,
+    lambda_mm: float,
+    kappa_per_mm: float,
+    arc_px: NDArray | None,
+) -> None:
+    """One sample on ``s``: the JPEG frame, the measured arc over it, the backbone, p and q."""
+    s.set_time("frame", sequence=int(frame_number))
+    s.set_time("time", duration=float(time_s))
+    s.log("/camera/image", _jpeg(color_bgr))
+    if arc_px is not None:
+        s.log("/camera/arc", rr.LineStrips2D([arc_px], colors=[[0, 120, 255]], radii=1.5))
+    s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
+    if np.isfinite(lambda_mm):
+        s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
+        s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
+        s.log("/robot/backbone", _backbone(lambda_mm, kappa_per_mm))
+
+
 class SessionLog(_RrdFile):
     """One .rrd file per session; call :meth:`log_sample` per frame, then :meth:`close`."""
 
@@ -119,9 +151,7 @@ class SessionLog(_RrdFile):
         self, path: str | Path, recording_id: str, provenance: dict[str, Any] | None = None
     ):
         super().__init__(path, recording_id, blueprint(), provenance)
-        self.stream.log("/pressure", rr.SeriesLines(names=PRESSURE_NAMES), static=True)
-        self.stream.log("/q/lambda_mm", rr.SeriesLines(names="λ [mm]"), static=True)
-        self.stream.log("/q/kappa_per_m", rr.SeriesLines(names="κ [1/m]"), static=True)
+        _session_series(self.stream)
 
     def log_sample(
         self,
@@ -134,17 +164,16 @@ class SessionLog(_RrdFile):
         arc_px: NDArray | None = None,
     ) -> None:
         """Log one sample: the JPEG frame, the measured arc over it, the backbone, p and q."""
-        s = self.stream
-        s.set_time("frame", sequence=int(frame_number))
-        s.set_time("time", duration=float(time_s))
-        s.log("/camera/image", _jpeg(color_bgr))
-        if arc_px is not None:
-            s.log("/camera/arc", rr.LineStrips2D([arc_px], colors=[[0, 120, 255]], radii=1.5))
-        s.log("/pressure", rr.Scalars(np.asarray(pressures_kpa, dtype=float)))
-        if np.isfinite(lambda_mm):
-            s.log("/q/lambda_mm", rr.Scalars(lambda_mm))
-            s.log("/q/kappa_per_m", rr.Scalars(1e3 * kappa_per_mm))
-            s.log("/robot/backbone", _backbone(lambda_mm, kappa_per_mm))
+        _log_sample(
+            self.stream,
+            frame_number,
+            time_s,
+            color_bgr,
+            pressures_kpa,
+            lambda_mm,
+            kappa_per_mm,
+            arc_px,
+        )
 
     def log_measurement(
         self, row: int, frames: Frameset, measurement: Measurement, recording: Recording
@@ -159,6 +188,63 @@ class SessionLog(_RrdFile):
             measurement.kappa_per_mm,
             measurement.arc_px if measurement.found else None,
         )
+
+
+class LiveView:
+    """A session shown in a Rerun viewer while it is recorded: each sample's frame, the arc
+    vision measures on it, the backbone, the pressures and the shape, as they come.
+
+    ``where``: ``"spawn"`` starts the pinned viewer (``.venv/bin/rerun``) beside the
+    process; a ``rerun+http://...`` address sends to a viewer already running there.
+    Nothing is written to disk (the session folder is the record); use
+    :meth:`on_sample` as ``session.record(..., on_sample=view.on_sample)``.
+    ``stream`` replaces the viewer connection (tests give a stream that saves to a file).
+    """
+
+    def __init__(
+        self,
+        calibration: Calibration,
+        recording_id: str,
+        where: str = "spawn",
+        stream: rr.RecordingStream | None = None,
+    ) -> None:
+        self.calibration = calibration
+        if stream is None:
+            stream = rr.RecordingStream("pdmap", recording_id=recording_id)
+            if where == "spawn":
+                stream.spawn()
+            elif where.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+                stream.connect_grpc(where)
+            else:
+                raise ValueError(
+                    f"where must be 'spawn' or a viewer's address (rerun+http://host:9876/proxy), "
+                    f"got {where!r}"
+                )
+        self.stream = stream
+        self.stream.send_blueprint(blueprint())
+        _session_series(self.stream)
+        self._start_s = time.monotonic()
+
+    def on_sample(self, k: int, capture: Capture) -> None:
+        """Measure sample ``k``'s frame and show it (a ``session.record`` callback)."""
+        frames = capture.frames
+        m = vision.measure(frames, self.calibration)
+        pressures = capture.actual_kpa if capture.actual_kpa is not None else [np.nan] * 3
+        _log_sample(
+            self.stream,
+            frames.frame_number if frames.frame_number >= 0 else k,
+            time.monotonic() - self._start_s,
+            frames.color_bgr,
+            np.asarray(pressures, dtype=float),
+            m.lambda_mm,
+            m.kappa_per_mm,
+            m.arc_px if m.found else None,
+        )
+
+    def close(self) -> None:
+        """Flush what is left to the viewer and disconnect."""
+        self.stream.flush()
+        self.stream.disconnect()
 
 
 def _jpeg(color_bgr: NDArray[np.uint8], quality: int = 85) -> rr.EncodedImage:
