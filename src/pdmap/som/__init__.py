@@ -2,6 +2,7 @@
 
 * :mod:`pdmap.som.estimator`: :class:`SOM`, the estimator (training, prediction, state);
 * :mod:`pdmap.som.grid`: lattices of any dimension and the neighbourhood of equation 6;
+* :mod:`pdmap.som.dimension`: the data's intrinsic dimension, for :meth:`SOM.for_data`;
 * :mod:`pdmap.som.training`: the schedule of equation 8 and the training epochs;
 * :mod:`pdmap.som.kernels`: the compiled training loops (equations 5-8) and batch epochs;
 * :mod:`pdmap.som.reference`: equations 5-8 in plain NumPy, the same weights as the kernels;

@@ -31,7 +31,16 @@ from numpy.typing import ArrayLike, NDArray
 from pdmap import checks
 from pdmap.acquisition.schema import Schema
 from pdmap.errors import UnitsWarning
-from pdmap.som import files, kernels, local_linear, prediction, quality, smoothing, training
+from pdmap.som import (
+    dimension,
+    files,
+    kernels,
+    local_linear,
+    prediction,
+    quality,
+    smoothing,
+    training,
+)
 from pdmap.som.grid import Lattice
 from pdmap.som.init import INITS, initial_weights
 
@@ -198,6 +207,59 @@ class SOM:
         if not isinstance(params["init"], str):
             params["init"] = params["init"].copy()
         return type(self)(**params)
+
+    @classmethod
+    def for_data(cls, X: ArrayLike, seed: int = 0) -> SOM:
+        """An unfitted map whose lattice is chosen from X (physical units, one sample per
+        row; their order does not matter to the choice), with the other parameters at their
+        defaults.
+
+        The rule (:func:`pdmap.som.dimension.lattice_shape`):
+
+        * **dimension**: the data's intrinsic dimension, clipped to 2 or 3, by local PCA in
+          the scaling ``fit`` uses (each column's range to [0, 1]): over 200 patches (their
+          centres drawn with ``seed``), each of the nearest fifth of the samples, the number
+          of principal components whose median share of a patch's variance is at least 0.1
+          (:func:`pdmap.som.dimension.intrinsic_dimension`). Patches this wide reach across
+          the gaps between babbling ramps, which a few neighbours do not.
+        * **size**: one node per sample, at most 3,600 (the paper's 60x60), the sides
+          proportional to the data's standard deviations along its leading principal
+          components, longest first.
+
+        Chosen on the shipped planar babbling (734 x 4) and on 2,400 samples of slow ramps
+        through the pressure cube (:func:`pdmap.acquisition.babbling.waypoint_babbling`,
+        3 channels) of ``SimulatedSegment.with_fabrication_errors(k)``, k = 1, 2, 3
+        (hysteresis-free steady states with the vision noise of the shipped replay), by
+        the held-out error of the default read-out's pressures from shapes (RMS, % of the
+        training range, mean over the pressures; 300 steady states at random pressures):
+
+        * planar: median local variance shares 0.66 / 0.32 / 0.01 / 0.01, so 2-D; 29x25
+          nodes, 1.33 % (mean of 5 seeds) against 1.37 % for the paper's 60x60 (and 1.35 %
+          for 30x30, 3 seeds): with the smoothed local read-out, one node per sample
+          predicts as well as five;
+        * spatial: shares about 0.50 / 0.30 / 0.18 / 0.00 / 0.00 / 0.00, so 3-D; 15x14x11,
+          15x14x12 and 14x13x13 nodes, 0.35 / 0.48 / 0.45 % (2 seeds) against 1.28 / 1.72 /
+          1.89 % for a 60x60 map folded through the volume. On k = 1, cubes of side 8,
+          10, 12 and 14 gave 0.58, 0.43, 0.39 and 0.27 %: more nodes predict better, and
+          one per sample keeps ``fit`` on 2,400 samples within 5 s on one core
+          (benchmarks/bench_for_data.py).
+
+        X with a value that is not finite, fewer than 50 samples, or fewer than two columns
+        is refused, the message naming what is wrong.
+        """
+        data = _rows(X, allow_nan=False)
+        if len(data) < dimension.MIN_SAMPLES:
+            raise ValueError(
+                f"for_data needs at least {dimension.MIN_SAMPLES} samples to estimate the "
+                f"data's dimension, got {len(data)}"
+            )
+        if data.shape[1] < 2:
+            raise ValueError(
+                f"for_data chooses a 2-D or 3-D lattice, which needs data of at least 2 "
+                f"columns, got {data.shape[1]}; for one column use SOM(shape=(k,))"
+            )
+        checks.integer("seed", seed, 0)
+        return cls(shape=dimension.lattice_shape(data, seed), seed=seed)
 
     def __repr__(self) -> str:
         extra = "".join(  # the parameters set away from their defaults (arrays left out)

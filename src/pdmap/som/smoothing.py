@@ -31,6 +31,21 @@ in for it). A block of babbling left out is a stretch of ramp the read-out
 has to interpolate, so the error measures exactly what smoothing is for. (The
 distance of left-out samples to the nearest smoothed node, tried first, let a
 rough map that wanders towards noisy samples win.)
+
+The system is solved by a banded Cholesky factorisation, exact, whose cost grows
+with the number of nodes times the square of the bandwidth: twice the product of
+the sides after the first. On 1-D and 2-D lattices the nodes keep their order (the
+committed maps' read-outs are byte-identical); on lattices of 3 or more dimensions
+the longest side is put first (:func:`solve_order`), which gives the narrowest band
+of any axis order: a (9, 15, 25) lattice solves with a band of 270 instead of 750,
+4-7x faster (benchmarks/bench_for_data.py). A cube gains nothing, and nothing else
+tried was faster on the lattices a map uses: on 10³-20³ lattices, SciPy's sparse LU
+(``splu``, with its minimum-degree or COLAMD orderings, or with a nested dissection
+of the lattice) fills in about as much as the band and took 2-15x as long per solve;
+conjugate gradients preconditioned by c I + λ L² (L the lattice Laplacian, which the
+discrete cosine transform inverts exactly; it equals Q away from the border),
+warm-started from the solution at the nearest λ already tried, took 45-150 iterations
+a solve and made the cross-validation 1.6-2.3x slower on 12³-20³ lattices.
 """
 
 from __future__ import annotations
@@ -119,10 +134,41 @@ def smooth(
     hits = np.asarray(hits, dtype=float)
     epsilon = DEFINITE * max(hits.mean(), 1e-12)
     rhs = (hits[:, None] * weights if targets is None else targets) + epsilon * weights
-    system = smoothing * _banded_energy(tuple(shape))
-    system[-1] += hits + epsilon
+    order, nodes = solve_order(tuple(shape))
+    if nodes is None:
+        return _banded_solve(order, hits + epsilon, smoothing, rhs)
+    solved = np.empty_like(rhs)
+    solved[nodes] = _banded_solve(order, hits[nodes] + epsilon, smoothing, rhs[nodes])
+    return solved
+
+
+def _banded_solve(
+    shape: tuple[int, ...], diagonal: NDArray, smoothing: float, rhs: NDArray
+) -> NDArray[np.float64]:
+    """(diag(``diagonal``) + λ Q) X = ``rhs`` on a lattice of ``shape`` in its own node order,
+    by a banded Cholesky factorisation."""
+    system = smoothing * _banded_energy(shape)
+    system[-1] += diagonal
     with _blas().limit(limits=1, user_api="blas"):
         return solveh_banded(system, rhs, check_finite=False)
+
+
+@lru_cache(maxsize=8)
+def solve_order(shape: tuple[int, ...]) -> tuple[tuple[int, ...], NDArray[np.int64] | None]:
+    """The lattice :func:`smooth` factorises for one of ``shape``, and which node of ``shape``
+    each of its nodes is (None: the same order). On 1-D and 2-D lattices, ``shape`` itself;
+    on others, its axes longest first (ties in their order), whose band, twice the product
+    of the sides after the first, is the narrowest of any axis order. The thin-plate
+    energy is the same sum over axes and pairs of axes in any order, so the solution is
+    the same, node for node, to rounding."""
+    if len(shape) <= 2:
+        return shape, None
+    axes = sorted(range(len(shape)), key=lambda a: -shape[a])
+    if axes == list(range(len(shape))):
+        return shape, None
+    nodes = np.arange(int(np.prod(shape))).reshape(shape).transpose(axes).ravel()
+    nodes.flags.writeable = False
+    return tuple(shape[a] for a in axes), nodes
 
 
 @lru_cache(maxsize=1)
