@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.stats import qmc
 
 from pdmap import checks
 from pdmap.errors import UnitsWarning
@@ -140,6 +141,18 @@ def hold_samples(hold_s: float, sample_rate_hz: float) -> int:
     return math.floor(hold_s * sample_rate_hz + 0.5)
 
 
+def _check_max_pressure(max_pressure_kpa: float) -> None:
+    """A positive maximum pressure; a warning where it looks like bar or Pa, not kPa."""
+    checks.positive("max_pressure_kpa", max_pressure_kpa)
+    if not 5.0 <= max_pressure_kpa <= 1000.0:
+        warnings.warn(
+            f"max_pressure_kpa = {max_pressure_kpa:g}: a soft robot's chambers take 5-1000 kPa; "
+            "bar or Pa? (1 bar = 100 kPa)",
+            UnitsWarning,
+            stacklevel=3,
+        )
+
+
 def ramp(
     start_kpa: ArrayLike,
     end_kpa: ArrayLike,
@@ -215,14 +228,7 @@ def waypoint_babbling(
     checks.integer("n_samples", n_samples, 2)
     checks.integer("n_channels", n_channels, 1)
     checks.integer("seed", seed, 0)
-    checks.positive("max_pressure_kpa", max_pressure_kpa)
-    if not 5.0 <= max_pressure_kpa <= 1000.0:
-        warnings.warn(
-            f"max_pressure_kpa = {max_pressure_kpa:g}: a soft robot's chambers take 5-1000 kPa; "
-            "bar or Pa? (1 bar = 100 kPa)",
-            UnitsWarning,
-            stacklevel=2,
-        )
+    _check_max_pressure(max_pressure_kpa)
     rng = np.random.default_rng(seed)
     pieces, current, total = [], np.zeros(n_channels), 0
     while total < n_samples:
@@ -233,3 +239,124 @@ def waypoint_babbling(
         current, total = waypoint, total + len(pieces[-1])
     pressures = np.vstack([np.zeros((1, n_channels)), *pieces])[:n_samples]
     return np.arange(n_samples) / sample_rate_hz, pressures
+
+
+#: The fixed part of :func:`spatial_babbling`: pressure knots (p1, p2, p3) as fractions of
+#: the maximum, each reached by a slow ramp from the one before and held. Each chamber
+#: alone, each pair, all three, every one from the vented robot and back.
+SPATIAL_KNOTS = (
+    (1, 0, 0),
+    (0, 0, 0),
+    (0, 1, 0),
+    (0, 0, 0),
+    (0, 0, 1),
+    (0, 0, 0),  # single chambers: bending away from each
+    (1, 1, 0),
+    (0, 0, 0),
+    (0, 1, 1),
+    (0, 0, 0),
+    (1, 0, 1),
+    (0, 0, 0),  # pairs: bending towards the third chamber
+    (1, 1, 1),
+    (0, 0, 0),  # all three: extension
+)
+
+#: The pressure levels (fractions of the maximum) of the rings of :func:`spatial_babbling`.
+SPATIAL_RING_LEVELS = (0.5, 1.0)
+
+
+def pressure_ring(level: float, n_points: int) -> NDArray[np.float64]:
+    """Pressures ``(n_points + 1, 3)`` (fractions of the maximum) once round a ring, closed.
+
+    p_i(θ) = L (1 + cos(θ − φ_i)) / 2 for θ = 2π k / n_points, k = 0 .. n_points, with
+    the chamber angles φ_i = 0°, 120°, 240°: chamber i peaks at L where θ = φ_i and the
+    segment bends away from it, towards ψ ≈ θ + π, so one turn of θ sweeps every bending
+    direction. The pressures stay in [0, L]; their sum is 3L/2 all round (about one
+    extension, one curvature magnitude).
+    """
+    checks.integer("n_points", n_points, 3)
+    if not (np.isfinite(checks.number("level", level)) and 0 < level <= 1):
+        raise ValueError(f"level must be a fraction of the maximum in (0, 1], got {level}")
+    theta = 2.0 * np.pi * np.arange(n_points + 1) / n_points
+    chambers = np.deg2rad([0.0, 120.0, 240.0])
+    return 0.5 * level * (1.0 + np.cos(theta[:, None] - chambers))
+
+
+def spatial_babbling(
+    n_samples: int = 2400,
+    sample_rate_hz: float = 4.0,
+    max_pressure_kpa: float = 100.0,
+    rate_kpa_per_s: float = SLOW_RATE_KPA_PER_S,
+    hold_s: float = 1.0,
+    ring_points: int = 24,
+    seed: int = 0,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Babbling in three pressures: the whole cube [0, max]³, not only its edges and diagonals.
+
+    Slow ramps (:func:`ramp`, at ``rate_kpa_per_s``, the planar schedule's rate) from
+    the vented robot through, in order:
+
+    1. :data:`SPATIAL_KNOTS`: each chamber alone, each pair and all three at the
+       maximum, each from 0 and back to 0, held ``hold_s`` at every knot;
+    2. a ring of bending directions at each of :data:`SPATIAL_RING_LEVELS`
+       (:func:`pressure_ring` with ``ring_points`` chords, not held along the way),
+       then back to 0;
+    3. seeded space-filling waypoints through the interior: a scrambled Halton
+       sequence in [0, max]³ (``scipy.stats.qmc.Halton``, seeded by ``seed``), whose
+       successive points lie far apart, so the ramps between them cross the cube;
+       each held ``hold_s``, until ``n_samples`` samples (the last ramp is cut there).
+
+    Parts 1 and 2 do not depend on the seed and must fit in ``n_samples``. Every
+    pressure lies in [0, max] (the ramps join points of the cube) and no channel
+    moves faster than ``rate_kpa_per_s``. Returns sample times ``(n,)`` [s] and
+    commanded pressures ``(n, 3)`` [kPa], through :func:`checked_schedule`.
+    """
+    checks.integer("n_samples", n_samples, 2)
+    checks.integer("ring_points", ring_points, 3)
+    checks.integer("seed", seed, 0)
+    checks.positive("sample_rate_hz", sample_rate_hz)
+    _check_max_pressure(max_pressure_kpa)
+    pieces, current = [np.zeros((1, 3))], np.zeros(3)
+
+    def go(target: NDArray, hold: float) -> None:
+        nonlocal current
+        pieces.append(ramp(current, target, sample_rate_hz, rate_kpa_per_s, hold))
+        current = target
+
+    for knot in SPATIAL_KNOTS:
+        go(max_pressure_kpa * np.asarray(knot, dtype=float), hold_s)
+    for level in SPATIAL_RING_LEVELS:
+        for point in max_pressure_kpa * pressure_ring(level, ring_points):
+            go(point, 0.0)
+    go(np.zeros(3), hold_s)
+    fixed = sum(len(piece) for piece in pieces)
+    if fixed > n_samples:
+        raise ValueError(
+            f"n_samples = {n_samples} is shorter than the schedule's fixed part ({fixed} "
+            f"samples at {sample_rate_hz:g} Hz and {rate_kpa_per_s:g} kPa/s): ask for more"
+        )
+    halton = qmc.Halton(3, rng=np.random.default_rng(seed))
+    total = fixed
+    while total < n_samples:
+        go(max_pressure_kpa * halton.random(1)[0], hold_s)
+        total += len(pieces[-1])
+    pressures = np.vstack(pieces)[:n_samples]
+    return checked_schedule(np.arange(n_samples) / sample_rate_hz, pressures, least=2)
+
+
+def cube_coverage(
+    commands_kpa: ArrayLike, max_pressure_kpa: float, cells_per_axis: int = 5
+) -> float:
+    """The share of the cells of a ``cells_per_axis``³ grid over [0, max]³ that a schedule's
+    commands ``(n, 3)`` [kPa] visit (a sample on a cell boundary counts for the cell above,
+    the maximum for the top cell)."""
+    checks.positive("max_pressure_kpa", max_pressure_kpa)
+    checks.integer("cells_per_axis", cells_per_axis, 1)
+    commands = np.asarray(commands_kpa, dtype=float)
+    if commands.ndim != 2 or commands.shape[1] != 3 or not np.isfinite(commands).all():
+        raise ValueError(f"commands must be finite (n, 3) pressures, got shape {commands.shape}")
+    cells = np.clip(
+        np.floor(commands / max_pressure_kpa * cells_per_axis), 0, cells_per_axis - 1
+    ).astype(int)
+    visited = np.unique(cells @ [cells_per_axis**2, cells_per_axis, 1])
+    return len(visited) / cells_per_axis**3
