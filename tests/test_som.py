@@ -475,3 +475,16 @@ def test_smoothing_scores_at_most_its_cap_of_each_fold_evenly():
     assert kept[-1, 0] == 999.0
     assert np.all(np.diff(kept[:, 0]) >= 4)
     np.testing.assert_array_equal(smoothing._evenly(rows[:150]), rows[:150])
+
+
+def test_a_long_fit_shows_its_progress_and_a_short_one_does_not(monkeypatch, capsys):
+    from pdmap.som import estimator
+
+    X = np.random.default_rng(0).random((40, 3))
+    SOM(4, 4, smoothing=None).fit(X, epochs=3)
+    assert "SOM online" not in capsys.readouterr().err  # 1,920 node updates: no bar
+    monkeypatch.setattr(estimator, "PROGRESS_AFTER_NODE_UPDATES", 1000)
+    SOM(4, 4, smoothing=None).fit(X, epochs=3)
+    assert "SOM online" in capsys.readouterr().err
+    SOM(4, 4, smoothing=None).fit(X, epochs=3, progress=False)
+    assert "SOM online" not in capsys.readouterr().err

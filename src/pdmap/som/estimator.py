@@ -330,7 +330,7 @@ class SOM:
         epochs: int | None = None,
         *,
         shuffle: bool = True,
-        progress: bool = False,
+        progress: bool | None = None,
         feature_names: list[str] | None = None,
         on_epoch: Callable[[int, SOM], None] | None = None,
     ) -> SOM:
@@ -343,7 +343,9 @@ class SOM:
         order (online only; ``False`` keeps the data order). ``feature_names``
         name the columns, whose units are then checked (:mod:`pdmap.acquisition.schema`).
         ``on_epoch(e, som)`` is called after each epoch (e = 1, 2, ...) with the
-        map being trained, e.g. to trace errors.
+        map being trained, e.g. to trace errors. ``progress``: a progress bar of the
+        epochs (in a notebook or on the terminal); None shows it only for a fit that
+        will take seconds (:data:`PROGRESS_AFTER_NODE_UPDATES`).
         """
         self._check_parameters()
         data = _rows(X, allow_nan=False)
@@ -412,7 +414,7 @@ class SOM:
         gamma: float | None = None,
         eta: float | None = None,
         shuffle: bool = True,
-        progress: bool = False,
+        progress: bool | None = None,
         on_epoch: Callable[[int, SOM], None] | None = None,
     ) -> SOM:
         """Continue training from the current weights and schedule (recalibration).
@@ -513,6 +515,9 @@ class SOM:
 
     def _train(self, scaled, mode, epochs, shuffle, progress, eta, on_epoch=None) -> None:
         """Train in place (on the copy ``fit`` and ``partial_fit`` make): :func:`training.train`."""
+        if progress is None:  # a bar only where the wait is long enough to wonder
+            work = epochs * len(scaled) * self.lattice.n_nodes
+            progress = work > PROGRESS_AFTER_NODE_UPDATES
 
         def after_epoch(epoch: int, weights: NDArray, sigma: float, gamma: float) -> None:
             self.weights_, self.sigma_, self.gamma_ = weights, sigma, gamma
@@ -824,6 +829,11 @@ def _rows(X: ArrayLike, allow_nan: bool) -> NDArray:
 DEFAULT_EPOCHS = 100
 #: ... or, on large data sets, for fewer, but at least this many updates (and 10 epochs).
 MIN_DEFAULT_UPDATES = 200_000
+
+
+#: A fit (or partial fit) shows a progress bar by default when its epochs x samples x nodes
+#: exceed this: about five seconds of the online rule on one core.
+PROGRESS_AFTER_NODE_UPDATES = 2e9
 
 
 def default_epochs(n_samples: int) -> int:
