@@ -202,3 +202,41 @@ def test_notebook_04_logs_the_best_matching_unit_of_every_sample(tmp_path):
     committed = sorted(p.name for p in (paths.RESULTS / "figures").glob("fig2*.png"))
     written = sorted(p.name for p in (tmp_path / "results" / "figures").glob("fig2*.png"))
     assert written == committed == ["fig2.png"] + [f"fig2_{c}.png" for c in "abcdefghijkl"]
+
+
+def test_a_lab_dataset_of_its_own_columns_trains_in_03_and_is_refused_by_04_and_05(tmp_path):
+    """A three-input arm with a tip position (the import of tests/test_importers.py):
+    notebook 03 trains its maps and draws one component plane per column, labelled from the
+    schema; notebooks 04 and 05, which need the planar columns, say so instead of mis-reading it."""
+    from papermill.exceptions import PapermillExecutionError
+
+    from pdmap.acquisition.datasets import Dataset, write_dataset
+    from pdmap.acquisition.schema import Schema
+
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0, 100, (120, 3))
+    tip = np.column_stack([0.3 * (p[:, 0] - p[:, 1]), 0.3 * (p[:, 1] - p[:, 2])])
+    schema = Schema.from_names(["p1_kpa", "p2_kpa", "p3_kpa", "tip_x_mm", "tip_y_mm"])
+    path = write_dataset(tmp_path / "arm.csv", Dataset(np.column_stack([p, tip]), schema=schema))
+    for folder in ("03", "04", "05"):
+        (tmp_path / folder).mkdir()
+    executed = run(
+        paths.ROOT / "notebooks" / "03_som_training.ipynb",
+        tmp_path / "03",
+        dataset=str(path),
+        **SMALL["03_som_training"],
+    )
+    text = executed.read_text()
+    assert "training vectors in the custom schema" in text
+    assert (tmp_path / "03" / "results" / "figures" / "03_component_planes.png").is_file()
+    for name, words in (
+        ("04_umatrix_and_clusters", "need the planar"),
+        ("05_prediction_error", "compares predictors on the planar columns"),
+    ):
+        with pytest.raises(PapermillExecutionError, match=words):
+            run(
+                paths.ROOT / "notebooks" / f"{name}.ipynb",
+                tmp_path / name[:2],
+                dataset=str(path),
+                **SMALL[name],
+            )

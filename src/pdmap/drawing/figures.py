@@ -41,3 +41,13 @@ def save(fig: mpl.figure.Figure, path: str | Path) -> SavedFigure:
     finally:
         plt.close(fig)
     return SavedFigure(path)
+
+
+def axis_label(column) -> tuple[str, float]:
+    """How figures show a schema column (:class:`pdmap.acquisition.schema.Column`): its
+    label and the factor its values are multiplied by. Curvatures stored in 1/mm are
+    drawn in 1/m (factor 1000), which reads as whole numbers for a soft segment."""
+    if column.unit == "1/mm":
+        return column.label.replace("[1/mm]", "[1/m]"), 1e3
+    return column.label, 1.0
+
