@@ -5,7 +5,7 @@ A recording is a folder ``data/raw/<name>/``:
 * ``camera.db3``: the RealSense recording (colour + depth);
 * ``pressures.csv``: one row per sample, written and flushed as it is taken:
   sample, time, frame number, commanded and (where measured) actual
-  pressures, and for simulated rigs the true λ, κ;
+  pressures, and for simulated rigs the true shape (:data:`LOG_COLUMNS`);
 * ``recording.json``: provenance (rig, protocol, seed, package version, git
   commit), ``complete`` (false until the recording ended normally) and the
   sha256 of each file.
@@ -13,6 +13,18 @@ A recording is a folder ``data/raw/<name>/``:
 An interrupted recording keeps every sample already taken and stays marked
 incomplete; :func:`load_recording` reads it as it is. :func:`extract_dataset`
 measures its frames into a dataset (:mod:`pdmap.acquisition.datasets`).
+
+Two formats, named by ``format_version`` in ``recording.json``:
+
+* 1, planar: a camera facing the bending plane, measured by :mod:`pdmap.vision`
+  into the :data:`~pdmap.acquisition.schema.PLANAR` schema; the log's truth is λ
+  and the planar κ (``true_lambda_mm``, ``true_kappa_per_mm``);
+* 2, spatial: a depth camera anywhere around the segment
+  (:class:`pdmap.hardware.rig.SpatialSimulatedRig`), measured by
+  :mod:`pdmap.vision3d` into the :data:`~pdmap.acquisition.schema.SPATIAL` schema;
+  the log's truth is λ, κx and κy (``true_lambda_mm``, ``true_kappa_x_per_mm``,
+  ``true_kappa_y_per_mm``) and the rig's calibration a
+  :class:`pdmap.vision3d.SpatialCalibration`.
 """
 
 from __future__ import annotations
@@ -36,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm.auto import tqdm
 
 import pdmap
-from pdmap import atomic, vision
+from pdmap import atomic, vision, vision3d
 from pdmap._repo import paths
 from pdmap.acquisition import babbling
 from pdmap.acquisition.datasets import (
@@ -47,14 +59,25 @@ from pdmap.acquisition.datasets import (
     write_dataset,
 )
 from pdmap.acquisition.measuring import ExampleFrames, noisy_measure
-from pdmap.acquisition.schema import PLANAR
+from pdmap.acquisition.schema import PLANAR, SPATIAL, Schema
 from pdmap.acquisition.tabular import numeric_rows
 from pdmap.errors import RecordingError, RecordingWarning
-from pdmap.hardware.camera import Frameset, play_recording, recorded_frame_counts
-from pdmap.hardware.rig import Capture, Rig
+from pdmap.hardware import render
+from pdmap.hardware.camera import (
+    CameraIntrinsics,
+    Frameset,
+    play_recording,
+    recorded_frame_counts,
+)
+from pdmap.hardware.rig import Capture, Rig, SpatialSimulatedRig
+from pdmap.physics.robot import SimulatedSegment
 from pdmap.vision import Calibration, Measurement
+from pdmap.vision3d import CameraPose, SpatialCalibration, SpatialMeasurement
 
+#: The planar format (the one every recording had before spatial ones); planar rigs write it.
 FORMAT_VERSION = 1
+#: The spatial format: spatial rigs (``rig.spatial``) write it.
+SPATIAL_FORMAT_VERSION = 2
 CAMERA_FILE, LOG_FILE, META_FILE = "camera.db3", "pressures.csv", "recording.json"
 LOG_COLUMNS = (
     "sample",
@@ -69,6 +92,17 @@ LOG_COLUMNS = (
     "true_lambda_mm",
     "true_kappa_per_mm",
 )
+#: The log of a spatial recording: the planar truth κ gives way to κx and κy.
+SPATIAL_LOG_COLUMNS = (
+    *LOG_COLUMNS[:-1],
+    "true_kappa_x_per_mm",
+    "true_kappa_y_per_mm",
+)
+#: Each format's log columns and dataset schema.
+FORMATS: dict[int, tuple[tuple[str, ...], Schema]] = {
+    FORMAT_VERSION: (LOG_COLUMNS, PLANAR),
+    SPATIAL_FORMAT_VERSION: (SPATIAL_LOG_COLUMNS, SPATIAL),
+}
 DATASET_COLUMNS = PLANAR.names
 __all__ = [  # names that moved out, kept here for scripts written against earlier releases
     "Dataset",
@@ -119,10 +153,11 @@ def record(
     """Run a pressure schedule on a rig and record it into ``folder`` (which must not exist).
 
     ``rig_factory(camera_path)`` builds the rig, recording its camera to
-    ``camera_path``. For each sample k: command p_k, let the rig advance to
-    t_{k+1}, capture, append and flush the log row. The rig vents on every
-    exit path; on an exception or Ctrl-C the folder keeps what was taken and
-    ``recording.json`` says ``complete: false``.
+    ``camera_path``. For each sample k: command p_k [kPa], let the rig advance to
+    t_{k+1} [s], capture, append and flush the log row. A spatial rig
+    (``rig.spatial``) gives a format-2 recording, any other a format-1 one. The rig
+    vents on every exit path; on an exception or Ctrl-C the folder keeps what was
+    taken and ``recording.json`` says ``complete: false``.
     """
     folder = Path(folder)
     times, commands = babbling.checked_schedule(times_s, commands_kpa)  # before the rig moves
@@ -189,6 +224,8 @@ def _record_into(folder, rig_factory, times, commands, protocol, seed, progress,
     atomic.write_json(folder / META_FILE, meta)
     taken = 0
     with (folder / LOG_FILE).open("w", newline="") as log, rig_factory(folder / CAMERA_FILE) as rig:
+        meta["format_version"] = SPATIAL_FORMAT_VERSION if rig.spatial else FORMAT_VERSION
+        columns = FORMATS[meta["format_version"]][0]
         meta["rig"] = rig.describe()
         # what the rig will really apply: the schedule's peak, clamped to the rig's maximum
         meta["max_commanded_kpa"] = float(min(commands.max(), rig.max_pressure_kpa))
@@ -201,7 +238,7 @@ def _record_into(folder, rig_factory, times, commands, protocol, seed, progress,
             )
         atomic.write_json(folder / META_FILE, meta)
         writer = csv.writer(log)
-        writer.writerow(LOG_COLUMNS)
+        writer.writerow(columns)
         log.flush()
         steps = np.diff(times, append=times[-1] + (times[-1] - times[0]) / max(1, len(times) - 1))
         for k in tqdm(range(len(times)), desc="recording", disable=not progress):
@@ -217,8 +254,8 @@ def _record_into(folder, rig_factory, times, commands, protocol, seed, progress,
                     capture.frames.frame_number,
                     *(f"{v:.6f}" for v in sent),
                     *(f"{v:.6f}" for v in actual),
-                    f"{truth.get('lambda_mm', math.nan):.9g}",
-                    f"{truth.get('kappa_per_mm', math.nan):.9g}",
+                    # true_<name> holds the truth's <name> (NaN where the rig has none)
+                    *(f"{truth.get(name[5:], math.nan):.9g}" for name in columns[9:]),
                 ]
             )
             log.flush()
@@ -248,8 +285,21 @@ class Recording:
         return bool(self.meta.get("complete"))
 
     @property
-    def calibration(self) -> Calibration:
-        return calibration_from(self.meta["rig"]["calibration"])
+    def spatial(self) -> bool:
+        """A spatial (format 2) recording: measured in 3-D, λ, κx, κy."""
+        return self.meta.get("format_version") == SPATIAL_FORMAT_VERSION
+
+    @property
+    def schema(self) -> Schema:
+        """The schema of the dataset the recording gives (PLANAR or SPATIAL)."""
+        return SPATIAL if self.spatial else PLANAR
+
+    @property
+    def calibration(self) -> Calibration | SpatialCalibration:
+        """The camera's calibration: planar (:mod:`pdmap.vision`) or, for a spatial
+        recording, 3-D (:mod:`pdmap.vision3d`)."""
+        cal = self.meta["rig"]["calibration"]
+        return spatial_calibration_from(cal) if self.spatial else calibration_from(cal)
 
     def __len__(self) -> int:
         return len(self.log["sample"])
@@ -276,13 +326,42 @@ class Recording:
         """The recorded frames, loss-free, in order."""
         return play_recording(self.folder / CAMERA_FILE)
 
-    def frame_measurer(self, noise_seed: int) -> Callable[[Frameset], Measurement]:
-        """How to measure this recording's frames: a simulated rig's are noise-free, so
-        seeded camera noise is added first; a real camera's are measured as they are.
+    def frame_measurer(
+        self, noise_seed: int
+    ) -> Callable[[Frameset], Measurement | SpatialMeasurement]:
+        """How to measure this recording's frames (with :mod:`pdmap.vision`, or
+        :mod:`pdmap.vision3d` for a spatial recording): a simulated rig's are noise-free,
+        so seeded camera noise is added first; a real camera's are measured as they are.
         """
-        if self.meta["rig"].get("kind") == "simulated":
+        simulated = self.meta["rig"].get("kind") == "simulated"
+        if self.spatial:
+            if simulated:
+                return noisy_measure_spatial(self.calibration, noise_seed)
+            return lambda frames: vision3d.measure(frames, self.calibration)
+        if simulated:
             return noisy_measure(self.calibration, noise_seed)
         return lambda frames: vision.measure(frames, self.calibration)
+
+
+def noisy_measure_spatial(
+    calibration: SpatialCalibration,
+    seed: int,
+    grey_sigma: float = 4.0,
+    depth_sigma_mm: float = 1.0,
+) -> Callable[[Frameset], SpatialMeasurement]:
+    """A 3-D frame measurer (:func:`pdmap.vision3d.measure`) that first adds seeded camera
+    noise (σ ``grey_sigma`` grey levels on colour, ``depth_sigma_mm`` on depth) to noise-free
+    frames, drawn from (seed, frame number) (:class:`render.CameraNoise`), so a replay gives
+    the same dataset whatever order or subset of frames it sees."""
+    noise = render.CameraNoise(seed, grey_sigma, depth_sigma_mm)
+
+    def measure(frames: Frameset) -> SpatialMeasurement:
+        frames.color_bgr, frames.depth_raw = noise(
+            frames.color_bgr, frames.depth_raw, frames.frame_number
+        )
+        return vision3d.measure(frames, calibration)
+
+    return measure
 
 
 def calibration_from(cal: dict[str, Any]) -> Calibration:
@@ -307,6 +386,22 @@ def calibration_from(cal: dict[str, Any]) -> Calibration:
     )
 
 
+def spatial_calibration_from(cal: dict[str, Any]) -> SpatialCalibration:
+    """The 3-D camera calibration a spatial recording's ``rig.calibration`` describes (the
+    pose's rotation and translation [mm], radii [mm], workspace and segmentation)."""
+    optional: dict[str, Any] = {}
+    for name in ("body_radius_mm", "marker_radius_mm", "max_abs_kappa_per_mm"):
+        if name in cal:
+            optional[name] = cal[name]
+    if "lambda_range_mm" in cal:
+        optional["lambda_range_mm"] = tuple(cal["lambda_range_mm"])
+    if "segmentation" in cal:
+        rules = {k: tuple(v) if isinstance(v, list) else v for k, v in cal["segmentation"].items()}
+        optional["segmentation"] = vision.Segmentation(**rules)
+    pose = CameraPose(cal["pose"]["rotation"], cal["pose"]["translation_mm"])
+    return SpatialCalibration(pose, **optional)
+
+
 def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recording:
     """Read and validate a recording folder; errors name the file, the row and the problem."""
     folder = Path(folder)
@@ -324,10 +419,11 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
         raise RecordingError(f"{meta_path}: not valid JSON ({error})") from error
     if not isinstance(meta, dict):
         raise RecordingError(f"{meta_path}: must hold a JSON object, got {type(meta).__name__}")
-    if meta.get("format_version") != FORMAT_VERSION:
+    version = meta.get("format_version")
+    if type(version) is not int or version not in FORMATS:
         raise RecordingError(
-            f"{meta_path}: unknown format version {meta.get('format_version')!r} "
-            f"(this pdmap reads version {FORMAT_VERSION})"
+            f"{meta_path}: unknown format version {version!r} "
+            f"(this pdmap reads versions {', '.join(map(str, FORMATS))})"
         )
     if "rig" not in meta:
         raise RecordingError(f"{meta_path}: no rig description (the recording never started)")
@@ -335,12 +431,19 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
         raise RecordingError(f"{meta_path}: rig: must be an object with a calibration object")
     try:
         full_scale = float(meta["rig"].get("valve_full_scale_kpa", math.inf))
-        calibration_from(meta["rig"]["calibration"])  # a clear error now, not at replay
+        # a clear error now, not at replay
+        read = spatial_calibration_from if version == SPATIAL_FORMAT_VERSION else calibration_from
+        read(meta["rig"]["calibration"])
     except (KeyError, TypeError, ValueError) as error:
         raise RecordingError(
             f"{meta_path}: rig: unusable calibration or valve range ({type(error).__name__}: {error})"
         ) from None
-    log = _read_log(folder / LOG_FILE, full_scale, complete=bool(meta.get("complete")))
+    log = _read_log(
+        folder / LOG_FILE,
+        full_scale,
+        complete=bool(meta.get("complete")),
+        columns=FORMATS[version][0],
+    )
     frames = recorded_frame_counts(folder / CAMERA_FILE)
     n = len(log["sample"])
     if meta.get("complete"):
@@ -370,11 +473,17 @@ def load_recording(folder: str | Path, verify_checksums: bool = True) -> Recordi
 
 
 def _read_log(
-    path: Path, full_scale_kpa: float, complete: bool = True
+    path: Path,
+    full_scale_kpa: float,
+    complete: bool = True,
+    columns: tuple[str, ...] = LOG_COLUMNS,
 ) -> dict[str, NDArray[np.float64]]:
+    """The pressure log's ``columns`` by name, checked row by row (times [s] and frame
+    numbers increase, pressures [kPa] inside the valve's range; only the actual pressures
+    and the truth may be NaN); a torn last row is dropped from an incomplete recording."""
     rows: list[list[float]] = []
-    for line, values in numeric_rows(path, LOG_COLUMNS, torn_tail_ok=not complete, logged=True):
-        for name, value in zip(LOG_COLUMNS, values, strict=True):
+    for line, values in numeric_rows(path, columns, torn_tail_ok=not complete, logged=True):
+        for name, value in zip(columns, values, strict=True):
             if math.isnan(value) and not name.startswith(
                 ("p1_actual", "p2_actual", "p3_actual", "true_")
             ):
@@ -394,23 +503,39 @@ def _read_log(
     if not rows:
         raise RecordingError(f"{path}: no samples")
     table = np.array(rows)
-    return {name: table[:, i] for i, name in enumerate(LOG_COLUMNS)}
+    return {name: table[:, i] for i, name in enumerate(columns)}
 
 
 # -- datasets --------------------------------------------------------------------------------
 def extract_dataset(
     recording: Recording,
-    measure: Callable[[Frameset], Measurement],
+    measure: Callable[[Frameset], Measurement | SpatialMeasurement],
     progress: bool = False,
-    on_frame: Callable[[int, Frameset, Measurement], None] | None = None,
+    on_frame: Callable[[int, Frameset, Measurement | SpatialMeasurement], None] | None = None,
+    schema: Schema | None = None,
 ) -> tuple[Dataset, list[tuple[int, str]]]:
-    """Measure every recorded frame and pair it with its pressures, in the planar schema
-    (:data:`pdmap.acquisition.schema.PLANAR`: p23 is the mean of p2 and p3).
+    """Measure every recorded frame and pair it with its pressures [kPa], in the recording's
+    schema (:attr:`Recording.schema`): a planar recording's measured (λ [mm], κ [1/mm]) in
+    :data:`pdmap.acquisition.schema.PLANAR` (p23 is the mean of p2 and p3), a spatial one's
+    (λ [mm], κx, κy [1/mm]) in :data:`pdmap.acquisition.schema.SPATIAL` (the three pressures
+    as the valves measured them, else as commanded).
 
-    Returns the dataset, with each row's time and a run id that changes at every
-    frame left out, and the frames that were flagged (frame number, reason),
-    which are left out, never silently measured.
+    ``measure`` must give :class:`pdmap.vision.Measurement` for a planar recording and
+    :class:`pdmap.vision3d.SpatialMeasurement` for a spatial one
+    (:meth:`Recording.frame_measurer` gives the right one); ``schema``, if given, is the
+    schema the caller expects, and must be the recording's. Returns the dataset, with each
+    row's time [s] and a run id that changes at every frame left out, and the frames that
+    were flagged (frame number, reason), which are left out, never silently measured.
     """
+    target = recording.schema
+    kind = "spatial (format 2)" if recording.spatial else "planar (format 1)"
+    if schema is not None and schema.names != target.names:
+        raise RecordingError(
+            f"{recording.folder}: a {kind} recording gives a {target.name} dataset "
+            f"({', '.join(target.names)}), not the {schema.name} one asked for "
+            f"({', '.join(schema.names)})"
+        )
+    expected = SpatialMeasurement if recording.spatial else Measurement
     rows, shapes, frames, flagged = [], [], [], []
     seen = 0
     bar = tqdm(recording.framesets(), total=len(recording), desc="replay", disable=not progress)
@@ -420,13 +545,23 @@ def extract_dataset(
             continue
         seen += 1
         m = measure(frameset)
+        if not isinstance(m, expected):
+            raise RecordingError(
+                f"{recording.folder}: frame {frameset.frame_number} of a {kind} recording was "
+                f"measured as a {type(m).__name__}, not a {expected.__name__} (measure a planar "
+                "recording with pdmap.vision, a spatial one with pdmap.vision3d: "
+                "Recording.frame_measurer gives the right one)"
+            )
         if on_frame is not None:
             on_frame(i, frameset, m)
         if not m.found:
             flagged.append((frameset.frame_number, m.reason))
             continue
         rows.append(i)
-        shapes.append((m.lambda_mm, m.kappa_per_mm))
+        if recording.spatial:
+            shapes.append((m.lambda_mm, m.kappa_x_per_mm, m.kappa_y_per_mm))
+        else:
+            shapes.append((m.lambda_mm, m.kappa_per_mm))
         frames.append(frameset.frame_number)
     if recording.complete and seen != len(recording):
         raise RecordingError(
@@ -447,13 +582,13 @@ def extract_dataset(
             f"{recording.folder}: no frame could be measured ({len(flagged)} flagged, first: "
             f"{flagged[0][1] if flagged else 'none delivered'}): no dataset to write"
         )
-    X = PLANAR.vector(recording.pressures_kpa[rows], np.array(shapes))
+    X = target.vector(recording.pressures_kpa[rows], np.array(shapes))
     dataset = Dataset(
         X,
         np.array(frames, dtype=np.int64),
         recording.log["time_s"][rows],
         run_ids_at_gaps(rows),
-        PLANAR,
+        target,
     )
     return dataset, flagged
 
@@ -463,3 +598,67 @@ def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
     ``<recording>_noise<k>.csv`` otherwise, so that a replay with other settings never
     replaces the shipped dataset by accident."""
     return f"{recording}.csv" if noise_seed == 0 else f"{recording}_noise{noise_seed}.csv"
+
+
+# -- the shipped spatial babbling -------------------------------------------------------------
+#: The shipped spatial recording's camera: a D435 colour stream at 424x240 (fx = fy = 307.5 px,
+#: the field of view of 640x480 at fx = 615 px, widened to 16:9), which keeps its camera.db3
+#: under 16 MB while vision3d meets its targets.
+SPATIAL_BABBLING_INTRINSICS = CameraIntrinsics(424, 240, 307.5, 307.5, 212.0, 120.0)
+#: Samples of the shipped spatial babbling (at 4 Hz: 7.5 min).
+SPATIAL_BABBLING_SAMPLES = 1800
+
+
+def record_spatial_babbling(
+    folder: str | Path,
+    n_samples: int = SPATIAL_BABBLING_SAMPLES,
+    seed: int = 0,
+    intrinsics: CameraIntrinsics = SPATIAL_BABBLING_INTRINSICS,
+    progress: bool = False,
+) -> Path:
+    """Record :func:`pdmap.acquisition.babbling.spatial_babbling` (``n_samples`` at 4 Hz, up to
+    100 kPa, ramps at the paper's slow rate, waypoints seeded by ``seed``) on a
+    :class:`SpatialSimulatedRig` whose segment has the fabrication errors of ``seed``,
+    filmed by the default :class:`render.SpatialScene` camera pose at ``intrinsics`` [px],
+    into the new folder ``folder`` (a format-2 recording); returns the folder.
+    ``data/raw/babbling_spatial`` is ``record_spatial_babbling(folder)``.
+    """
+    sample_rate_hz, max_pressure_kpa = 4.0, 100.0
+    times, commands = babbling.spatial_babbling(
+        n_samples, sample_rate_hz, max_pressure_kpa, seed=seed
+    )
+    protocol = {
+        "name": "spatial_babbling",
+        "n_samples": n_samples,
+        "sample_rate_hz": sample_rate_hz,
+        "max_pressure_kpa": max_pressure_kpa,
+        "rate_kpa_per_s": babbling.SLOW_RATE_KPA_PER_S,
+    }
+    segment = SimulatedSegment.with_fabrication_errors(seed)
+    scene = render.SpatialScene(intrinsics=intrinsics)
+    return record(
+        lambda camera: SpatialSimulatedRig(segment, scene=scene, record_to=camera),
+        folder,
+        times,
+        commands,
+        protocol,
+        seed=seed,
+        progress=progress,
+    )
+
+
+def write_recording_dataset(
+    folder: str | Path, path: str | Path, noise_seed: int = 0, progress: bool = False
+) -> tuple[Dataset, list[tuple[int, str]]]:
+    """Replay a recording loss-free (:func:`load_recording`), measure it
+    (:meth:`Recording.frame_measurer`, camera noise from ``noise_seed`` on simulated frames)
+    and write its dataset to ``path`` (:func:`write_dataset`); returns the dataset and the
+    flagged frames (frame number, reason). ``data/processed/babbling_spatial.csv`` is
+    ``write_recording_dataset("data/raw/babbling_spatial", ...)``.
+    """
+    recording = load_recording(folder)
+    dataset, flagged = extract_dataset(
+        recording, recording.frame_measurer(noise_seed), progress=progress
+    )
+    write_dataset(path, dataset)
+    return dataset, flagged

@@ -7,7 +7,9 @@ A rig is a context manager that vents every chamber on every exit path
         rig.command([60, 20, 20]); rig.advance(0.25); capture = rig.capture()
 
 * :class:`SimulatedRig`: the simulated segment behind the valve model,
-  seen by a virtual RealSense (a pyrealsense2 software device).
+  seen by a virtual RealSense (a pyrealsense2 software device) facing its
+  bending plane; :class:`SpatialSimulatedRig`: the same segment bent in any
+  direction, seen in 3-D (colour + depth) by a camera anywhere around it.
 * :class:`LabRig`: Festo VPPE valves on Phidget22 outputs and a live RealSense,
   configured by a lab file (:mod:`pdmap.hardware.lab_config`).
 """
@@ -34,6 +36,7 @@ from pdmap.physics import kinematics
 from pdmap.physics.dynamics import Dynamics, SegmentSimulation
 from pdmap.physics.robot import SimulatedSegment
 from pdmap.vision import Calibration
+from pdmap.vision3d import SpatialCalibration
 
 # the lab configuration lives in pdmap.hardware.lab_config; its names stay importable from here
 __all__ = [
@@ -43,6 +46,7 @@ __all__ = [
     "LabRig",
     "Rig",
     "SimulatedRig",
+    "SpatialSimulatedRig",
     "load_lab_config",
 ]
 
@@ -53,7 +57,7 @@ class Capture:
 
     frames: Frameset
     actual_kpa: NDArray[np.float64] | None
-    truth: dict[str, float] | None = None  # simulator only: the true λ, κ
+    truth: dict[str, float] | None = None  # simulator only: the true λ, κ (or λ, κx, κy)
 
 
 class Rig:
@@ -63,6 +67,8 @@ class Rig:
     calibration: Calibration
     #: True where frames come without sensor noise (rendered): measurers then add seeded noise.
     noise_free_frames: bool = False
+    #: True where the camera measures (λ, κx, κy) in 3-D (:mod:`pdmap.vision3d`), not (λ, κ).
+    spatial: bool = False
 
     def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -104,11 +110,7 @@ class SimulatedRig(Rig):
         self.dynamics = dynamics or Dynamics()
         self.scene = scene or render.Scene()
         self.max_pressure_kpa = self.segment.params.max_pressure_kpa
-        self.calibration = Calibration(
-            base_px=self.scene.base_pixel,
-            body_diameter_mm=2.0 * self.scene.body_radius_mm,
-            marker_diameter_mm=2.0 * self.scene.marker_radius_mm,
-        )
+        self.calibration = self._calibration()
         self.substep_s = substep_s
         self._sim = SegmentSimulation(self.segment, self.dynamics)
         self._command = np.zeros(3)
@@ -116,6 +118,14 @@ class SimulatedRig(Rig):
         self._time_s = 0.0
         self._camera = VirtualCamera(self.scene.intrinsics, record_to=record_to)
         self._vented = False
+
+    def _calibration(self) -> Calibration:
+        """The planar vision's calibration of this rig's scene (exact: the base pixel, radii)."""
+        return Calibration(
+            base_px=self.scene.base_pixel,
+            body_diameter_mm=2.0 * self.scene.body_radius_mm,
+            marker_diameter_mm=2.0 * self.scene.marker_radius_mm,
+        )
 
     def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         self._command = clamp_pressure(pressures_kpa, self.max_pressure_kpa)
@@ -155,6 +165,49 @@ class SimulatedRig(Rig):
             "valve_full_scale_kpa": 200.0,  # the simulated valves are the 2-bar VPPE
             "calibration": asdict(self.calibration),
         }
+
+
+class SpatialSimulatedRig(SimulatedRig):
+    """The simulated segment bent in any direction, filmed in 3-D by a virtual D435.
+
+    As :class:`SimulatedRig` (valve model, dynamics, one colour + depth pair per
+    capture recorded through :class:`VirtualCamera`), but the frames are those of
+    :func:`render.render_spatial` seen from ``scene``'s camera pose, the calibration is
+    the scene's exact :class:`pdmap.vision3d.SpatialCalibration`, and the truth of a
+    capture is λ [mm], κx and κy [1/mm] (the simulator's state, in the base frame).
+    """
+
+    spatial = True
+
+    def __init__(
+        self,
+        segment: SimulatedSegment | None = None,
+        dynamics: Dynamics | None = None,
+        scene: render.SpatialScene | None = None,
+        record_to: str | Path | None = None,
+        substep_s: float = 0.05,
+    ) -> None:
+        super().__init__(segment, dynamics, scene or render.SpatialScene(), record_to, substep_s)
+
+    def _calibration(self) -> SpatialCalibration:
+        """The scene's exact 3-D calibration (its camera pose and the robot's radii)."""
+        return self.scene.calibration()
+
+    def capture(self) -> Capture:
+        lam, kx, ky = self._q
+        backbone = kinematics.backbone(lam, np.hypot(kx, ky), np.arctan2(ky, kx), n_points=80)
+        color, depth = render.render_spatial(self.scene, backbone)
+        frames = self._camera.push(color, depth, timestamp_ms=1e3 * self._time_s)
+        truth = {"lambda_mm": float(lam), "kappa_x_per_mm": float(kx), "kappa_y_per_mm": float(ky)}
+        return Capture(frames, self._p_valve.copy(), truth)
+
+    def describe(self) -> dict[str, Any]:
+        """Provenance for recording.json: as :meth:`SimulatedRig.describe` (the scene there
+        holds the camera pose: rotation and translation [mm] of the base frame in camera
+        coordinates, the intrinsics [px] and the radii [mm]; the calibration is the
+        :class:`pdmap.vision3d.SpatialCalibration`), and ``vision``, the module that
+        measures its frames."""
+        return {**super().describe(), "vision": "pdmap.vision3d"}
 
 
 # -- the lab ---------------------------------------------------------------------------------
