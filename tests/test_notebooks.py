@@ -54,6 +54,14 @@ SMALL = {
         "n_unchanged_runs": 1,
     },
     "07_control": {"n_targets": 4, "map_side": 16, "sweep_points": 3, "max_corrections": 2},
+    "08_3d_motions": {
+        "n_samples": 500,
+        "rate_kpa_per_s": 40.0,
+        "n_targets": 30,
+        "map_side": 10,
+        "workspace_points": 4,
+        "trajectory_points": 8,
+    },
     "09_hysteresis_and_memory": {
         "n_runs": 1,
         "n_samples": 200,
