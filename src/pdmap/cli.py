@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -36,8 +35,8 @@ from pdmap._repo import paths
 from pdmap.calibrate import calibration_from_frames
 from pdmap.errors import RecordingError, ValveError
 from pdmap.hardware.camera import LiveCamera
-from pdmap.hardware.lab_config import LabConfig, load_lab_config
-from pdmap.hardware.valves import ValveBank, voltage_to_pressure
+from pdmap.hardware.lab_config import LabConfig, load_lab_config, valve_bank
+from pdmap.hardware.valves import voltage_to_pressure
 
 #: What ``jog`` holds a chamber for, unless told [s].
 JOG_HOLD_S = 2.0
@@ -83,12 +82,12 @@ def jog(
         raise ValueError(f"the hold must lie in 0-60 s, got {hold_s}")
     wanted = np.zeros(len(config.outputs))
     wanted[chamber - 1] = pressure_kpa
-    bank = _valves(config, valve_api)
+    bank = valve_bank(config, valve_api)
     try:
         volts = bank.set_pressures(wanted)
         # what the valves were told
         sent = voltage_to_pressure(volts, config.full_scale_kpa, config.valve.setpoint_v[1])
-        _hold(bank, hold_s, config.failsafe_ms)
+        bank.hold(hold_s)
         actual = bank.actual_pressures()
     finally:
         bank.vent()
@@ -102,37 +101,17 @@ def calibrate(
     chamber vented, then one with chamber 1 at ``pressure_kpa`` after ``settle_s``; vents."""
     if not np.isfinite(pressure_kpa) or pressure_kpa <= 0:
         raise ValueError(f"the pressure must be a finite number > 0 kPa, got {pressure_kpa}")
-    bank = _valves(config, valve_api)
+    bank = valve_bank(config, valve_api)
     try:
         bank.set_pressures(np.zeros(len(config.outputs)))
-        _hold(bank, settle_s, config.failsafe_ms)
+        bank.hold(settle_s)
         rest = camera.grab()
         bank.set_pressures(np.eye(len(config.outputs))[0] * pressure_kpa)
-        _hold(bank, settle_s, config.failsafe_ms)
+        bank.hold(settle_s)
         bent = camera.grab()
     finally:
         bank.vent()
     return calibration_from_frames(rest, bent, like=config.calibration)
-
-
-def _valves(config: LabConfig, valve_api: Any) -> ValveBank:
-    return ValveBank(
-        list(config.outputs),
-        config.valve,
-        config.max_pressure_kpa,
-        inputs=list(config.inputs) or None,
-        input_gain=config.input_gain,
-        failsafe_ms=config.failsafe_ms,
-        api=valve_api,
-    )
-
-
-def _hold(bank: ValveBank, seconds: float, failsafe_ms: int) -> None:
-    """Wait ``seconds``, refreshing the failsafe well within its period."""
-    end = time.monotonic() + seconds
-    while (left := end - time.monotonic()) > 0:
-        bank.refresh()
-        time.sleep(min(left, failsafe_ms / 4000.0))
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -27,3 +27,31 @@ def contiguous_folds(n_samples: int, n_folds: int) -> list[NDArray[np.bool_]]:
         mask[start:stop] = True
         folds.append(mask)
     return folds
+
+
+def held_out_runs(
+    n_rows: int, share: float, seed: int, run_id: NDArray | None = None
+) -> NDArray[np.bool_]:
+    """Which of ``n_rows`` rows to hold out ``(n_rows,)``: whole runs (``run_id``, one per
+    row; seeded, the runs in a random order until ``share`` of the rows is reached, never
+    all of them), or, for a single run, one seeded contiguous block of ``share`` of the
+    rows: the neighbours of a held-out sample on its ramp are nearly the same point, and a
+    random split would leak them into training."""
+    if not 0 < share < 1:
+        raise ValueError(f"share must lie in (0, 1), got {share}")
+    runs = np.zeros(n_rows, dtype=np.int64) if run_id is None else np.asarray(run_id)
+    if runs.shape != (n_rows,):
+        raise ValueError(f"run_id must give one run per row ({n_rows},), got {runs.shape}")
+    rng = np.random.default_rng(seed)
+    labels = np.unique(runs)
+    held = np.zeros(n_rows, dtype=bool)
+    if len(labels) >= 2:
+        for label in rng.permutation(labels):
+            if held.mean() >= share or (held | (runs == label)).all():
+                break
+            held |= runs == label
+        return held
+    folds = round(1 / share)
+    if n_rows < 2 * folds:
+        raise ValueError(f"{n_rows} samples are too few to hold out {share:.0%} as a block")
+    return contiguous_folds(n_rows, folds)[int(rng.integers(folds))]

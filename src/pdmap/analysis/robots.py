@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
 from pdmap.acquisition import babbling
-from pdmap.acquisition.folds import contiguous_folds
+from pdmap.acquisition.folds import held_out_runs
 from pdmap.acquisition.schema import PLANAR
 from pdmap.physics import kinematics
 from pdmap.physics.dynamics import Dynamics, SegmentSimulation
@@ -266,31 +266,10 @@ def split_held_out(
     X: NDArray, share: float = 0.2, seed: int = 0, run_id: ArrayLike | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """For a robot without a simulator behind it: held-out samples that a map trained on
-    the rest has not seen nearby. Returns the training rows and the held-out pressures
-    ``(m, 2)`` and shapes ``(m, 2)``, the measured ones standing in for the truth.
-
-    Whole runs are held out (``run_id``, one per row; seeded, the runs in a random order
-    until ``share`` of the samples is reached), or, for a single run, one seeded
-    contiguous block of ``share`` of the rows: the neighbours of a held-out sample on
-    its ramp are nearly the same point, and a random split would leak them into training.
-    """
-    if not 0 < share < 1:
-        raise ValueError(f"share must lie in (0, 1), got {share}")
+    the rest has not seen nearby (whole runs, or one contiguous block of a single run:
+    :func:`pdmap.acquisition.folds.held_out_runs`). Returns the training rows and the
+    held-out pressures ``(m, 2)`` and shapes ``(m, 2)``, the measured ones standing in
+    for the truth."""
     X = np.asarray(X, dtype=float)
-    runs = np.zeros(len(X), dtype=np.int64) if run_id is None else np.asarray(run_id)
-    if runs.shape != (len(X),):
-        raise ValueError(f"run_id must give one run per row ({len(X)},), got {runs.shape}")
-    rng = np.random.default_rng(seed)
-    labels = np.unique(runs)
-    held = np.zeros(len(X), dtype=bool)
-    if len(labels) >= 2:
-        for label in rng.permutation(labels):
-            if held.mean() >= share or (held | (runs == label)).all():
-                break
-            held |= runs == label
-    else:
-        folds = round(1 / share)
-        if len(X) < 2 * folds:
-            raise ValueError(f"{len(X)} samples are too few to hold out {share:.0%} as a block")
-        held = contiguous_folds(len(X), folds)[int(rng.integers(folds))]
+    held = held_out_runs(len(X), share, seed, run_id)
     return X[~held], X[np.ix_(held, P)], X[np.ix_(held, Q)]

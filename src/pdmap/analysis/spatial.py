@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import checks
-from pdmap.acquisition.folds import contiguous_folds
+from pdmap.acquisition.folds import held_out_runs
 from pdmap.acquisition.schema import SPATIAL, Schema
 from pdmap.analysis.metrics import percent_of_range, summarise
 from pdmap.physics import kinematics
@@ -276,24 +276,7 @@ def split_held_out(
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or X.shape[1] != len(SPATIAL):
         raise ValueError(f"expected spatial rows (n, {len(SPATIAL)}), got {X.shape}")
-    if not 0 < share < 1:
-        raise ValueError(f"share must lie in (0, 1), got {share}")
-    runs = np.zeros(len(X), dtype=np.int64) if run_id is None else np.asarray(run_id)
-    if runs.shape != (len(X),):
-        raise ValueError(f"run_id must give one run per row ({len(X)},), got {runs.shape}")
-    rng = np.random.default_rng(seed)
-    labels = np.unique(runs)
-    held = np.zeros(len(X), dtype=bool)
-    if len(labels) >= 2:
-        for label in rng.permutation(labels):
-            if held.mean() >= share or (held | (runs == label)).all():
-                break
-            held |= runs == label
-    else:
-        folds = round(1 / share)
-        if len(X) < 2 * folds:
-            raise ValueError(f"{len(X)} samples are too few to hold out {share:.0%} as a block")
-        held = contiguous_folds(len(X), folds)[int(rng.integers(folds))]
+    held = held_out_runs(len(X), share, seed, run_id)
     return X[~held], X[np.ix_(held, P)], X[np.ix_(held, Q)]
 
 

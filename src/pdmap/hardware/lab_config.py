@@ -57,7 +57,7 @@ from pydantic import (
 )
 
 from pdmap import checks
-from pdmap.hardware.valves import FAILSAFE_RANGE_MS, Channel, ValveModel, valve_model
+from pdmap.hardware.valves import FAILSAFE_RANGE_MS, Channel, ValveBank, ValveModel, valve_model
 from pdmap.vision import Calibration, Segmentation
 
 
@@ -437,3 +437,16 @@ def _unknown_key(loc: tuple) -> str:
         home = homes[0].replace("[]", "[i]")
         return f"misplaced: this key belongs under {home or 'the top level'!r}"
     return f"unknown key; allowed here: {allowed}"
+
+
+def valve_bank(config: LabConfig, api: Any = None) -> ValveBank:
+    """The configuration's valves, opened (``api``: stand-ins for the Phidget22 classes)."""
+    return ValveBank(
+        list(config.outputs),
+        config.valve,
+        config.max_pressure_kpa,
+        inputs=list(config.inputs) or None,
+        input_gain=config.input_gain,
+        failsafe_ms=config.failsafe_ms,
+        api=api,
+    )

@@ -17,7 +17,6 @@ A rig is a context manager that vents every chamber on every exit path
 from __future__ import annotations
 
 import atexit
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Self
@@ -27,11 +26,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from pdmap.hardware import render
 from pdmap.hardware.camera import Frameset, LiveCamera, VirtualCamera
-from pdmap.hardware.lab_config import LAB_CONFIG_KEYS, LabConfig, load_lab_config
-from pdmap.hardware.valves import (
-    ValveBank,
-    clamp_pressure,
-)
+from pdmap.hardware.lab_config import LAB_CONFIG_KEYS, LabConfig, load_lab_config, valve_bank
+from pdmap.hardware.valves import clamp_pressure
 from pdmap.physics import kinematics
 from pdmap.physics.dynamics import Dynamics, SegmentSimulation
 from pdmap.physics.robot import SimulatedSegment
@@ -227,15 +223,7 @@ class LabRig(Rig):
         self.config = config
         self.max_pressure_kpa = config.max_pressure_kpa
         self.calibration = config.calibration
-        self._valves = ValveBank(
-            list(config.outputs),
-            config.valve,
-            config.max_pressure_kpa,
-            inputs=list(config.inputs) or None,
-            input_gain=config.input_gain,
-            failsafe_ms=config.failsafe_ms,
-            api=valve_api,
-        )
+        self._valves = valve_bank(config, valve_api)
         # vent at interpreter exit too; SIGINT and SIGTERM vent before they raise (the
         # valve bank guards them), so every `with`/`finally` block runs on vented valves
         # (a hard kill is left to the hardware failsafe)
@@ -259,10 +247,7 @@ class LabRig(Rig):
 
     def advance(self, dt_s: float) -> None:
         """Wait dt_s in real time, refreshing the failsafe well within its period."""
-        end = time.monotonic() + dt_s
-        while (left := end - time.monotonic()) > 0:
-            self._valves.refresh()
-            time.sleep(min(left, self.config.failsafe_ms / 4000.0))
+        self._valves.hold(dt_s)
 
     def capture(self) -> Capture:
         frames = self._camera.grab()

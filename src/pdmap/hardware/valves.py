@@ -433,6 +433,14 @@ class ValveBank:
                     ch.resetFailsafe()
             self._last_refresh = time.monotonic()
 
+    def hold(self, seconds: float) -> None:
+        """Wait ``seconds`` in real time, holding the setpoints: the failsafe is refreshed
+        four times per period."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self.refresh()
+            time.sleep(min(left, self.failsafe_ms / 4000.0))
+
     def actual_pressures(self) -> NDArray[np.float64] | None:
         """Pressures from the valves' actual-value outputs, or None without inputs."""
         if not self._inputs:
