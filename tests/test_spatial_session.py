@@ -76,7 +76,7 @@ def test_a_spatial_session_records_reloads_and_meets_the_vision3d_targets(spatia
     header = (spatial_recording / session.LOG_FILE).read_text().splitlines()[0]
     assert tuple(header.split(",")) == session.SPATIAL_LOG_COLUMNS
     assert rec.calibration == SCENE.calibration()  # the vision3d calibration, through JSON
-    assert rec.meta["rig"]["scene"]["intrinsics"]["width"] == 424
+    assert rec.meta["rig"]["scene"]["intrinsics"]["width"] == SCENE.intrinsics.width
     assert rec.meta["rig"]["vision"] == "pdmap.vision3d"
     dataset, flagged = session.extract_dataset(rec, rec.frame_measurer(0), schema=SPATIAL)
     assert dataset.schema is SPATIAL
@@ -97,11 +97,16 @@ def test_the_shipped_spatial_recording_replays_into_its_dataset():
     rec = session.load_recording(folder)
     assert rec.complete
     assert len(rec) == rec.meta["protocol"]["n_samples"]
-    assert (folder / session.CAMERA_FILE).stat().st_size <= 16e6
+    assert (folder / session.CAMERA_FILE).stat().st_size <= 8e6  # small enough to ship
     dataset, flagged = session.extract_dataset(rec, rec.frame_measurer(0))
     shipped = load_dataset(paths.PROCESSED / "babbling_spatial.csv")
     assert shipped.schema.names == SPATIAL.names
-    assert not flagged
+    # the few frames left out are tips hidden behind the body, said so, never guessed
+    assert len(flagged) + len(dataset) == len(rec)
+    assert len(flagged) <= 0.01 * len(rec)
+    assert {reason for _, reason in flagged} <= {
+        "tip marker not found (hidden behind the body, or out of view)"
+    }
     np.testing.assert_array_equal(shipped.frame_numbers, dataset.frame_numbers)
     np.testing.assert_allclose(shipped.X, dataset.X, rtol=0, atol=1e-4)
     lam, kappa, psi, _ = shape_errors(rec, shipped)

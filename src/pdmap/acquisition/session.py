@@ -601,12 +601,14 @@ def dataset_file_name(recording: str, noise_seed: int = 0) -> str:
 
 
 # -- the shipped spatial babbling -------------------------------------------------------------
-#: The shipped spatial recording's camera: a D435 colour stream at 424x240 (fx = fy = 307.5 px,
-#: the field of view of 640x480 at fx = 615 px, widened to 16:9), which keeps its camera.db3
-#: under 16 MB while vision3d meets its targets.
-SPATIAL_BABBLING_INTRINSICS = CameraIntrinsics(424, 240, 307.5, 307.5, 212.0, 120.0)
-#: Samples of the shipped spatial babbling (at 4 Hz: 7.5 min).
-SPATIAL_BABBLING_SAMPLES = 1800
+#: The shipped spatial recording's camera: 368x208 at fx = fy = 266.9 px (the field of view of
+#: a D435's 424x240 colour stream at 307.5 px, with fewer pixels), so that its camera.db3 stays
+#: small while vision3d meets its targets.
+SPATIAL_BABBLING_INTRINSICS = CameraIntrinsics(368, 208, 266.9, 266.9, 184.0, 104.0)
+#: Samples of the shipped spatial babbling (at 4 Hz: 5 min; the schedule's fixed part needs
+#: 1,125). 1,200 pairs at 368x208 make a 6.8 MB camera file (1,800 at 424x240 made 15 MB,
+#: most of it per-frame overhead of the recording format), and vision3d keeps its targets.
+SPATIAL_BABBLING_SAMPLES = 1200
 
 
 def record_spatial_babbling(
