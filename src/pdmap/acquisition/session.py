@@ -333,35 +333,10 @@ class Recording:
         :mod:`pdmap.vision3d` for a spatial recording): a simulated rig's are noise-free,
         so seeded camera noise is added first; a real camera's are measured as they are.
         """
-        simulated = self.meta["rig"].get("kind") == "simulated"
-        if self.spatial:
-            if simulated:
-                return noisy_measure_spatial(self.calibration, noise_seed)
-            return lambda frames: vision3d.measure(frames, self.calibration)
-        if simulated:
+        if self.meta["rig"].get("kind") == "simulated":
             return noisy_measure(self.calibration, noise_seed)
-        return lambda frames: vision.measure(frames, self.calibration)
-
-
-def noisy_measure_spatial(
-    calibration: SpatialCalibration,
-    seed: int,
-    grey_sigma: float = 4.0,
-    depth_sigma_mm: float = 1.0,
-) -> Callable[[Frameset], SpatialMeasurement]:
-    """A 3-D frame measurer (:func:`pdmap.vision3d.measure`) that first adds seeded camera
-    noise (σ ``grey_sigma`` grey levels on colour, ``depth_sigma_mm`` on depth) to noise-free
-    frames, drawn from (seed, frame number) (:class:`render.CameraNoise`), so a replay gives
-    the same dataset whatever order or subset of frames it sees."""
-    noise = render.CameraNoise(seed, grey_sigma, depth_sigma_mm)
-
-    def measure(frames: Frameset) -> SpatialMeasurement:
-        frames.color_bgr, frames.depth_raw = noise(
-            frames.color_bgr, frames.depth_raw, frames.frame_number
-        )
-        return vision3d.measure(frames, calibration)
-
-    return measure
+        measured = vision3d.measure if self.spatial else vision.measure
+        return lambda frames: measured(frames, self.calibration)
 
 
 def calibration_from(cal: dict[str, Any]) -> Calibration:
