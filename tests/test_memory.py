@@ -73,7 +73,7 @@ def test_move_history_equals_with_history_of_the_sequence_it_makes():
 
 def _hysteretic_rows(n_runs: int, seed: int = 0):
     """A toy robot with memory: shape = (y1 + y2, y1 - y2) of a play of half-width 8 kPa per chamber."""
-    from pdmap.analysis import prandtl_ishlinskii as pi
+    from pdmap import prandtl_ishlinskii as pi
 
     rows, ids = [], []
     for run in range(n_runs):

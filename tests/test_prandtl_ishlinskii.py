@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdmap.analysis import prandtl_ishlinskii as pi
+from pdmap import prandtl_ishlinskii as pi
 
 
 def test_play_operator_by_hand():

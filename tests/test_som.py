@@ -255,7 +255,7 @@ def test_loading_an_unknown_version_or_a_damaged_file_fails_clearly(trained, tmp
     with np.load(path) as archive:
         arrays = dict(archive)
     arrays["metadata"] = np.frombuffer(
-        arrays["metadata"].tobytes().replace(b'"format_version": 4', b'"format_version": 99'),
+        arrays["metadata"].tobytes().replace(b'"format_version": 5', b'"format_version": 99'),
         dtype=np.uint8,
     )
     np.savez(tmp_path / "future.npz", **arrays)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from pdmap.acquisition.schema import PLANAR
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.tuning import Completer, Tuned, cross_validate, setting_key
 from pdmap.som import SOM, local_linear
@@ -290,7 +291,10 @@ def _describe(setting: dict) -> str:
 
 def _som_predictor(method: str, rows: int = 60, smoothing: str | None = "cv") -> Predictor:
     def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
-        som = SOM(rows, rows, seed=seed, smoothing=smoothing).fit(X)
+        # the columns named, so that the default read-out's memory knows the pressures
+        som = SOM(rows, rows, seed=seed, smoothing=smoothing).fit(
+            X, feature_names=list(PLANAR.names)
+        )
 
         def complete(query: NDArray) -> NDArray:
             return som.complete(query, method=method, on_outside="ignore")

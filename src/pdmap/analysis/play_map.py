@@ -1,7 +1,7 @@
 """A map with memory in play operators: the pressures a static map sees are compensated first.
 
 The memory of a rate-independent hysteresis is the state of its plays: a
-Prandtl-Ishlinskii model (:mod:`pdmap.analysis.prandtl_ishlinskii`) fitted to
+Prandtl-Ishlinskii model (:mod:`pdmap.prandtl_ishlinskii`) fitted to
 the babbling turns each run of commanded pressures p into effective pressures
 y = Σ_i w_i F_{r_i}[p], and the map is trained on [y, shape] instead of
 [p, shape]: one shape per y again, a static map's question. Forward, the shape
@@ -19,16 +19,13 @@ SOM it keeps what the map gives (U-matrix, :meth:`~pdmap.SOM.outside`).
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pdmap import checks
-from pdmap.acquisition.history import series_starts
+from pdmap import checks, prandtl_ishlinskii
 from pdmap.acquisition.schema import PLANAR, Schema
-from pdmap.analysis import prandtl_ishlinskii
 from pdmap.analysis.baselines import Predictor
 from pdmap.analysis.memory import Inversion, MapWithMemory, Move, fit_predictor, lattice_shape
 from pdmap.som import SOM
@@ -83,13 +80,7 @@ class PlayMap(MapWithMemory):
         return self._effective(self._pressure_run(pressures_kpa), series)
 
     def _effective(self, p: NDArray, series: ArrayLike | None) -> NDArray:
-        starts = np.zeros(len(p), dtype=int) if series is None else series_starts(series)
-        if len(starts) != len(p):
-            raise ValueError(f"series has {len(starts)} ids for {len(p)} rows")
-        bounds = [*np.flatnonzero(np.diff(starts, prepend=-1)), len(p)]
-        return np.vstack(
-            [self.compensation_.effective(p[a:b]) for a, b in itertools.pairwise(bounds)]
-        )
+        return self.compensation_.effective_runs(p, series)
 
     def forward(self, pressures_kpa: ArrayLike, series: ArrayLike | None = None) -> NDArray:
         """The shape ``(n, k)`` at every sample of runs of pressures ``(n, c)`` (from rest)."""

@@ -36,6 +36,7 @@ from pdmap.som import (
     files,
     kernels,
     local_linear,
+    memory,
     prediction,
     quality,
     smoothing,
@@ -61,6 +62,7 @@ PARAMETERS = (
     "eta",
     "init",
     "smoothing",
+    "memory",
 )
 #: Fitted attributes: the map's state, saved with it (pdmap.som.files) and replaced as a whole.
 FITTED = (
@@ -76,6 +78,8 @@ FITTED = (
     "trained_on_",
     "hits_",
     "smoothing_",
+    "compensation_",
+    "readout_offsets_",
 )
 
 
@@ -125,6 +129,15 @@ class SOM:
         read-out of pdmap 0.x). Training, the weights and everything drawn
         from them (U-matrix, hit map, the paper's nearest node) never change
         with it.
+    memory
+        ``"auto"`` (default): when ``fit`` knows which columns are the pressures
+        (``feature_names`` of a schema) and the read-out is smoothed, the
+        read-out answers for the steady state the pressures hold: each
+        sample's pressures are read out as their effective pressures under a
+        Prandtl-Ishlinskii model with creep fitted to the babbling in time
+        order (:mod:`pdmap.som.memory`), kept only if held-out runs show
+        hysteresis or creep. ``None``: the read-out takes the pressures as
+        recorded.
     seed
         Seeds the sample order of every epoch and the random initialisation;
         it is resolved in ``fit``, so fitting twice gives the same map.
@@ -160,13 +173,14 @@ class SOM:
         eta: float | None = None,
         init: str | ArrayLike = "pca",
         smoothing: float | str | None = "cv",
+        memory: str | None = "auto",
     ) -> None:
         self.rows, self.cols, self.seed = rows, cols, seed
         self.shape = _as_shape(shape)
         self.sigma, self.sigma_final = sigma, sigma_final
         self.gamma, self.gamma_final, self.eta = gamma, gamma_final, eta
         self.init = init if isinstance(init, str) else np.array(init, dtype=float)
-        self.smoothing = smoothing
+        self.smoothing, self.memory = smoothing, memory
         self._check_parameters()
         for name in FITTED:
             setattr(self, name, None)
@@ -318,6 +332,8 @@ class SOM:
                 raise ValueError(
                     f"smoothing must be 'cv', None or a finite number >= 0, got {value}"
                 )
+        if self.memory not in ("auto", None):
+            raise ValueError(f"memory must be 'auto' or None, got {self.memory!r}")
         training.check_gain("gamma", self.gamma)
         training.check_gain("gamma_final", self.gamma_final)
         training.check_eta(self.eta)
@@ -332,6 +348,8 @@ class SOM:
         shuffle: bool = True,
         progress: bool | None = None,
         feature_names: list[str] | None = None,
+        series: ArrayLike | None = None,
+        sample_interval_s: float = memory.DEFAULT_SAMPLE_INTERVAL_S,
         on_epoch: Callable[[int, SOM], None] | None = None,
     ) -> SOM:
         """Initialise on X (physical units, one sample per row) and train; returns the map.
@@ -341,7 +359,10 @@ class SOM:
         large data sets, so that a map of 35,000 samples trains in seconds, not a
         minute. ``shuffle`` presents each epoch's samples in a seeded random
         order (online only; ``False`` keeps the data order). ``feature_names``
-        name the columns, whose units are then checked (:mod:`pdmap.acquisition.schema`).
+        name the columns, whose units are then checked (:mod:`pdmap.acquisition.schema`);
+        they also tell the ``memory`` which columns are pressures. ``series`` (one id per
+        row; default one run) and ``sample_interval_s`` say how the rows were recorded:
+        in time order, runs each from the vented robot, rows ``sample_interval_s`` apart.
         ``on_epoch(e, som)`` is called after each epoch (e = 1, 2, ...) with the
         map being trained, e.g. to trace errors. ``progress``: a progress bar of the
         epochs (in a notebook or on the terminal); None shows it only for a fit that
@@ -357,6 +378,11 @@ class SOM:
             raise ValueError(f"{len(feature_names)} feature names for {data.shape[1]} columns")
         if feature_names is not None:  # their units checks (pdmap.acquisition.schema)
             Schema.from_names(feature_names).check(data, "training data")
+        if series is not None and np.shape(series) != (len(data),):
+            raise ValueError(
+                f"series must hold one id per row ({len(data)}), got {np.shape(series)}"
+            )
+        checks.positive("sample_interval_s", sample_interval_s)
         lo, hi = data.min(axis=0), data.max(axis=0)
         with np.errstate(over="ignore"):
             too_wide = ~np.isfinite(hi - lo)
@@ -372,14 +398,40 @@ class SOM:
         new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
         new.support_ = new._residuals(scaled)
         new.hits_ = new._hits(scaled)
+        read_as = new._fit_memory(data, scaled, series, sample_interval_s)
         if self.smoothing == "cv":
-            new.smoothing_, _ = smoothing.choose_smoothing(new._flat(), scaled, self.lattice.shape)
+            new.smoothing_, _ = smoothing.choose_smoothing(
+                new._flat(), scaled, self.lattice.shape, read_as=read_as
+            )
         else:
             new.smoothing_ = float(self.smoothing or 0.0)
         new.trained_on_ = files.training_key(
-            data, mode=mode, epochs=int(epochs), shuffle=shuffle, feature_names=new.feature_names
+            data,
+            mode=mode,
+            epochs=int(epochs),
+            shuffle=shuffle,
+            feature_names=new.feature_names,
+            series=None if series is None else np.asarray(series),
+            sample_interval_s=sample_interval_s,
         )
         return self._adopt(new)
+
+    def _fit_memory(
+        self, data: NDArray, scaled: NDArray, series: ArrayLike | None, interval_s: float
+    ) -> NDArray | None:
+        """Fit the read-out's memory (:mod:`pdmap.som.memory`) where it applies; returns the
+        samples as the read-out sees them (scaled), or None when it sees them as they are."""
+        inputs = memory.input_columns(self.feature_names)
+        self.compensation_ = self.readout_offsets_ = None
+        if self.memory is None or not self.smoothing or not inputs or len(inputs) == data.shape[1]:
+            return None
+        self.compensation_, offsets = memory.fit(data, inputs, series, interval_s)
+        if offsets is None:
+            return None
+        offsets = offsets / self.scale_
+        winners = kernels.nearest_nodes(self._flat(), scaled)[1]
+        self.readout_offsets_ = memory.node_offsets(winners, offsets, self.lattice.n_nodes)
+        return scaled + offsets
 
     def _start(self, data: NDArray) -> NDArray[np.float64]:
         """Set the column scaling, the random generator and the initial weights that
@@ -443,9 +495,22 @@ class SOM:
             on_epoch,
         )
         new.extend_support(new._residuals(scaled))
+        if new.readout_offsets_ is not None:  # the new samples: a run from the vented robot
+            new.readout_offsets_ = new._merged_offsets(scaled)
         new.hits_ = new._hits(scaled, new.hits_)
         new.trained_on_ = None  # no longer the map of one fit
         return self._adopt(new)
+
+    def _merged_offsets(self, scaled: NDArray) -> NDArray:
+        """The memory's node offsets with those of new samples (scaled, one run) merged in."""
+        inputs = list(memory.input_columns(self.feature_names))
+        p = self.offset_[inputs] + self.scale_[inputs] * scaled[:, inputs]
+        offsets = np.zeros_like(scaled)
+        offsets[:, inputs] = (self.compensation_.effective(p) - p) / self.scale_[inputs]
+        winners = kernels.nearest_nodes(self._flat(), scaled)[1]
+        return memory.node_offsets(
+            winners, offsets, len(self.hits_), (self.hits_, self.readout_offsets_)
+        )
 
     def set_weights(self, weights: ArrayLike, samples_scaled: ArrayLike) -> SOM:
         """Install weights adapted outside ``fit`` (a dynamic SOM), ``(*shape, d)`` in scaled
@@ -501,9 +566,16 @@ class SOM:
         flat = self._flat()
         if not self.smoothing_ or self.hits_ is None:
             return flat
-        key = (hash(flat.tobytes()), hash(self.hits_.tobytes()), float(self.smoothing_))
+        d = self.readout_offsets_
+        key = (
+            hash(flat.tobytes()),
+            hash(self.hits_.tobytes()),
+            float(self.smoothing_),
+            None if d is None else hash(d.tobytes()),
+        )
         if getattr(self, "_readout", (None,))[0] != key:
-            readout = smoothing.smooth(flat, self.hits_, self.lattice.shape, self.smoothing_)
+            target = flat if d is None else flat + d  # the memory's read-out (pdmap.som.memory)
+            readout = smoothing.smooth(target, self.hits_, self.lattice.shape, self.smoothing_)
             self._readout = (key, readout)
         return self._readout[1]
 
@@ -737,11 +809,14 @@ class SOM:
         names = state.get("feature_names")
         if names is not None and len(names) != dim:
             raise ValueError(f"{len(names)} feature names for {dim} columns")
+        offsets = memory.check_state(
+            state.get("compensation_"), state.get("readout_offsets_"), (som.lattice.n_nodes, dim)
+        )
         for name in FITTED:
             setattr(som, name, state.get(name))
         som.weights_, som.offset_, som.scale_ = weights, arrays["offset_"], arrays["scale_"]
         som.n_updates_ = int(state.get("n_updates_") or 0)
-        som.hits_ = hits
+        som.hits_, som.readout_offsets_ = hits, offsets
         som.smoothing_ = float(level or 0.0)  # maps of an older pdmap read out unsmoothed
         som.sigma_ = som.initial_sigma() if state.get("sigma_") is None else float(state["sigma_"])
         som.gamma_ = float(som.gamma) if state.get("gamma_") is None else float(state["gamma_"])

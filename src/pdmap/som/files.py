@@ -19,21 +19,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pdmap import atomic
+from pdmap.som import memory
 
 if TYPE_CHECKING:
     from pdmap.som.estimator import SOM
 
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 #: Versions :func:`load` reads (version 1 files carry no training support; versions 1 and 2
 #: hold 2-D lattices as rows and cols; before version 4 no hit counts and no smoothing, so
-#: such maps read out their weights unsmoothed).
-READABLE_VERSIONS = (1, 2, 3, 4)
+#: such maps read out their weights unsmoothed; before version 5 no memory, so such maps
+#: read out the pressures as recorded).
+READABLE_VERSIONS = (1, 2, 3, 4, 5)
 _ARRAYS = {
     "weights": "weights_",
     "offset": "offset_",
     "scale": "scale_",
     "support": "support_",
     "hits": "hits_",
+    "readout_offsets": "readout_offsets_",
 }
 
 
@@ -63,6 +66,7 @@ def save(som: SOM, path: str | Path) -> Path:
         "rng_state": state["rng_"].bit_generator.state if state["rng_"] is not None else None,
         "trained_on": state["trained_on_"],
         "smoothing_current": state["smoothing_"],
+        "compensation": memory.compensation_to_json(state["compensation_"]),
     }
     support = state["support_"] if state["support_"] is not None else np.zeros((0, metadata["dim"]))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -75,6 +79,7 @@ def save(som: SOM, path: str | Path) -> Path:
             scale=state["scale_"],
             support=support,
             hits=state["hits_"] if state["hits_"] is not None else np.zeros(0),
+            readout_offsets=_or_empty(state["readout_offsets_"]),
             metadata=np.frombuffer(json.dumps(metadata).encode(), dtype=np.uint8),
         )
     return path
@@ -98,7 +103,7 @@ def load(path: str | Path, cls: type[SOM]) -> SOM:
                 raise TypeError(f"a single array ({type(archive).__name__}), not a map archive")
             with archive:
                 arrays = {key: archive[key] for key in ("weights", "offset", "scale", "metadata")}
-                for key in ("support", "hits"):
+                for key in ("support", "hits", "readout_offsets"):
                     arrays[key] = archive[key] if key in archive.files else None
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: map file not found") from None
@@ -155,8 +160,13 @@ def _state(meta: dict, arrays: dict) -> dict:
         rng_=_generator(meta.get("rng_state")),
         trained_on_=meta.get("trained_on"),
         smoothing_=meta.get("smoothing_current"),
+        compensation_=memory.compensation_from_json(meta.get("compensation")),
     )
     return state
+
+
+def _or_empty(array: NDArray | None) -> NDArray:
+    return np.zeros(0) if array is None else array
 
 
 def _generator(saved: dict | None) -> np.random.Generator | None:
@@ -176,8 +186,16 @@ def training_key(X: NDArray, **fit_options: object) -> str:
     digest = hashlib.sha256(np.ascontiguousarray(X, dtype=np.float64).tobytes())
     digest.update(str(np.shape(X)).encode())
     digest.update(f"format {FORMAT_VERSION}".encode())  # a map of an older format is retrained
-    digest.update(json.dumps(fit_options, sort_keys=True, default=str).encode())
+    options = {k: _digest(v) if isinstance(v, np.ndarray) else v for k, v in fit_options.items()}
+    digest.update(json.dumps(options, sort_keys=True, default=str).encode())
     return digest.hexdigest()
+
+
+def _digest(array: NDArray) -> str:
+    """An array in a key by its contents (``str`` would elide the middle of a long one)."""
+    return hashlib.sha256(
+        np.ascontiguousarray(array).tobytes() + str(array.dtype).encode()
+    ).hexdigest()
 
 
 def load_or_fit(path: str | Path, som: SOM, X: NDArray, **fit_options: object) -> tuple[SOM, bool]:
@@ -191,10 +209,19 @@ def load_or_fit(path: str | Path, som: SOM, X: NDArray, **fit_options: object) -
     sample-order generator are the ones training left.
     """
     path = map_path(path)
-    options = {"mode": "online", "epochs": 100, "shuffle": True, "feature_names": None}
+    options = {
+        "mode": "online",
+        "epochs": 100,
+        "shuffle": True,
+        "feature_names": None,
+        "series": None,
+        "sample_interval_s": memory.DEFAULT_SAMPLE_INTERVAL_S,
+    }
     options |= {k: v for k, v in fit_options.items() if k in options}  # what changes training
     if options["feature_names"] is not None:
         options["feature_names"] = list(options["feature_names"])
+    if options["series"] is not None:
+        options["series"] = np.asarray(options["series"])
     wanted = training_key(np.asarray(X, dtype=float), **options)
     if path.is_file() and isinstance(som.init, str):
         saved = load(path, type(som))

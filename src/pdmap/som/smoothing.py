@@ -214,12 +214,20 @@ def _evenly(rows: NDArray) -> NDArray:
 
 
 def choose_smoothing(
-    weights: NDArray, samples: NDArray, shape: tuple[int, ...], n_folds: int = N_FOLDS
+    weights: NDArray,
+    samples: NDArray,
+    shape: tuple[int, ...],
+    n_folds: int = N_FOLDS,
+    read_as: NDArray | None = None,
 ) -> tuple[float, dict[float, float]]:
     """λ by cross-validation over ``n_folds`` contiguous blocks of ``samples`` (time order,
     scaled units): the λ whose smoothed map, read out as :meth:`pdmap.SOM.complete`
     reads it, predicts each column of the left-out samples from their other columns
     best, in RMS over samples and columns.
+
+    ``read_as`` (optional, like ``samples``): what each sample is read out as, e.g. with
+    the effective pressures of the read-out's memory (:mod:`pdmap.som.memory`): the maps
+    are smoothed from it and scored on it; each sample's node is found from ``samples``.
 
     Returns λ and the RMS error (scaled units) of every λ tried: :data:`COARSE`, then
     a decade on each side of the best, then half a decade on each side of the new best. With fewer
@@ -228,8 +236,9 @@ def choose_smoothing(
     if len(samples) < 2 * n_folds:
         return 0.0, {}
     winners = nearest_nodes(weights, samples)[1]
+    target = samples if read_as is None else read_as
     folds = [
-        (node_counts(winners[~test], samples[~test], len(weights)), _evenly(samples[test]))
+        (node_counts(winners[~test], target[~test], len(weights)), _evenly(target[test]))
         for test in contiguous_folds(len(samples), n_folds)
     ]
 

@@ -26,10 +26,12 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
+from threadpoolctl import ThreadpoolController
 
 from pdmap import checks
 from pdmap.acquisition.history import series_starts
@@ -172,10 +174,33 @@ class PressureCompensation:
         )
         return y, [r[-1] for r in ran]
 
+    @property
+    def is_identity(self) -> bool:
+        """Whether u = p always: all weight on r = 0 and no creep (what :func:`fit` returns
+        for a robot without hysteresis or creep)."""
+        return self.creep.fraction == 0 and all(
+            m.weights[0] == 1 and not any(m.weights[1:]) for m in self.models
+        )
+
     def effective(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         """u ``(n, c)`` along a run of pressures ``(n, c)`` that starts at rest."""
         y, _ = self._plays(_run(pressures_kpa, len(self.models)))
         return self.creep.apply(y, self.dt_s)[0]
+
+    def effective_runs(
+        self, pressures_kpa: ArrayLike, series: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """u ``(n, c)`` along runs of pressures ``(n, c)``, one per ``series`` id (default: one
+        run), each from rest."""
+        p = _run(pressures_kpa, len(self.models))
+        starts = np.zeros(len(p), dtype=int) if series is None else series_starts(series)
+        if len(starts) != len(p):
+            raise ValueError(f"series has {len(starts)} ids for {len(p)} rows")
+        bounds = [*np.flatnonzero(np.diff(starts, prepend=-1)), len(p)]
+        return np.vstack(
+            [self.effective(p[a:b]) for a, b in itertools.pairwise(bounds)]
+            or [np.zeros((0, len(self.models)))]
+        )
 
     def command(
         self,
@@ -301,14 +326,35 @@ def fit(
             features[c, start:stop] = play(p[start:stop, c], r, initial=np.zeros(m))
     scaled = (q - q.mean(axis=0)) / np.where(q.std(axis=0) > 0, q.std(axis=0), 1.0)
     fit_rows = _WeightFit(features, scaled, degree, runs, dt_s if creep else None)
-    everything = np.ones(len(p), dtype=bool)
+    with _blas().limit(limits=1, user_api="blas"):
+        fitted = _kept_or_identity(fit_rows, ids, runs, len(p))
+    weights, beta, tau = fitted
+    return PressureCompensation(
+        tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels)),
+        Creep(beta, tau),
+        dt_s,
+    )
+
+
+@lru_cache(maxsize=1)
+def _blas() -> ThreadpoolController:
+    """One BLAS thread for the fit's thousands of small least squares (734 x 15): 20x
+    faster than several threads on two cores, whose spinning dominates at this size."""
+    return ThreadpoolController()
+
+
+def _kept_or_identity(
+    fit_rows: _WeightFit, ids: NDArray, runs: NDArray, n: int
+) -> tuple[NDArray, float, float]:
+    """The fit on every row, if it predicts held-out runs (or halves) better; else the identity."""
+    everything = np.ones(n, dtype=bool)
     fitted, on_everything = fit_rows.fit(everything)
     identity = fit_rows.identity()
     lengths = np.diff(runs)
     folds = (
         [ids == run for run in np.unique(ids)]
         if len(lengths) > 1 and lengths.min() >= MIN_ROWS // 2
-        else [np.arange(len(p)) < len(p) // 2, np.arange(len(p)) >= len(p) // 2]
+        else [np.arange(n) < n // 2, np.arange(n) >= n // 2]
     )
     fitted_error = identity_error = 0.0
     for held in folds:  # each fold's search starts where the fit on everything ended
@@ -316,12 +362,7 @@ def fit(
         identity_error += fit_rows.error(identity, ~held, held)
     if not fitted_error < (1.0 - MIN_IMPROVEMENT) * identity_error:  # NaN and 0 included
         fitted = identity
-    weights, beta, tau = fitted
-    return PressureCompensation(
-        tuple(PrandtlIshlinskii(tuple(r), tuple(weights[c])) for c in range(n_channels)),
-        Creep(beta, tau),
-        dt_s,
-    )
+    return fitted
 
 
 #: The least weight of the direct path (r = 0) in a fitted model: Kuhnen's inverse divides
