@@ -125,3 +125,25 @@ def test_bad_memory_options_are_refused_clearly(hysteretic) -> None:
         SOM.from_state(state | {"compensation_": None})
     with pytest.raises(ValueError, match="readout_offsets_ must be finite"):
         SOM.from_state(state | {"readout_offsets_": state["readout_offsets_"][:-1]})
+
+
+def test_effective_pressures_close_the_hysteresis_loop(hysteretic) -> None:
+    _, X = hysteretic
+    som = SOM(SIDE, SIDE, seed=0).fit(X, feature_names=NAMES)
+    U = som.effective(X)
+    np.testing.assert_array_equal(U[:, 2:], X[:, 2:])
+
+    def residual_rms(pressures: np.ndarray) -> float:  # shape from pressures, cubic fit
+        p = pressures / 100.0
+        design = np.column_stack(
+            [p[:, 0] ** i * p[:, 1] ** j for i in range(4) for j in range(4 - i)]
+        )
+        shapes = (X[:, 2:] - X[:, 2:].mean(0)) / X[:, 2:].std(0)
+        fit, *_ = np.linalg.lstsq(design, shapes, rcond=None)
+        return float(np.sqrt(np.mean((design @ fit - shapes) ** 2)))
+
+    assert residual_rms(U[:, :2]) < 0.7 * residual_rms(X[:, :2])
+    as_recorded = SOM(SIDE, SIDE, seed=0, memory=None).fit(X, feature_names=NAMES)
+    np.testing.assert_array_equal(as_recorded.effective(X), X)
+    with pytest.raises(ValueError, match="expected 4 columns"):
+        som.effective(X[:, :3])

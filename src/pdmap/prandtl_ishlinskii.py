@@ -382,11 +382,15 @@ class _WeightFit:
     ) -> None:
         self.features, self.scaled, self.runs, self.dt_s = features, scaled, runs, dt_s
         n_channels = features.shape[0]
-        self.powers = [
-            combo
-            for k in range(degree + 1)
-            for combo in itertools.combinations_with_replacement(range(n_channels), k)
-        ]
+        # each monomial of degree <= ``degree`` as ``degree`` column indices, a missing
+        # factor pointing at a column of ones (index n_channels)
+        self.powers = np.array(
+            [
+                [*combo, *[n_channels] * (degree - k)]
+                for k in range(degree + 1)
+                for combo in itertools.combinations_with_replacement(range(n_channels), k)
+            ]
+        )
 
     def identity(self) -> tuple[NDArray, float, float]:
         """All weight on r = 0 and no creep: the compensation that changes nothing."""
@@ -405,14 +409,16 @@ class _WeightFit:
             [creep.apply(y[a:b], self.dt_s)[0] for a, b in itertools.pairwise(self.runs)]
         )
 
-    def _design(self, fitted: tuple[NDArray, float, float], rows: NDArray) -> NDArray:
-        u = self._effective(fitted)[rows] / 100.0  # O(1) for the fit
-        return np.column_stack([np.prod(u[:, list(combo)], axis=1) for combo in self.powers])
+    def _design(self, fitted: tuple[NDArray, float, float]) -> NDArray:
+        """The polynomial's design matrix ``(n, terms)`` of every row."""
+        u = self._effective(fitted) / 100.0  # O(1) for the fit
+        return np.column_stack([u, np.ones(len(u))])[:, self.powers].prod(axis=2)
 
     def error(self, fitted: tuple[NDArray, float, float], train: NDArray, test: NDArray) -> float:
         """Mean squared residual on ``test`` rows of the polynomial fitted on ``train`` rows."""
-        solution, *_ = np.linalg.lstsq(self._design(fitted, train), self.scaled[train], rcond=None)
-        return float(np.mean((self._design(fitted, test) @ solution - self.scaled[test]) ** 2))
+        design = self._design(fitted)
+        solution, *_ = np.linalg.lstsq(design[train], self.scaled[train], rcond=None)
+        return float(np.mean((design[test] @ solution - self.scaled[test]) ** 2))
 
     def fit(
         self, rows: NDArray, start: NDArray | None = None

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from pdmap.acquisition.schema import PLANAR
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.tuning import Completer, Tuned, cross_validate, setting_key
-from pdmap.som import SOM, local_linear
+from pdmap.som import SOM, local_linear, memory
 
 #: A predictor is trained on X (n, d) with a seed and returns complete(rows with NaN) -> filled rows.
 Predictor = Callable[[NDArray, int], Callable[[NDArray], NDArray]]
@@ -289,10 +289,12 @@ def _describe(setting: dict) -> str:
     )
 
 
-def _som_predictor(method: str, rows: int = 60, smoothing: str | None = "cv") -> Predictor:
+def _som_predictor(
+    method: str, rows: int = 60, smoothing: str | None = "cv", memory: str | None = "auto"
+) -> Predictor:
     def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
         # the columns named, so that the default read-out's memory knows the pressures
-        som = SOM(rows, rows, seed=seed, smoothing=smoothing).fit(
+        som = SOM(rows, rows, seed=seed, smoothing=smoothing, memory=memory).fit(
             X, feature_names=list(PLANAR.names)
         )
 
@@ -310,14 +312,31 @@ def _som_predictor(method: str, rows: int = 60, smoothing: str | None = "cv") ->
     return train
 
 
+def behind_memory(baseline: Baseline) -> Predictor:
+    """``tuned(baseline)`` fitted to the babbling with its pressures replaced by their
+    effective pressures under the compensation pdmap's default read-out fits
+    (:mod:`pdmap.som.memory`): the same memory in front of a regression, to tell what
+    the map adds to it."""
+    inner = tuned(baseline)
+
+    def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
+        inputs = memory.input_columns(list(PLANAR.names))
+        _, offsets = memory.fit(np.asarray(X, dtype=float), inputs)
+        return inner(X if offsets is None else X + offsets, seed)
+
+    return train
+
+
 #: The methods compared in notebook 05: pdmap's read-outs, then the tuned baselines.
 METHOD_NAMES = (
     "pdmap (default)",
     "pdmap nearest node (paper)",
     UNSMOOTHED_NAME := "pdmap local linear, unsmoothed (0.x default)",
+    NO_MEMORY_NAME := "pdmap smoothed, without memory (previous default)",
     MINISOM_NAME := "MiniSom nearest neuron (tuned)",
     RBF.name,
     POLYNOMIAL.name,
+    MEMORY_POLYNOMIAL_NAME := "polynomial least squares behind pdmap's memory (tuned)",
     KNN.name,
     GAUSSIAN_PROCESS.name,
 )
@@ -331,6 +350,10 @@ def predictor_for(method: str, lattice: int = 60, minisom_epochs: int = 10) -> P
         return _som_predictor("bmu", rows=lattice, smoothing=None)
     if method == UNSMOOTHED_NAME:
         return _som_predictor("local", rows=lattice, smoothing=None)
+    if method == NO_MEMORY_NAME:
+        return _som_predictor("local", rows=lattice, memory=None)
+    if method == MEMORY_POLYNOMIAL_NAME:
+        return behind_memory(POLYNOMIAL)
     if method == MINISOM_NAME:
         return tuned(minisom_baseline(lattice, minisom_epochs))
     for baseline in (RBF, POLYNOMIAL, KNN, GAUSSIAN_PROCESS):

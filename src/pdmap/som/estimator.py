@@ -501,12 +501,21 @@ class SOM:
         new.trained_on_ = None  # no longer the map of one fit
         return self._adopt(new)
 
+    def effective(self, X: ArrayLike, series: ArrayLike | None = None) -> NDArray[np.float64]:
+        """X ``(n, d)`` in physical units (rows in time order, one run per ``series`` id,
+        each from the vented robot) with its pressures replaced by the effective pressures
+        the read-out's memory reads them as (:mod:`pdmap.som.memory`); a copy of X where the
+        map has no memory."""
+        data = self._validate_rows(X, allow_nan=False).copy()
+        if self.readout_offsets_ is None:
+            return data
+        inputs = list(memory.input_columns(self.feature_names))
+        data[:, inputs] = self.compensation_.effective_runs(data[:, inputs], series)
+        return data
+
     def _merged_offsets(self, scaled: NDArray) -> NDArray:
         """The memory's node offsets with those of new samples (scaled, one run) merged in."""
-        inputs = list(memory.input_columns(self.feature_names))
-        p = self.offset_[inputs] + self.scale_[inputs] * scaled[:, inputs]
-        offsets = np.zeros_like(scaled)
-        offsets[:, inputs] = (self.compensation_.effective(p) - p) / self.scale_[inputs]
+        offsets = self.to_scaled(self.effective(self.offset_ + self.scale_ * scaled)) - scaled
         winners = kernels.nearest_nodes(self._flat(), scaled)[1]
         return memory.node_offsets(
             winners, offsets, len(self.hits_), (self.hits_, self.readout_offsets_)
