@@ -293,9 +293,11 @@ def _som_predictor(
     method: str, rows: int = 60, smoothing: str | None = "cv", memory: str | None = "auto"
 ) -> Predictor:
     def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
-        # the columns named, so that the default read-out's memory knows the pressures
+        # planar columns named, so that the default read-out's memory knows the pressures
+        # (wider rows, e.g. with history columns, stay unnamed)
+        names = list(PLANAR.names) if np.shape(X)[1] == len(PLANAR) else None
         som = SOM(rows, rows, seed=seed, smoothing=smoothing, memory=memory).fit(
-            X, feature_names=list(PLANAR.names)
+            X, feature_names=names
         )
 
         def complete(query: NDArray) -> NDArray:
