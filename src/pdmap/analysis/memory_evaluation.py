@@ -208,7 +208,9 @@ class Method:
             complete = (
                 predictor(X, seed)
                 if predictor
-                else partial(SOM(60, 60, seed=seed).fit(X).complete, on_outside="ignore")
+                else partial(
+                    SOM(60, 60, seed=seed, memory=None).fit(X).complete, on_outside="ignore"
+                )
             )
 
             def inverse(targets: Targets) -> NDArray:
@@ -382,7 +384,7 @@ def drift_with_memory(
 
     _, X, series = babbling_runs(robot, n_runs, n_samples, seed=seed)
     play_map = PlayMap().fit(X, series, seed)
-    static = SOM(60, 60, seed=seed).fit(X)
+    static = SOM(60, 60, seed=seed, memory=None).fit(X)
 
     def rerun(of: UnseenRobot, k: int, noise: int) -> NDArray:
         """Run k's schedule again on the robot ``of``, with fresh noise."""
