@@ -37,7 +37,8 @@ def test_the_memory_reads_hysteretic_babbling_out_as_steady_states(hysteretic) -
     robot, X = hysteretic
     remembering = SOM(SIDE, SIDE, seed=0).fit(X, feature_names=NAMES)
     as_recorded = SOM(SIDE, SIDE, seed=0, memory=None).fit(X, feature_names=NAMES)
-    assert remembering.compensation_ is not None and not remembering.compensation_.is_identity
+    assert remembering.compensation_ is not None
+    assert not remembering.compensation_.is_identity
     with_memory, without = (
         _pressure_rms_pct(remembering, robot),
         _pressure_rms_pct(as_recorded, robot),
@@ -59,7 +60,8 @@ def test_a_robot_without_hysteresis_or_creep_loses_nothing() -> None:
     _, X = _babbling(Dynamics.off())
     remembering = SOM(SIDE, SIDE, seed=0).fit(X, feature_names=NAMES)
     as_recorded = SOM(SIDE, SIDE, seed=0, memory=None).fit(X, feature_names=NAMES)
-    assert remembering.compensation_.is_identity and remembering.readout_offsets_ is None
+    assert remembering.compensation_.is_identity
+    assert remembering.readout_offsets_ is None
     query = np.column_stack([np.full((20, 2), np.nan), X[::25, 2:]])
     np.testing.assert_array_equal(
         remembering.complete(query, on_outside="ignore"),
@@ -71,7 +73,8 @@ def test_unnamed_columns_or_an_unsmoothed_read_out_have_no_memory(hysteretic) ->
     _, X = hysteretic
     assert SOM(SIDE, SIDE, seed=0).fit(X).compensation_ is None
     unsmoothed = SOM(SIDE, SIDE, seed=0, smoothing=None).fit(X, feature_names=NAMES)
-    assert unsmoothed.compensation_ is None and unsmoothed.readout_offsets_ is None
+    assert unsmoothed.compensation_ is None
+    assert unsmoothed.readout_offsets_ is None
 
 
 def test_node_offsets_are_the_mean_offset_of_the_samples_each_node_won() -> None:
@@ -104,10 +107,12 @@ def test_partial_fit_merges_the_new_run_into_the_memory(hysteretic) -> None:
     som = SOM(SIDE, SIDE, seed=0).fit(X[:300], feature_names=NAMES)
     before = som.readout_offsets_.copy()
     som.partial_fit(X[300:], epochs=2)
-    assert som.readout_offsets_.shape == before.shape and np.isfinite(som.readout_offsets_).all()
+    assert som.readout_offsets_.shape == before.shape
+    assert np.isfinite(som.readout_offsets_).all()
     assert not np.array_equal(som.readout_offsets_, before)
     # the pressure columns carry the offsets, the shape columns none
-    assert np.all(som.readout_offsets_[:, 2:] == 0) and np.any(som.readout_offsets_[:, :2] != 0)
+    assert np.all(som.readout_offsets_[:, 2:] == 0)
+    assert np.any(som.readout_offsets_[:, :2] != 0)
 
 
 def test_bad_memory_options_are_refused_clearly(hysteretic) -> None:
