@@ -35,3 +35,15 @@ def recording_copy(small_recording, tmp_path):
     target = tmp_path / "copy"
     shutil.copytree(small_recording, target)
     return target
+
+
+@pytest.fixture(scope="session")
+def foreign_arm_dataset(tmp_path_factory):
+    """An imported CSV of a robot unlike pdmap's (tests/foreign_robot.py): three chambers
+    logged in bar, a tip position in m, a clock in ms, twelve trials of 40 samples, imported
+    with import_csv into the schema [p1_kpa, p2_kpa, p3_kpa, tip_x_mm, tip_y_mm] (path)."""
+    import foreign_robot
+
+    folder = tmp_path_factory.mktemp("foreign_arm")
+    log = foreign_robot.write_log(folder / "arm_log.csv")
+    return foreign_robot.import_log(log, folder / "arm_dataset.csv")

@@ -117,6 +117,59 @@ def test_jog_clamps_and_refuses_what_it_cannot_do(config_file, capsys):
     assert "lab configuration not found" in capsys.readouterr().err
 
 
+def _config_of(tmp_path, n, with_inputs):
+    """A lab configuration of ``n`` chambers (outputs on channels 0.., inputs on 10..)."""
+    outputs = ", ".join(f"{{ serial = 527000, channel = {c} }}" for c in range(n))
+    inputs = ", ".join(f"{{ serial = 527000, channel = {10 + c} }}" for c in range(n))
+    text = CONFIG.replace(
+        "outputs = [{ serial = 527000, channel = 0 }, { serial = 527000, channel = 1 },\n"
+        "           { serial = 527000, channel = 2 }]",
+        f"outputs = [{outputs}]",
+    ).replace("{inputs}", f"inputs = [{inputs}]" if with_inputs else "")
+    path = tmp_path / f"lab{n}.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 8])
+def test_jog_and_preview_work_for_any_number_of_chambers(tmp_path, capsys, n):
+    """A robot of 1, 2, 4 or 8 chambers: jog sets the last chamber only (clamped), reads one
+    pressure back per chamber and vents every valve; a chamber beyond the file's outputs is
+    refused naming the file; preview (no valves) works on the same file."""
+    config = _config_of(tmp_path, n, with_inputs=True)
+    board = Board(actual_volts=1.0)  # 20 kPa on every 2-bar 0-10 V input
+    argv = ["jog", "--config", str(config), "--chamber", str(n), "--kpa", "500", "--hold-s", "0.05"]
+    assert cli.main(argv, valve_api=phidget_api(board)) == 0
+    outputs = [ch for ch in board.channels if hasattr(ch, "enabled")]
+    assert len(outputs) == n
+    first = {}  # the first non-zero setpoint of each output
+    for _, channel, method, args in board.calls:
+        if method == "setVoltage" and args[0] > 0:
+            first.setdefault(channel, args[0])
+    assert first == {n - 1: pytest.approx(10.0 * 100.0 / 200.0)}  # clamped to 100 kPa
+    assert all(ch.voltage == 0.0 and not ch.is_open for ch in outputs)  # vented
+    printed = capsys.readouterr().out
+    assert (
+        f"chamber {n}: asked 500 kPa, sent 100 kPa (clamped to max_pressure_kpa = 100)" in printed
+    )
+    readings = ", ".join(f"p{i + 1} 20.0" for i in range(n))
+    assert f"the valves read back {readings} kPa" in printed
+    argv = ["jog", "--config", str(config), "--chamber", str(n + 1), "--kpa", "10"]
+    assert cli.main(argv, valve_api=phidget_api(Board())) == 1
+    err = capsys.readouterr().err
+    assert f"chamber must be 1-{n} ({config}: valves.outputs has {n}), got {n + 1}" in err
+    (tmp_path / "no_inputs").mkdir()
+    without = _config_of(tmp_path / "no_inputs", n, with_inputs=False)
+    argv = ["jog", "--config", str(without), "--chamber", "1", "--kpa", "10", "--hold-s", "0"]
+    assert cli.main(argv, valve_api=phidget_api(Board())) == 0
+    assert "no actual-value inputs configured; vented" in capsys.readouterr().out
+    out = tmp_path / "preview.png"
+    argv = ["preview", "--config", str(config), "--out", str(out)]
+    assert cli.main(argv, camera=FakeCamera()) == 0
+    assert "not measured" in capsys.readouterr().out
+    assert out.is_file()
+
+
 def test_every_command_has_help_and_a_wrong_command_line_exits_2(capsys):
     for command in (["--help"], ["preview", "--help"], ["jog", "--help"], ["import", "--help"]):
         with pytest.raises(SystemExit) as exit_:

@@ -31,7 +31,7 @@ import warnings
 
 import numpy as np
 import pytest
-from fake_devices import Board, phidget_api
+from fake_devices import Board, FakeCamera, phidget_api
 
 from pdmap import (
     SOM,
@@ -50,7 +50,7 @@ from pdmap import (
 )
 from pdmap.control import MapController
 from pdmap.hardware.camera import Frameset
-from pdmap.hardware.rig import SimulatedRig, load_lab_config
+from pdmap.hardware.rig import LabRig, SimulatedRig, load_lab_config
 from pdmap.hardware.valves import Channel, ValveBank, ValveError
 from pdmap.physics.robot import SimulatedSegment
 from pdmap.som import OutsideMapWarning
@@ -77,10 +77,14 @@ class Interrupting(Board):
         self.k, self.error, self.armed = k, error, False
 
 
-def _bank(board, **kwargs):
+#: Chamber counts each venting case runs for (a lab's robot may have 1 to 8).
+CHAMBERS = (3, 1, 2, 4, 8)
+
+
+def _bank(board, n=3, **kwargs):
     kwargs.setdefault("vent_settle_s", 0.0)
     bank = ValveBank(
-        [Channel(527000, c) for c in range(3)], 200.0, 120.0, api=phidget_api(board), **kwargs
+        [Channel(527000, c) for c in range(n)], 200.0, 120.0, api=phidget_api(board), **kwargs
     )
     if isinstance(board, Interrupting):
         ch = board.channels[board.k]
@@ -98,41 +102,51 @@ def _bank(board, **kwargs):
 
 def _interrupt_on_channel(k, error=KeyboardInterrupt):
     def check():
-        board = Interrupting(k, error)
-        bank = _bank(board)
-        bank.set_pressures([80.0, 60.0, 40.0])
-        board.armed = True
-        with pytest.raises(error):
-            bank.vent()
-        others = [ch for i, ch in enumerate(board.channels) if i != k]
-        assert all(ch.voltage == 0.0 for ch in others), "the other channels were vented"
-        assert board.channels[k].voltage > 0.0
-        assert not bank.vented
-        with pytest.raises(ValveError):
-            bank.set_pressures([10.0, 10.0, 10.0])  # no new setpoints once venting started
-        bank.vent()  # a later vent() finishes the job
-        assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)
-        assert bank.vented
+        for n in (n for n in CHAMBERS if k < n):  # ``k`` counts from the last channel if < 0
+            _interrupt_on(k % n, n, error)
 
     return check
+
+
+def _interrupt_on(k, n, error):
+    board = Interrupting(k, error)
+    bank = _bank(board, n)
+    bank.set_pressures(np.linspace(80.0, 40.0, n))
+    board.armed = True
+    with pytest.raises(error):
+        bank.vent()
+    others = [ch for i, ch in enumerate(board.channels) if i != k]
+    assert all(ch.voltage == 0.0 for ch in others), "the other channels were vented"
+    assert board.channels[k].voltage > 0.0
+    assert not bank.vented
+    with pytest.raises(ValveError):
+        bank.set_pressures([10.0] * n)  # no new setpoints once venting started
+    bank.vent()  # a later vent() finishes the job
+    assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)
+    assert bank.vented
 
 
 for _k in range(3):
     case(
         "1 venting",
-        f"Ctrl-C while channel {_k} is set to 0 V",
+        f"Ctrl-C while channel {_k} is set to 0 V (banks of 1-8 chambers)",
         "others vented; a later vent() vents it",
     )(_interrupt_on_channel(_k))
 case(
     "1 venting",
-    "SystemExit while channel 1 is set to 0 V",
+    "Ctrl-C while the last channel is set to 0 V (banks of 1-8 chambers)",
+    "others vented; a later vent() vents it",
+)(_interrupt_on_channel(-1))
+case(
+    "1 venting",
+    "SystemExit while channel 1 is set to 0 V (banks of 2-8 chambers)",
     "others vented; re-raised after; vent() again vents it",
 )(_interrupt_on_channel(1, SystemExit))
 
 
 @case(
     "1 venting",
-    "SIGINT arrives during vent()",
+    "SIGINT arrives during vent() (banks of 1-8 chambers)",
     "held back, delivered after every channel is at 0 V",
 )
 def _sigint_deferred():
@@ -140,15 +154,16 @@ def _sigint_deferred():
     # Python's own handler, which is what this case is about
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        _vent_under_sigint()
+        for n in CHAMBERS:
+            _vent_under_sigint(n)
     finally:
         signal.signal(signal.SIGINT, previous)
 
 
-def _vent_under_sigint():
+def _vent_under_sigint(n):
     board = Board()
-    bank = _bank(board)
-    bank.set_pressures([50.0, 50.0, 50.0])
+    bank = _bank(board, n)
+    bank.set_pressures([50.0] * n)
     ch = board.channels[0]
     original = ch.setVoltage
 
@@ -166,34 +181,41 @@ def _vent_under_sigint():
 
 @case(
     "1 venting",
-    "a channel rejects 0 V (PhidgetException)",
+    "a channel rejects 0 V (PhidgetException; banks of 1-8 chambers)",
     "logged, others vented, retried by the next vent()",
 )
 def _channel_refuses():
-    board = Board()
-    bank = _bank(board)
-    bank.set_pressures([50.0, 50.0, 50.0])
-    board.channels[2].attached = False  # setVoltage raises EPHIDGET_NOTATTACHED
-    bank.vent()
-    assert not bank.vented
-    assert board.channels[0].voltage == 0.0
-    board.channels[2].attached = True
-    bank.vent()
-    assert bank.vented
-    assert board.channels[2].voltage == 0.0
+    for n in CHAMBERS:
+        board = Board()
+        bank = _bank(board, n)
+        bank.set_pressures([50.0] * n)
+        board.channels[-1].attached = False  # setVoltage raises EPHIDGET_NOTATTACHED
+        bank.vent()
+        assert not bank.vented
+        assert all(ch.voltage == 0.0 for ch in board.channels[:-1])
+        board.channels[-1].attached = True
+        bank.vent()
+        assert bank.vented
+        assert board.channels[-1].voltage == 0.0
 
 
-@case("1 venting", "the control loop dies on a board without failsafe", "software watchdog vents")
+@case(
+    "1 venting",
+    "the control loop dies on a board without failsafe (banks of 1-8 chambers)",
+    "software watchdog vents",
+)
 def _watchdog():
     import time
 
-    board = Board(failsafe=False)
-    bank = _bank(board, failsafe_ms=60)
-    bank.set_pressures([50.0, 50.0, 50.0])
-    deadline = time.monotonic() + 3.0
-    while not bank.vented and time.monotonic() < deadline:
-        time.sleep(0.02)
-    assert bank.vented
+    for n in CHAMBERS:
+        board = Board(failsafe=False)
+        bank = _bank(board, n, failsafe_ms=60)
+        bank.set_pressures([50.0] * n)
+        deadline = time.monotonic() + 3.0
+        while not bank.vented and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert bank.vented
+        assert all(ch.voltage == 0.0 for ch in board.channels)
 
 
 @case(
@@ -689,8 +711,51 @@ for _name, _edit, _match in (
         lambda c: c.update(robot=[120]),
         "robot: must be an object",
     ),
+    (
+        "no output channel",
+        lambda c: c["valves"].update(outputs=[]),
+        r"valves.outputs: need 1 to 8 channels \(one per chamber\), got 0",
+    ),
+    (
+        "nine output channels",
+        lambda c: c["valves"].update(outputs=[{"serial": 1, "channel": k} for k in range(9)]),
+        r"valves.outputs: need 1 to 8 channels \(one per chamber\), got 9",
+    ),
+    (
+        "actual-value inputs that are not one per output",
+        lambda c: c["valves"].update(inputs=[{"serial": 527100, "channel": 0}]),
+        r"valves.inputs: need none or one per output \(3\), got 1",
+    ),
 ):
     case("6 configuration", _name, "ValueError naming the file and the key")(_config(_edit, _match))
+
+
+@case(
+    "6 configuration",
+    "a robot of 1, 2 or 4 chambers given the planar babbling",
+    "ValueError naming the file before the first command; vented, no folder left",
+)
+def _babbling_other_chambers(tmp_path):
+    for n in (1, 2, 4):
+        config = json.loads(json.dumps(GOOD_CONFIG))
+        config["valves"]["outputs"] = [{"serial": 527000, "channel": c} for c in range(n)]
+        loaded = load_lab_config(_write(tmp_path, config))
+        board = Board()
+        rig = LabRig(loaded, valve_api=phidget_api(board), camera=FakeCamera())
+        rig._valves.vent_settle_s = 0.0
+        times, commands = babbling.planar_babbling(4, 2.0, 100.0)
+        with pytest.raises(ValueError, match=r"lab\.json: valves\.outputs: the planar babbling"):
+            session.record(
+                lambda _c, rig=rig: rig,
+                tmp_path / "s",
+                times,
+                commands,
+                {"name": "planar_babbling"},
+            )
+        assert not (tmp_path / "s").exists()
+        assert rig.vented
+        assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)
+        assert not any(m == "setVoltage" and a[0] > 0 for _, _, m, a in board.calls)
 
 
 @case(

@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+from fake_devices import Board, phidget_api
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,7 @@ from pdmap.acquisition.datasets import load_dataset
 from pdmap.acquisition.session import load_recording
 from pdmap.errors import OutsideMapWarning, RecordingWarning, UnitsWarning
 from pdmap.hardware.lab_config import load_lab_config
-from pdmap.hardware.valves import pressure_to_voltage
+from pdmap.hardware.valves import MAX_CHAMBERS, Channel, ValveBank, pressure_to_voltage
 
 HOSTILE = settings(
     derandomize=True,  # the same cases on every run and machine
@@ -186,7 +187,50 @@ def test_any_edit_of_a_lab_configuration_loads_or_names_the_file(tmp_path, confi
     if outcome(lambda: load_lab_config(path), "lab.json") == "ok":
         loaded = load_lab_config(path)
         assert 0 < loaded.max_pressure_kpa <= loaded.full_scale_kpa
-        assert len(loaded.outputs) == 3
+        assert 1 <= len(loaded.outputs) <= MAX_CHAMBERS
+        assert len(loaded.inputs) in (0, len(loaded.outputs))
+
+
+channel_entries = st.fixed_dictionaries(
+    {"serial": st.integers(527000, 527001), "channel": st.integers(0, 11)}
+) | st.sampled_from([{}, {"serial": 1}, {"channel": 0}, {"serial": "1", "channel": 0}, 5, None])
+
+
+def distinct_channels(serial):
+    """Lists of distinct, valid channels of one board: 0 to 10 of them."""
+    return st.lists(st.integers(0, 11), max_size=MAX_CHAMBERS + 2, unique=True).map(
+        lambda cs: [{"serial": serial, "channel": c} for c in cs]
+    )
+
+
+@st.composite
+def channel_lists(draw):
+    """Outputs (distinct and valid, or any entries) and inputs: none, one per output, or any."""
+    outputs = draw(distinct_channels(527000) | st.lists(channel_entries, max_size=MAX_CHAMBERS + 2))
+    kind = draw(st.sampled_from(["none", "one per output", "any"]))
+    if kind == "none":
+        return outputs, None
+    if kind == "one per output":
+        return outputs, [{"serial": 527100, "channel": c} for c in range(len(outputs))]
+    return outputs, draw(distinct_channels(527100) | st.lists(channel_entries, max_size=4))
+
+
+@HOSTILE
+@given(channels=channel_lists())
+def test_any_channel_lists_load_as_1_to_8_chambers_or_name_the_file(tmp_path, channels):
+    outputs, inputs = channels
+    config = json.loads(json.dumps(GOOD_LAB))
+    config["valves"]["outputs"] = outputs
+    if inputs is not None:
+        config["valves"]["inputs"] = inputs
+    path = tmp_path / "lab.json"
+    path.write_text(json.dumps(config))
+    if outcome(lambda: load_lab_config(path), "lab.json") == "ok":
+        loaded = load_lab_config(path)
+        assert loaded.n_chambers == len(outputs)
+        assert 1 <= loaded.n_chambers <= MAX_CHAMBERS
+        assert len(loaded.inputs) in (0, loaded.n_chambers)
+        assert len({(c.serial, c.hub_port, c.channel) for c in loaded.outputs}) == len(outputs)
 
 
 @HOSTILE
@@ -289,7 +333,38 @@ def test_a_schema_checks_any_table_or_says_why_it_cannot(X, names):
 
 
 @HOSTILE
-@given(pressures=st.lists(floats_any, min_size=3, max_size=3), limit=st.floats(1.0, 200.0))
+@given(
+    pressures=st.lists(floats_any, min_size=1, max_size=MAX_CHAMBERS), limit=st.floats(1.0, 200.0)
+)
 def test_no_pressure_ever_becomes_a_voltage_outside_the_valve_range(pressures, limit):
     volts = pressure_to_voltage(pressures, 200.0, limit)
+    assert volts.shape == (len(pressures),)
     assert np.all((volts >= 0.0) & (volts <= 10.0 * limit / 200.0 + 1e-12))
+
+
+@HOSTILE
+@given(
+    n=st.integers(1, MAX_CHAMBERS),
+    commands=st.lists(st.lists(floats_any, max_size=MAX_CHAMBERS + 1), min_size=1, max_size=4),
+    limit=st.floats(1.0, 200.0),
+)
+def test_a_bank_of_any_size_sends_only_safe_voltages_or_refuses(n, commands, limit):
+    """Any command to a bank of 1-8 chambers: a safe setpoint on every output, or a refusal
+    naming the pressures; every output at 0 V after the vent."""
+    board = Board()
+    bank = ValveBank(
+        [Channel(527000, c) for c in range(n)],
+        200.0,
+        limit,
+        api=phidget_api(board),
+        vent_settle_s=0.0,
+    )
+    try:
+        for command in commands:
+            if outcome(lambda command=command: bank.set_pressures(command), "pressure") == "ok":
+                assert len(command) == n
+    finally:
+        bank.vent()
+    sent = [a[0] for _, _, m, a in board.calls if m == "setVoltage"]
+    assert all(0.0 <= v <= 10.0 * limit / 200.0 + 1e-12 for v in sent)
+    assert all(ch.voltage == 0.0 and not ch.is_open for ch in board.channels)

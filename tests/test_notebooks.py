@@ -248,3 +248,98 @@ def test_a_lab_dataset_of_its_own_columns_trains_in_03_and_is_refused_by_04_and_
                 dataset=str(path),
                 **SMALL[name],
             )
+
+
+def _printed(executed: Path) -> str:
+    """Everything an executed notebook printed or displayed as text, in order."""
+    out = []
+    for cell in json.loads(executed.read_text())["cells"]:
+        for output in cell.get("outputs", []):
+            out.append("".join(output.get("text", "")))
+            data = output.get("data", {})
+            out.append("".join(data.get("text/markdown", data.get("text/plain", ""))))
+    return "\n".join(out)
+
+
+def _table(path: Path) -> list[dict]:
+    import csv
+
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_notebooks_06_and_07_on_a_lab_s_dataset_run_what_recorded_data_can_and_skip_the_rest(
+    foreign_arm_dataset, tmp_path
+):
+    """The foreign arm imported by import_csv (three chambers logged in bar, a tip position
+    in m, a clock in ms, twelve trials; conftest.foreign_arm_dataset), given as
+    ``-p dataset`` alone. Notebook 06 trains its map on the earliest trials and runs the
+    drift alarm over every recorded trial in order; 07 checks the map's control steps on
+    held-out whole trials (the Jacobian's prediction beats no step). Every step that needs
+    the simulator or a robot says it is skipped, and nothing is scored against pdmap's
+    simulated robot: none of the simulator's tables, figures or logs is written."""
+    results = {}
+    for name, parameters in (
+        ("06_recalibration", {"map_side": 8, "window": 8}),
+        ("07_control", {"map_side": 8}),
+    ):
+        folder = tmp_path / name[:2]
+        folder.mkdir()
+        executed = run(
+            paths.ROOT / "notebooks" / f"{name}.ipynb",
+            folder,
+            dataset=str(foreign_arm_dataset),
+            **parameters,
+        )
+        results[name[:2]] = (folder / "results", _printed(executed))
+        shown = [
+            o
+            for c in json.loads(executed.read_text())["cells"]
+            for o in c.get("outputs", [])
+            if "image/png" in o.get("data", {})
+        ]
+        assert len(shown) == 1, f"{name}: the recorded-data figure, shown once"
+    out, printed = results["06"]
+    assert (
+        "480 samples in the custom schema ['p1_kpa', 'p2_kpa', 'p3_kpa', 'tip_x_mm', 'tip_y_mm']"
+        in printed
+    )
+    assert "12 runs, no simulator behind them (dataset without a recording)" in printed
+    for step in (
+        "babbling robots changed after training (sections 1-3): it needs a simulator's ground truth",
+        "recalibrating the map and scoring it on held-out steady states: it needs a simulator's",
+        "the dynamic SOM's elasticity sweep: it needs a simulator's ground truth",
+    ):
+        assert f"skipped on this dataset: {step}" in printed
+    drift = _table(out / "tables" / "06_drift_recorded.csv")
+    assert [r["segment"] for r in drift] == [f"run {k}" for k in range(12)]
+    assert [r["role"] for r in drift] == ["training"] * 7 + ["validation"] * 3 + ["watched"] * 2
+    assert all(int(r["samples"]) == 40 for r in drift)
+    assert all(
+        int(r["alarms"]) == 0 for r in drift if r["role"] != "watched"
+    )  # the threshold's own
+    assert "watched runs raised the alarm" in printed
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["06_drift_recorded.png"]
+    assert sorted(p.name for p in (out / "tables").iterdir()) == ["06_drift_recorded.csv"]
+
+    out, printed = results["07"]
+    for step in (
+        "reachable and unreachable targets (section 1): it needs a simulator's ground truth",
+        "closed-loop reaching, map against the true model (section 2): it needs a live robot",
+        "tracking a slow κ sweep, logged to Rerun (section 3): it needs a live robot",
+    ):
+        assert f"skipped on this dataset: {step}" in printed
+    assert "120 held out in 3 whole runs" in printed
+    steps = {
+        (r["check"].split(":")[0], r["column"]): r
+        for r in _table(out / "tables" / "07_recorded_steps.csv")
+    }
+    assert {column for _, column in steps} == {"p1_kpa", "p2_kpa", "p3_kpa", "tip_x_mm", "tip_y_mm"}
+    for column in ("tip_x_mm", "tip_y_mm"):
+        jacobian, none = steps["Jacobian step", column], steps["no step", column]
+        assert int(jacobian["samples"]) > 40
+        assert float(jacobian["median_pct"]) < 0.5 * float(none["median_pct"]), (jacobian, none)
+    assert "3 pressures for 2 shape coordinates" in printed
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["07_recorded_steps.png"]
+    assert sorted(p.name for p in (out / "tables").iterdir()) == ["07_recorded_steps.csv"]
+    assert not list((out / "rerun").glob("*.rrd"))  # the closed loop's log: never written

@@ -69,11 +69,40 @@ def test_a_good_lab_configuration_loads(tmp_path):
     assert config.failsafe_ms == 800
 
 
+@pytest.mark.parametrize("n", [1, 2, 4, 8])
+@pytest.mark.parametrize("with_inputs", [False, True])
+def test_a_lab_configuration_of_1_to_8_chambers_loads(tmp_path, n, with_inputs):
+    config = json.loads(json.dumps(GOOD))
+    config["valves"]["outputs"] = [{"serial": 527000, "channel": c} for c in range(n)]
+    config["valves"]["inputs"] = (
+        [{"serial": 527100, "channel": c, "hub_port": 2} for c in range(n)] if with_inputs else []
+    )
+    loaded = load_lab_config(write(tmp_path, config))
+    assert loaded.n_chambers == n
+    assert [c.channel for c in loaded.outputs] == list(range(n))
+    assert len(loaded.inputs) == (n if with_inputs else 0)
+    assert loaded.source == tmp_path / "lab.json"
+    assert loaded.require_chambers(n, "anything") is loaded
+    if n != 3:
+        with pytest.raises(ValueError, match=rf"lab\.json: valves\.outputs: .* has {n} chamber"):
+            loaded.require_chambers(3, "the planar babbling drives 3 chambers")
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
         (lambda c: c.pop("robot"), "robot: missing"),
-        (lambda c: c["valves"]["outputs"].pop(), "valves.outputs: need 3 channels"),
+        (lambda c: c["valves"].update(outputs=[]), r"valves.outputs: need 1 to 8 channels .*got 0"),
+        (
+            lambda c: c["valves"].update(
+                outputs=[{"serial": 527000, "channel": k} for k in range(9)], inputs=[]
+            ),
+            r"valves.outputs: need 1 to 8 channels \(one per chamber\), got 9",
+        ),
+        (
+            lambda c: c["valves"]["outputs"].pop(),
+            r"valves.inputs: need none or one per output \(2\), got 3",
+        ),
         (lambda c: c["valves"]["outputs"][1].pop("serial"), r"valves.outputs\[1\].serial: missing"),
         (
             lambda c: c["robot"].update(max_pressure_kpa=-1),

@@ -4,7 +4,8 @@ Two ways of placing the signals: deterministically, at every function call of th
 rig's exit path in turn (``sys.setprofile`` counts the calls), and free-running, from a
 second thread at random moments while the rig works and exits. Every ``setVoltage``
 the fake board accepted is journaled; each trial ends with every output's last
-setpoint at 0 V, the channel closed and the rig reporting itself vented.
+setpoint at 0 V, the channel closed and the rig reporting itself vented, for a robot of
+one to eight chambers (the trials cycle through :data:`test_valves.CHAMBERS`).
 """
 
 import gc
@@ -16,7 +17,7 @@ import time
 import numpy as np
 import pytest
 from fake_devices import Board, FakeCamera, phidget_api
-from test_valves import lab_config
+from test_valves import CHAMBERS, lab_config
 
 from pdmap import errors as pdmap_errors
 from pdmap.hardware.rig import LabRig
@@ -51,11 +52,15 @@ def user_handlers():
     assert not set(signal.pthread_sigmask(signal.SIG_BLOCK, ())) & {signal.SIGINT, signal.SIGTERM}
 
 
-def _pressurised_rig():
+def _pressures(n):
+    return [90.0] + [40.0] * (n - 1)
+
+
+def _pressurised_rig(n=3):
     board = Board()
-    rig = LabRig(lab_config(), valve_api=phidget_api(board), camera=FakeCamera())
+    rig = LabRig(lab_config(n=n), valve_api=phidget_api(board), camera=FakeCamera())
     rig._valves.vent_settle_s = 0.0
-    rig.command([90.0, 40.0, 40.0])
+    rig.command(_pressures(n))
     return board, rig
 
 
@@ -68,21 +73,23 @@ def _last_setpoints(board):
     return last
 
 
-def _assert_safe(board, rig):
+def _assert_safe(board, rig, n=3):
     outputs = [ch for ch in board.channels if hasattr(ch, "enabled")]
-    assert len(outputs) == 3
+    assert len(outputs) == n
+    assert len(_last_setpoints(board)) == n
     assert all(v == 0.0 for v in _last_setpoints(board).values()), _last_setpoints(board)
     assert all(not ch.is_open for ch in outputs)
     assert rig.vented
 
 
-def _exit_with_burst_at(call_index, burst):
-    """Leave a pressurised rig's `with` block; send ``burst`` at its ``call_index``-th call.
+def _exit_with_burst_at(call_index, burst, n=3):
+    """Leave a pressurised ``n``-chamber rig's `with` block; send ``burst`` at its
+    ``call_index``-th call.
 
     Returns the board, the rig, how many calls the exit path made and what escaped
     (``"not sent"`` if the path ended before its ``call_index``-th call).
     """
-    board, rig = _pressurised_rig()
+    board, rig = _pressurised_rig(n)
     calls, sent = [0], []
 
     def profile(_frame, event, _arg):
@@ -115,16 +122,17 @@ def _exit_with_burst_at(call_index, burst):
 
 
 @pytest.mark.usefixtures("user_handlers")
+@pytest.mark.parametrize("n", [1, 3, 8])
 @pytest.mark.parametrize("burst", list(BURSTS), ids=list(BURSTS))
-def test_a_burst_at_every_call_of_the_exit_path_leaves_every_valve_at_zero(burst):
+def test_a_burst_at_every_call_of_the_exit_path_leaves_every_valve_at_zero(burst, n):
     # a quiet exit counts the calls (the first exit of a process makes a few more: caches)
-    _, _, n_calls, escaped = _exit_with_burst_at(-1, ())
+    _, _, n_calls, escaped = _exit_with_burst_at(-1, (), n)
     assert escaped == "not sent"
-    assert n_calls > 50
+    assert n_calls > 30 + 5 * n  # every channel's vent is on the path
     raised = []
     for k in range(n_calls):
-        board, rig, _, escaped = _exit_with_burst_at(k, BURSTS[burst])
-        _assert_safe(board, rig)
+        board, rig, _, escaped = _exit_with_burst_at(k, BURSTS[burst], n)
+        _assert_safe(board, rig, n)
         raised.append(escaped)
     # the signals are not swallowed: each placement stops the program as a signal of the
     # burst asks (SIGTERM wins within a vent; after it, the first to arrive)
@@ -163,7 +171,8 @@ def test_free_running_signal_storms_never_leave_pressure():
     signal.signal(signal.SIGTERM, interrupt)
     stopped_by = []
     for seed in range(60):
-        board, rig = _pressurised_rig()
+        n = CHAMBERS[seed % len(CHAMBERS)]
+        board, rig = _pressurised_rig(n)
         stop = threading.Event()
         storm = threading.Thread(target=_storm, args=(seed, stop))
         outcome = "ran"
@@ -173,7 +182,7 @@ def test_free_running_signal_storms_never_leave_pressure():
                 storm.start()
                 with rig:
                     for _ in range(4):
-                        rig.command([90.0, 40.0, 40.0])
+                        rig.command(_pressures(n))
                         rig.advance(0.01)
             finally:
                 armed.clear()
@@ -183,7 +192,7 @@ def test_free_running_signal_storms_never_leave_pressure():
         if storm.ident is not None:  # a signal may have stopped start() before the thread ran
             storm.join()
         time.sleep(0.005)  # let the last signals reach their (now quiet) handler
-        _assert_safe(board, rig)
+        _assert_safe(board, rig, n)
         stopped_by.append(outcome)
     # the storms did interrupt most runs, by both kinds of signal
     assert {"KeyboardInterrupt", "SystemExit"} <= set(stopped_by)
@@ -192,6 +201,7 @@ def test_free_running_signal_storms_never_leave_pressure():
 CHILD = """
 import signal, sys
 sys.path.insert(0, sys.argv[1])
+n = int(sys.argv[2])  # chambers
 signal.signal(signal.SIGINT, signal.default_int_handler)  # a terminal's Ctrl-C; SIGTERM: default
 from fake_devices import Board, FakeCamera, phidget_api
 from test_valves import lab_config
@@ -213,11 +223,11 @@ class Journal(list):
 
 board = Board()
 board.calls = Journal()
-with LabRig(lab_config(), valve_api=phidget_api(board), camera=FakeCamera()) as rig:
+with LabRig(lab_config(n=n), valve_api=phidget_api(board), camera=FakeCamera()) as rig:
     rig._valves.vent_settle_s = 0.0
     print("running", flush=True)
     while True:
-        rig.command([90.0, 40.0, 40.0])
+        rig.command([90.0] + [40.0] * (n - 1))
         rig.advance(0.005)
 """
 
@@ -229,8 +239,9 @@ def test_bursts_sent_from_another_process_leave_every_valve_at_zero(seed):
     from pathlib import Path
 
     rng = np.random.default_rng(seed)
+    n = CHAMBERS[seed % len(CHAMBERS)]
     child = subprocess.Popen(
-        [sys.executable, "-c", CHILD, str(Path(__file__).parent)],
+        [sys.executable, "-c", CHILD, str(Path(__file__).parent), str(n)],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -249,20 +260,21 @@ def test_bursts_sent_from_another_process_leave_every_valve_at_zero(seed):
         if line.startswith("set "):
             _, channel, volts = line.split()
             last[int(channel)] = float(volts)
-    assert last == {0: 0.0, 1: 0.0, 2: 0.0}, out[-500:]
+    assert last == dict.fromkeys(range(n), 0.0), out[-500:]
     assert child.returncode != 0  # the signals stopped it
 
 
 @pytest.mark.usefixtures("user_handlers")
-def test_a_watchdog_vent_overlapping_the_exit_leaves_signals_working():
+@pytest.mark.parametrize("n", [1, 3, 8])
+def test_a_watchdog_vent_overlapping_the_exit_leaves_signals_working(n):
     board = Board(failsafe=False)  # the software watchdog vents when the loop stalls
-    rig = LabRig(lab_config(), valve_api=phidget_api(board), camera=FakeCamera())
+    rig = LabRig(lab_config(n=n), valve_api=phidget_api(board), camera=FakeCamera())
     rig._valves.failsafe_ms = 60
     rig._valves.vent_settle_s = 0.5  # the main thread's vent waits on the watchdog's
     with rig:
-        rig.command([90.0, 40.0, 40.0])
+        rig.command(_pressures(n))
         time.sleep(0.45)  # the loop stalls: the watchdog (waking every 0.33 s) starts venting
-    _assert_safe(board, rig)
+    _assert_safe(board, rig, n)
     time.sleep(0.5)
     with pytest.raises(KeyboardInterrupt):
         signal.raise_signal(signal.SIGINT)
@@ -273,16 +285,17 @@ def test_a_watchdog_vent_overlapping_the_exit_leaves_signals_working():
 
 
 @pytest.mark.usefixtures("user_handlers")
+@pytest.mark.parametrize("n", [1, 3, 8])
 @pytest.mark.parametrize(
     ("signum", "raised"), [(signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, SystemExit)]
 )
 def test_a_signal_caught_inside_a_garbage_collector_callback_still_stops_the_program(
-    signum, raised
+    signum, raised, n
 ):
     """CPython swallows an exception raised inside a gc callback (Hypothesis registers
     one). A Ctrl-C landing there vents the valves, but its KeyboardInterrupt is lost and
     the program would go on: the rig's next call raises it instead (not a ValveError)."""
-    board, rig = _pressurised_rig()
+    board, rig = _pressurised_rig(n)
     fired = []
 
     def callback(phase, _info):
@@ -296,8 +309,8 @@ def test_a_signal_caught_inside_a_garbage_collector_callback_still_stops_the_pro
     finally:
         gc.callbacks.remove(callback)
     assert fired
-    _assert_safe(board, rig)  # vented at once
+    _assert_safe(board, rig, n)  # vented at once
     with pytest.raises(raised):
-        rig.command([90.0, 40.0, 40.0])
+        rig.command(_pressures(n))
     with pytest.raises(pdmap_errors.ValveError):  # raised once: then the bank is just closed
-        rig.command([90.0, 40.0, 40.0])
+        rig.command(_pressures(n))

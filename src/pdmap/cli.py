@@ -5,8 +5,9 @@ The commands::
     pdmap preview --config lab.toml   grab one camera frame; write it with the colour
                                       masks and the measured arc drawn, and print λ, κ
     pdmap jog --config lab.toml --chamber 1 --kpa 20
-                                      set one chamber, hold, read the valve's actual
-                                      pressure back, vent
+                                      set one chamber (of the 1 to 8 the configuration
+                                      has), hold, read the valves' actual pressures
+                                      back, vent
     pdmap calibrate --config lab.toml   a frame at rest and one with chamber 1 pressurised:
                                       print the calibration (base pixel, tangent,
                                       normal) to paste into the configuration
@@ -17,7 +18,9 @@ The commands::
 
 Every command takes ``--help``. Errors are one line naming the file or the
 setting; the exit status is 1 on an error, 2 on a wrong command line. The
-valves are vented on every way out of ``jog``, Ctrl-C included.
+valves are vented on every way out of ``jog`` and ``calibrate``, Ctrl-C included.
+``preview``, ``jog`` and ``calibrate`` work for a robot of any number of chambers
+the configuration allows (one output each).
 """
 
 from __future__ import annotations
@@ -74,13 +77,17 @@ def jog(
     """Set ``chamber`` (1-based) to ``pressure_kpa`` (clamped to the robot's maximum), the
     others to 0, hold ``hold_s`` refreshing the failsafe, read the actual pressures (None
     without inputs), and vent. Returns (commanded, actual) [kPa]."""
-    if not 1 <= chamber <= len(config.outputs):
-        raise ValueError(f"chamber must be 1-{len(config.outputs)}, got {chamber}")
+    if not 1 <= chamber <= config.n_chambers:
+        where = f"{config.source}: " if config.source is not None else ""
+        raise ValueError(
+            f"chamber must be 1-{config.n_chambers} ({where}valves.outputs has "
+            f"{config.n_chambers}), got {chamber}"
+        )
     if not np.isfinite(pressure_kpa) or pressure_kpa < 0:
         raise ValueError(f"the pressure must be a finite number >= 0 kPa, got {pressure_kpa}")
     if not 0 <= hold_s <= 60:
         raise ValueError(f"the hold must lie in 0-60 s, got {hold_s}")
-    wanted = np.zeros(len(config.outputs))
+    wanted = np.zeros(config.n_chambers)
     wanted[chamber - 1] = pressure_kpa
     bank = valve_bank(config, valve_api)
     try:
@@ -103,10 +110,10 @@ def calibrate(
         raise ValueError(f"the pressure must be a finite number > 0 kPa, got {pressure_kpa}")
     bank = valve_bank(config, valve_api)
     try:
-        bank.set_pressures(np.zeros(len(config.outputs)))
+        bank.set_pressures(np.zeros(config.n_chambers))
         bank.hold(settle_s)
         rest = camera.grab()
-        bank.set_pressures(np.eye(len(config.outputs))[0] * pressure_kpa)
+        bank.set_pressures(np.eye(config.n_chambers)[0] * pressure_kpa)
         bank.hold(settle_s)
         bent = camera.grab()
     finally:
@@ -127,7 +134,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("preview.png"), help="PNG to write")
     j = commands.add_parser("jog", help="set one chamber, read the valve back, vent")
     j.add_argument("--config", required=True, type=Path, help="the lab configuration (TOML)")
-    j.add_argument("--chamber", required=True, type=int, help="1, 2 or 3")
+    j.add_argument(
+        "--chamber",
+        required=True,
+        type=int,
+        help="the chamber to set, 1 to the number of outputs in the configuration",
+    )
     j.add_argument("--kpa", required=True, type=float, help="pressure to set [kPa]")
     j.add_argument("--hold-s", type=float, default=JOG_HOLD_S, help="seconds to hold")
     c = commands.add_parser(

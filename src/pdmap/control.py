@@ -22,7 +22,7 @@ segment (its exact inverse), the reference a map cannot beat.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -41,6 +41,27 @@ if TYPE_CHECKING:
 
 #: How a reach ended.
 STATUSES = ("converged", "no progress", "unreachable", "iteration limit", "not measured")
+
+
+def step_jacobian(
+    som: SOM, rows: ArrayLike, pressures: Sequence[int], shape: Sequence[int]
+) -> NDArray[np.float64]:
+    """The map's local Jacobian ∂q/∂p at each row, ``(n, len(shape), len(pressures))``, in
+    physical units, rows and columns in the order of the map's column indices ``shape``
+    and ``pressures`` (:meth:`SOM.jacobian` orders them as the map does). ``rows``: the
+    map's columns, the pressures given and the shape NaN."""
+    jac = som.jacobian(rows)
+    unknown, known = sorted(shape), sorted(pressures)
+    return jac[:, [unknown.index(i) for i in shape]][:, :, [known.index(i) for i in pressures]]
+
+
+def damped_step(j_scaled: NDArray, e_scaled: NDArray, damping: float) -> NDArray[np.float64]:
+    """The damped least-squares step Δp = (JᵀJ + ρI)⁻¹ Jᵀ e for one Jacobian ``(k, m)`` and
+    shape error ``(k,)``, in the map's scaled units (ρ = ``damping``): the correction of
+    :class:`MapController`, for any number of pressures m and shape coordinates k."""
+    return np.linalg.solve(
+        j_scaled.T @ j_scaled + damping * np.eye(j_scaled.shape[1]), j_scaled.T @ e_scaled
+    )
 
 
 @dataclass
@@ -257,17 +278,12 @@ class MapController(Controller):
     def correction(
         self, pressures: NDArray, measured: NDArray, target: NDArray
     ) -> NDArray[np.float64]:
-        # ∂(λ, κ)/∂(p1, p23), rows and columns in the map's order of the unknown / known
-        jac = self.som.jacobian(self._row(pressures, None))[0]
-        unknown, known = sorted(self._q), sorted(self._p)
-        jac = jac[np.ix_([unknown.index(i) for i in self._q], [known.index(i) for i in self._p])]
+        # ∂(λ, κ)/∂(p1, p23), rows (λ, κ) and columns (p1, p23)
+        jac = step_jacobian(self.som, self._row(pressures, None), self._p, self._q)[0]
         p_scale, q_scale = self.som.scale_[self._p], self.som.scale_[self._q]
         j_scaled = jac * p_scale[None, :] / q_scale[:, None]
         e_scaled = (target - measured) / q_scale
-        step = np.linalg.solve(
-            j_scaled.T @ j_scaled + self.damping * np.eye(2), j_scaled.T @ e_scaled
-        )
-        return step * p_scale
+        return damped_step(j_scaled, e_scaled, self.damping) * p_scale
 
 
 class MemoryController(MapController):

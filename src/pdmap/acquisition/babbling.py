@@ -12,6 +12,28 @@ from scipy.stats import qmc
 from pdmap import checks
 from pdmap.errors import UnitsWarning
 
+#: Chambers every babbling schedule and recorded session drives: the paper's segment's.
+SCHEDULE_CHAMBERS = 3
+#: Why a schedule drives three chambers, by its protocol name (the message a rig with another
+#: number of chambers refuses it with: :meth:`pdmap.hardware.rig.Rig.require_chambers`).
+WHY_THREE_CHAMBERS = {
+    "planar_babbling": (
+        "the planar babbling drives 3 chambers (p1 on chamber 1, p23 on chambers 2 and 3 "
+        "tied, p2 = p3)"
+    ),
+    "spatial_babbling": "the spatial babbling drives 3 chambers (p1, p2, p3, one each)",
+}
+
+
+def why_three_chambers(protocol_name: object) -> str:
+    """What a schedule of protocol ``protocol_name`` needs, in words (:data:`WHY_THREE_CHAMBERS`;
+    any other schedule: three pressures a sample, as a session's log records them)."""
+    return WHY_THREE_CHAMBERS.get(
+        str(protocol_name),
+        f"the schedule {protocol_name!r} gives {SCHEDULE_CHAMBERS} pressures a sample "
+        f"(a recorded session logs p1, p2, p3)",
+    )
+
 
 def checked_schedule(
     times_s: ArrayLike, commands_kpa: ArrayLike, least: int = 1

@@ -154,7 +154,9 @@ def record(
 
     ``rig_factory(camera_path)`` builds the rig, recording its camera to
     ``camera_path``. For each sample k: command p_k [kPa], let the rig advance to
-    t_{k+1} [s], capture, append and flush the log row. A spatial rig
+    t_{k+1} [s], capture, append and flush the log row. A rig that does not drive the
+    schedule's three chambers (:meth:`pdmap.hardware.rig.Rig.require_chambers`) is
+    refused before the first command, and the folder removed. A spatial rig
     (``rig.spatial``) gives a format-2 recording, any other a format-1 one. The rig
     vents on every exit path; on an exception or Ctrl-C the folder keeps what was
     taken and ``recording.json`` says ``complete: false``.
@@ -224,6 +226,9 @@ def _record_into(folder, rig_factory, times, commands, protocol, seed, progress,
     atomic.write_json(folder / META_FILE, meta)
     taken = 0
     with (folder / LOG_FILE).open("w", newline="") as log, rig_factory(folder / CAMERA_FILE) as rig:
+        # a rig of another number of chambers (a lab's 2- or 4-chamber robot) is refused
+        # before the first command, naming its configuration file; nothing is kept
+        rig.require_chambers(commands.shape[1], babbling.why_three_chambers(protocol.get("name")))
         meta["format_version"] = SPATIAL_FORMAT_VERSION if rig.spatial else FORMAT_VERSION
         columns = FORMATS[meta["format_version"]][0]
         meta["rig"] = rig.describe()

@@ -7,9 +7,9 @@ A lab writes one file (TOML, so that it can comment it; JSON still loads)::
     [valves]
     part_number = "VPPE-3-1-1/8-2-010-E1"   # a 2-bar VPPE, 0-10 V setpoint
     outputs = [{serial = 527000, channel = 0}, {serial = 527000, channel = 1},
-               {serial = 527000, channel = 2}]
+               {serial = 527000, channel = 2}]   # one per chamber: 1 to 8 of them
     inputs = [{serial = 527100, channel = 0}, {serial = 527100, channel = 1},
-              {serial = 527100, channel = 2}]
+              {serial = 527100, channel = 2}]    # none, or one per output
 
     [robot]
     max_pressure_kpa = 120
@@ -31,7 +31,12 @@ A lab writes one file (TOML, so that it can comment it; JSON still loads)::
 Every section is a pydantic model that forbids keys it does not declare;
 types and ranges are declared once, on the fields. An error names the file,
 the key path and the problem; an unknown key gets the closest known one, a
-key in the wrong section the section it belongs to. The checks that concern
+key in the wrong section the section it belongs to.
+
+A robot may have 1 to :data:`~pdmap.hardware.valves.MAX_CHAMBERS` chambers, one output
+each (and none or one input each): the valve bank, jogging, holding and venting work for
+any of them. What needs the paper's three chambers (the babbling schedules, recorded
+sessions) asks :meth:`LabConfig.require_chambers`, which names the file and the problem. The checks that concern
 the objects built from the file (:class:`LabConfig`, :class:`pdmap.hardware.valves.ValveBank`,
 :class:`pdmap.vision.Calibration`) are theirs, so code that builds them
 without a file gets them too.
@@ -57,7 +62,14 @@ from pydantic import (
 )
 
 from pdmap import checks
-from pdmap.hardware.valves import FAILSAFE_RANGE_MS, Channel, ValveBank, ValveModel, valve_model
+from pdmap.hardware.valves import (
+    FAILSAFE_RANGE_MS,
+    MAX_CHAMBERS,
+    Channel,
+    ValveBank,
+    ValveModel,
+    valve_model,
+)
 from pdmap.vision import Calibration, Segmentation
 
 
@@ -121,13 +133,16 @@ class ChannelSection(_Section):
     hub_port: Annotated[int, _integer(-1, 63)] = -1
 
 
-def _channels(count_allowed: tuple[int, ...]) -> BeforeValidator:
+def _channels(least: int) -> BeforeValidator:
+    """A list of ``least`` to :data:`MAX_CHAMBERS` channels, one per chamber."""
+
     def check(value: Any) -> Any:
         if not isinstance(value, list):
             raise ValueError("must be a list of channels")  # noqa: TRY004 (as above)
-        if len(value) not in count_allowed:
-            wanted = " or ".join("none" if n == 0 else str(n) for n in count_allowed)
-            raise ValueError(f"need {wanted} channels (one per chamber), got {len(value)}")
+        if not least <= len(value) <= MAX_CHAMBERS:
+            raise ValueError(
+                f"need {least} to {MAX_CHAMBERS} channels (one per chamber), got {len(value)}"
+            )
         return value
 
     return BeforeValidator(check)
@@ -151,8 +166,8 @@ class ValvesSection(_Section):
     """The valves: the Festo part number, the outputs driving them, their actual-value inputs."""
 
     part_number: Annotated[str, BeforeValidator(_part_number)]
-    outputs: Annotated[tuple[ChannelSection, ...], _channels((3,)), AfterValidator(_distinct)]
-    inputs: Annotated[tuple[ChannelSection, ...], _channels((0, 3)), AfterValidator(_distinct)] = ()
+    outputs: Annotated[tuple[ChannelSection, ...], _channels(1), AfterValidator(_distinct)]
+    inputs: Annotated[tuple[ChannelSection, ...], _channels(0), AfterValidator(_distinct)] = ()
     input_gain: Positive = 1.0
 
 
@@ -227,6 +242,9 @@ class LabFile(_Section):
 
     @model_validator(mode="after")
     def _within_the_valve(self) -> LabFile:
+        n_out, n_in = len(self.valves.outputs), len(self.valves.inputs)
+        if n_in not in (0, n_out):
+            raise ValueError(f"valves.inputs: need none or one per output ({n_out}), got {n_in}")
         full_scale = valve_model(self.valves.part_number).full_scale_kpa
         if self.robot.max_pressure_kpa > full_scale:
             raise ValueError(
@@ -283,6 +301,8 @@ class LabConfig:
     camera_width: int = 640
     camera_height: int = 480
     camera_fps: int = 30
+    #: the file it was read from (:func:`load_lab_config`), named by its errors; None: built in code
+    source: Path | None = field(default=None, compare=False)
     full_scale_kpa: float = field(init=False)
     valve: ValveModel = field(init=False)  # what the part number's signals mean
 
@@ -300,11 +320,32 @@ class LabConfig:
         if not low <= checks.integer("failsafe_ms", self.failsafe_ms, least=None) <= high:
             raise ValueError(f"failsafe_ms must lie in {low}-{high} ms, got {self.failsafe_ms}")
         checks.positive("input_gain", self.input_gain)
-        if len(self.outputs) != 3 or len(self.inputs) not in (0, 3):
+        n_out, n_in = len(self.outputs), len(self.inputs)
+        if not 1 <= n_out <= MAX_CHAMBERS or n_in not in (0, n_out):
             raise ValueError(
-                f"need 3 output channels and 3 or no input channels, got "
-                f"{len(self.outputs)} and {len(self.inputs)}"
+                f"need 1 to {MAX_CHAMBERS} output channels (one per chamber) and none or one "
+                f"input channel per output, got {n_out} and {n_in}"
             )
+
+    @property
+    def n_chambers(self) -> int:
+        """How many chambers the configuration drives (one output each)."""
+        return len(self.outputs)
+
+    def require_chambers(self, n: int, purpose: str) -> LabConfig:
+        """This configuration, if it drives ``n`` chambers; else a ValueError naming the file,
+        the key and the problem (``purpose``: what needs ``n``, e.g. "the planar babbling
+        drives 3 chambers ...")."""
+        if self.n_chambers != n:
+            where = f"{self.source}: " if self.source is not None else ""
+            chambers = f"{self.n_chambers} chamber{'s' if self.n_chambers != 1 else ''}"
+            raise ValueError(
+                f"{where}valves.outputs: {purpose}, and this configuration has {chambers} "
+                f"(one output each). Jogging, holding and venting work with any number "
+                f"(pdmap jog), and a robot's own data can be imported and mapped "
+                f"(docs/lab.md); pdmap's babbling and recorded sessions need {n}"
+            )
+        return self
 
 
 def load_lab_config(path: str | Path) -> LabConfig:
@@ -335,6 +376,7 @@ def load_lab_config(path: str | Path) -> LabConfig:
         camera_width=parsed.camera.width,
         camera_height=parsed.camera.height,
         camera_fps=parsed.camera.fps,
+        source=path,
     )
 
 

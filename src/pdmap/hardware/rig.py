@@ -65,6 +65,14 @@ class Rig:
     noise_free_frames: bool = False
     #: True where the camera measures (λ, κx, κy) in 3-D (:mod:`pdmap.vision3d`), not (λ, κ).
     spatial: bool = False
+    #: Chambers the rig drives, one pressure each per command (the simulated segment's 3).
+    n_chambers: int = 3
+
+    def require_chambers(self, n: int, purpose: str) -> None:
+        """Refuse, before anything moves, work that needs ``n`` chambers on a rig that
+        drives another number (``purpose``: what needs them, for the message)."""
+        if n != self.n_chambers:
+            raise ValueError(f"{purpose}; this rig drives {self.n_chambers} chambers")
 
     def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -210,6 +218,11 @@ class SpatialSimulatedRig(SimulatedRig):
 class LabRig(Rig):
     """Festo VPPE valves on Phidget22 outputs and a live RealSense camera.
 
+    Drives as many chambers as the configuration has outputs (1 to
+    :data:`pdmap.hardware.valves.MAX_CHAMBERS`): a command is one pressure per
+    chamber, clamped, and every valve is vented on every exit path. A command of
+    another length, or a schedule that needs another number of chambers
+    (:meth:`require_chambers`), is refused with an error naming the configuration file.
     ``valve_api`` and ``camera`` let tests substitute fakes of the real APIs.
     """
 
@@ -221,6 +234,7 @@ class LabRig(Rig):
         camera: Any = None,
     ) -> None:
         self.config = config
+        self.n_chambers = config.n_chambers
         self.max_pressure_kpa = config.max_pressure_kpa
         self.calibration = config.calibration
         self._valves = valve_bank(config, valve_api)
@@ -240,8 +254,15 @@ class LabRig(Rig):
             self.vent()
             raise
 
+    def require_chambers(self, n: int, purpose: str) -> None:
+        """As :meth:`Rig.require_chambers`, the error naming the configuration file."""
+        self.config.require_chambers(n, purpose)
+
     def command(self, pressures_kpa: ArrayLike) -> NDArray[np.float64]:
         clamped = clamp_pressure(pressures_kpa, self.max_pressure_kpa)
+        if clamped.shape != (self.n_chambers,):
+            count = clamped.shape[0] if clamped.ndim == 1 else clamped.size
+            self.require_chambers(count, f"a command of {count} pressures needs {count} chambers")
         self._valves.set_pressures(clamped)
         return clamped
 

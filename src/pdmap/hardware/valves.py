@@ -35,6 +35,9 @@ from pdmap.errors import ValveError
 log = logging.getLogger(__name__)
 
 SETPOINT_FULL_SCALE_V = 10.0
+#: The most chambers (one valve and one output each) a lab configuration may drive; the
+#: valve bank itself takes any number, each guarded alike (clamp, failsafe, venting).
+MAX_CHAMBERS = 8
 #: Festo VPPE part numbers: VPPE-3-1-<port>-<bar>-<signal>-<variant>, e.g. VPPE-3-1-1/8-2-010-E1
 _VPPE = re.compile(
     r"^VPPE-3-1-(?P<port>1/8|1/4)-(?P<bar>2|6|10)-(?P<signal>010|420|005)-(?P<rest>[A-Z0-9]+)$"
@@ -273,6 +276,11 @@ _LOST_SIGNALS = _LostSignals()
 class ValveBank:
     """One VPPE per chamber on Phidget VoltageOutput channels, optional actual-value inputs.
 
+    Any number of chambers (one output each, at least one): every setpoint is one
+    pressure per output, clamped before it becomes a voltage; every output gets the
+    failsafe and is vented on every exit path; the inputs, none or one per output,
+    read back one pressure per chamber.
+
     ``api`` replaces the Phidget22 classes (tests pass fakes with the same
     method names and error codes).
     """
@@ -289,8 +297,13 @@ class ValveBank:
         vent_settle_s: float = 0.5,
         api: tuple | None = None,
     ) -> None:
+        if not outputs:
+            raise ValueError("a valve bank needs at least one output channel (one per chamber)")
         if inputs and len(inputs) != len(outputs):
-            raise ValueError("give one actual-value input per output, or none")
+            raise ValueError(
+                f"give one actual-value input per output ({len(outputs)}), or none; "
+                f"got {len(inputs)}"
+            )
         # a number: a 0-10 V valve of that full scale [kPa]
         self.model = (
             full_scale
@@ -414,7 +427,11 @@ class ValveBank:
         self._raise_on_fault()
         volts = self.model.to_setpoint(pressures_kpa, self.max_pressure_kpa)
         if volts.shape != (len(self._outputs),):
-            raise ValueError(f"expected {len(self._outputs)} pressures, got {volts.shape}")
+            n = len(self._outputs)
+            raise ValueError(
+                f"expected {n} pressure{'s' if n != 1 else ''} (one per chamber), "
+                f"got an array of shape {volts.shape}"
+            )
         with self._lock:  # a vent (the watchdog's) cannot start between the check and the set
             if self._closed or self._venting:
                 raise ValveError("the valves are vented and closed")
