@@ -152,3 +152,16 @@ def test_effective_pressures_close_the_hysteresis_loop(hysteretic) -> None:
     np.testing.assert_array_equal(as_recorded.effective(X), X)
     with pytest.raises(ValueError, match="expected 4 columns"):
         som.effective(X[:, :3])
+
+
+def test_the_default_beats_a_tuned_polynomial_on_hysteretic_babbling(hysteretic) -> None:
+    """What the memory is for (issue: the default must win): held-out steady states."""
+    from pdmap.analysis.baselines import POLYNOMIAL, tuned
+
+    robot, X = hysteretic
+    pressures, states = held_out_targets(robot.segment, 200, seed=1)
+    query = np.column_stack([np.full((len(states), 2), np.nan), states])
+    polynomial = tuned(POLYNOMIAL)(X, 0)(query)[:, :2]
+    polynomial_rms = float(np.sqrt(np.mean((polynomial - pressures) ** 2)))
+    som = SOM(SIDE, SIDE, seed=0).fit(X, feature_names=NAMES)
+    assert _pressure_rms_pct(som, robot) < 0.7 * polynomial_rms

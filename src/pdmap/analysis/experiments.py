@@ -80,7 +80,7 @@ def run_cases(
         for k in todo:
             rows[k] = _kept(cache, keys[k], run_case(cases[k], data))
     elif todo:  # scored in the pool even when one is left: one BLAS thread, as the others were
-        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=one_blas_thread) as pool:
             running = {k: pool.submit(run_case, cases[k], data) for k in todo}
             for k in todo:
                 rows[k] = _kept(cache, keys[k], running[k].result())
@@ -104,7 +104,7 @@ def _kept(cache: str | Path | None, key: str | None, row: dict) -> dict:
 _EXPECTED_COST = {MINISOM_NAME: 20, RBF.name: 3}
 
 
-def _one_blas_thread() -> None:
+def one_blas_thread() -> None:
     """Processes that share the cores each use one BLAS thread (spinning threads of several
     processes on the same cores slow every solve many times over)."""
     from threadpoolctl import threadpool_limits

@@ -298,9 +298,9 @@ def evaluate_robots(robots: list[UnseenRobot], workers: int | None = None, **opt
         return [row for robot in robots for row in evaluate(robot, **options)]
     from concurrent.futures import ProcessPoolExecutor
 
-    from pdmap.analysis.experiments import _one_blas_thread
+    from pdmap.analysis.experiments import one_blas_thread
 
-    with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=one_blas_thread) as pool:
         results = list(pool.map(partial(evaluate, **options), robots))
     return [row for rows in results for row in rows]
 
