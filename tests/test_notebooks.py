@@ -61,6 +61,7 @@ SMALL = {
         "map_side": 10,
         "workspace_points": 4,
         "trajectory_points": 8,
+        "n_drawn_3d": 1,
     },
     "09_hysteresis_and_memory": {
         "n_runs": 1,
