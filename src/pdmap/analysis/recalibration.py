@@ -125,8 +125,10 @@ def recalibrate(som: SOM, X_new: ArrayLike, method: str, seed: int = 0, **option
         )
     som.check_fitted()
     if method == "scratch":
-        fresh = som.clone().set_params(seed=seed)
-        return fresh.fit(X_new, epochs=int(options.get("epochs", 100)))
+        fresh = som.clone().set_params(seed=seed)  # named as the map was (its memory too)
+        return fresh.fit(
+            X_new, epochs=int(options.get("epochs", 100)), feature_names=som.feature_names
+        )
     adapted = copy.deepcopy(som)
     if method == "restart":
         return adapted.partial_fit(
