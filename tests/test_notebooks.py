@@ -62,6 +62,9 @@ SMALL = {
         "workspace_points": 4,
         "trajectory_points": 8,
         "n_drawn_3d": 1,
+        "control_targets": 3,
+        "circle_points": 4,
+        "max_corrections": 2,
     },
     "09_hysteresis_and_memory": {
         "n_runs": 1,

@@ -1,4 +1,6 @@
-"""Rerun (.rrd) logs of a session: camera frames, the detected arc, the 3D backbone, p(t), q(t).
+"""Rerun (.rrd) logs of a session: camera frames, the detected arc, the 3D backbone, p(t), q(t);
+of a trained map (:class:`LatticeLog`); of closed-loop control, planar (:class:`ControlLog`)
+and in 3-D (:class:`SpatialControlLog`: depth points, backbones, the BMU on a 3-D lattice).
 
 Uses an explicit ``rr.RecordingStream`` (never the global one) writing to a
 file, with a default blueprint: camera view, 3D view, and time series of
@@ -18,7 +20,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from pdmap import atomic, optional, vision
+from pdmap import atomic, checks, optional, vision
 from pdmap.acquisition.schema import PLANAR
 from pdmap.acquisition.session import Recording
 from pdmap.hardware.camera import Frameset
@@ -395,6 +397,215 @@ class ControlLog(_RrdFile):
                 step.pressures_kpa,
                 step.error_pct,
                 node,
+            )
+
+        return on_step
+
+
+# -- control in 3-D (notebook 08) ----------------------------------------------------------
+#: Colours of the 3-D control log: target, reached (measured), the simulator's truth.
+TARGET_RGB, REACHED_RGB, TRUE_RGB = (60, 200, 40), (240, 120, 40), (150, 150, 150)
+
+
+def spatial_control_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/camera", name="camera"),
+                rrb.Spatial3DView(origin="/lattice", name="map: best-matching unit (lattice)"),
+            ),
+            rrb.Vertical(
+                rrb.Spatial3DView(
+                    origin="/robot",
+                    name="depth points, target (green) and reached (orange) backbones [mm]",
+                ),
+                rrb.TimeSeriesView(origin="/pressure", name="pressures [kPa]"),
+                rrb.TimeSeriesView(origin="/error", name="error [% of range]"),
+                rrb.TimeSeriesView(origin="/psi", name="bending direction ψ [°]"),
+            ),
+        ),
+        collapse_panels=True,
+    )
+
+
+def _spatial_backbone(
+    shape: NDArray, color: tuple[int, int, int], radius: float
+) -> rr.LineStrips3D:
+    """The backbone of (λ, κx, κy) in the base frame (kinematics, equation 2's arc) [mm]."""
+    lam, kx, ky = (float(v) for v in shape)
+    points = kinematics.backbone(lam, float(np.hypot(kx, ky)), float(np.arctan2(ky, kx)), 60)
+    return rr.LineStrips3D([points], radii=radius, colors=[list(color)])
+
+
+def _finite(name: str, value: Any, size: int, what: str) -> NDArray[np.float64]:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be {size} numbers {what}, got {value!r}") from error
+    if array.shape != (size,) or not np.isfinite(array).all():
+        raise ValueError(f"{name} must be {size} finite numbers {what}, got {value!r}")
+    return array
+
+
+def depth_points(
+    frames: Frameset, calibration: Any, max_points: int = 4000
+) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
+    """The robot's depth points in the base frame ``(m, 3)`` [mm] and their colours
+    ``(m, 3)`` (RGB, from the colour frame): the body's and the tip marker's pixels (the
+    segmentation of :mod:`pdmap.vision3d`) that have a depth, back-projected and taken into
+    the base frame with the calibrated pose; every k-th, so that at most ``max_points``."""
+    from pdmap import vision3d
+
+    if not isinstance(calibration, vision3d.SpatialCalibration):
+        raise TypeError(
+            f"calibration must be a pdmap.vision3d.SpatialCalibration (the camera's pose), "
+            f"got {type(calibration).__name__}"
+        )
+    if not isinstance(frames, Frameset):
+        raise TypeError(f"frames must be a Frameset, got {type(frames).__name__}")
+    if frames.depth_raw is None or frames.depth_raw.shape[:2] != frames.color_bgr.shape[:2]:
+        return np.empty((0, 3)), np.empty((0, 3), np.uint8)
+    max_points = int(max_points)
+    if max_points < 1:
+        raise ValueError(f"max_points must be at least 1, got {max_points}")
+    rules = calibration.segmentation
+    robot = vision.body_mask(frames.color_bgr, rules) | vision.marker_mask(frames.color_bgr, rules)
+    depth = frames.depth_raw
+    v, u = np.nonzero(robot & (depth > 0))
+    stride = max(1, -(-len(v) // max_points))
+    v, u = v[::stride], u[::stride]
+    k = frames.intrinsics
+    z = depth[v, u] * (frames.depth_scale_m * 1e3)
+    camera = np.column_stack([z * (u - k.ppx) / k.fx, z * (v - k.ppy) / k.fy, z])
+    return calibration.pose.to_base(camera), frames.color_bgr[v, u][:, ::-1].copy()
+
+
+class SpatialControlLog(_RrdFile):
+    """Closed-loop control in 3-D in Rerun (notebook 08), one ``step`` (iteration) at a
+    time, with the ``target`` (waypoint) it belongs to:
+
+    * ``/robot`` (the base frame, z down the hanging segment, mm): the depth points of the
+      frame the controller measured (body and marker, their colours), the target's
+      backbone (green), the measured shape's (orange, from kinematics) and, on a
+      simulator, the true shape's (grey);
+    * ``/camera/image``: the colour frame; ``/pressure``: p1, p2, p3 [kPa]; ``/error``: the
+      error of λ, κx, κy [% of their ranges]; ``/psi``: target and reached ψ [°];
+    * ``/lattice``: every node of the map at its lattice position, coloured by the U-matrix
+      (static), and the best-matching unit of [p, measured shape] (cyan).
+
+    ``som``: the map the controller uses, named in the spatial schema; ``calibration``: the
+    rig's :class:`~pdmap.vision3d.SpatialCalibration` (to place the depth points).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        recording_id: str,
+        som: Any,
+        calibration: Any,
+        provenance: dict[str, Any] | None = None,
+        max_points: int = 4000,
+    ) -> None:
+        import matplotlib as mpl
+
+        from pdmap.acquisition.schema import SPATIAL
+        from pdmap.vision3d import SpatialCalibration
+
+        if not isinstance(calibration, SpatialCalibration):
+            raise TypeError(
+                "calibration must be the rig's pdmap.vision3d.SpatialCalibration "
+                f"(rig.calibration of a SpatialSimulatedRig), got {type(calibration).__name__}"
+            )
+        names = list(getattr(som, "feature_names", None) or [])
+        if sorted(names) != sorted(SPATIAL.names):
+            raise ValueError(
+                f"the map must hold the spatial columns {list(SPATIAL.names)} (named by "
+                f"fit(feature_names=...)), it holds {names or 'unnamed columns'}"
+            )
+        self.max_points = checks.integer("max_points", max_points, 1)
+        self.som, self.calibration, self._names = som, calibration, names
+        super().__init__(path, recording_id, spatial_control_blueprint(), provenance)
+        s = self.stream
+        s.log("/robot", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)
+        s.log("/pressure", rr.SeriesLines(names=PRESSURE_NAMES), static=True)
+        s.log("/error", rr.SeriesLines(names=["λ [%]", "κx [%]", "κy [%]"]), static=True)
+        s.log("/psi", rr.SeriesLines(names=["target ψ [°]", "reached ψ [°]"]), static=True)
+        umatrix = som.umatrix()
+        span = np.ptp(umatrix) or 1.0
+        rgb = mpl.colormaps["magma"](((umatrix - umatrix.min()) / span).ravel())[:, :3]
+        nodes = self._lattice_xyz(np.arange(som.lattice.n_nodes))
+        s.log(
+            "/lattice/nodes",
+            rr.Points3D(nodes, radii=0.12, colors=(255 * rgb).astype(np.uint8)),
+            static=True,
+        )
+        self.step, self.target = 0, -1
+
+    def _lattice_xyz(self, nodes: NDArray) -> NDArray[np.float64]:
+        """Lattice positions of flat node indices as 3-D points (a 2-D lattice at z = 0)."""
+        position = np.atleast_2d(self.som.lattice_position(nodes)).astype(float)
+        return np.column_stack([position, np.zeros((len(position), 3 - position.shape[1]))])
+
+    def log_step(
+        self,
+        frames: Frameset,
+        target: NDArray,
+        reached: NDArray,
+        pressures_kpa: NDArray,
+        error_pct: NDArray,
+        true: NDArray | None = None,
+    ) -> None:
+        """One iteration: the frame (and its depth points), the target and reached shapes
+        (λ mm, κx, κy 1/mm), the simulator's true shape if given, p1..p3 [kPa], the error
+        [% of range] and the best-matching unit of [p, reached] on the lattice."""
+        from pdmap.acquisition.schema import SPATIAL
+
+        words = "(λ [mm], κx, κy [1/mm])"
+        target = _finite("target", target, 3, words)
+        reached = _finite("reached", reached, 3, words)
+        pressures = _finite("pressures_kpa", pressures_kpa, 3, "(p1, p2, p3) [kPa]")
+        error = _finite("error_pct", error_pct, 3, "(λ, κx, κy) [% of range]")
+        if np.abs(target[1:]).max() > 0.2 or np.abs(reached[1:]).max() > 0.2:
+            raise ValueError(
+                f"curvatures must be in 1/mm (κx, κy of target {target[1:]}, reached "
+                f"{reached[1:]}): in 1/m? (1/m = 0.001 1/mm)"
+            )
+        s = self.stream
+        s.set_time("step", sequence=self.step)
+        s.set_time("target", sequence=max(self.target, 0))
+        s.log("/camera/image", _jpeg(frames.color_bgr))
+        points, colours = depth_points(frames, self.calibration, self.max_points)
+        s.log("/robot/depth", rr.Points3D(points, radii=0.6, colors=colours))
+        s.log("/robot/target", _spatial_backbone(target, TARGET_RGB, 1.5))
+        s.log("/robot/reached", _spatial_backbone(reached, REACHED_RGB, 2.0))
+        if true is not None:
+            s.log("/robot/true", _spatial_backbone(_finite("true", true, 3, words), TRUE_RGB, 0.8))
+        s.log("/pressure", rr.Scalars(pressures))
+        s.log("/error", rr.Scalars(error))
+        psi = np.rad2deg(np.arctan2([target[2], reached[2]], [target[1], reached[1]]))
+        s.log("/psi", rr.Scalars(psi))
+        values = dict(zip(SPATIAL.pressures + SPATIAL.shape, [*pressures, *reached], strict=True))
+        node = self.som.bmu([[values[n] for n in self._names]])
+        s.log(
+            "/lattice/bmu", rr.Points3D(self._lattice_xyz(node), radii=0.6, colors=[[53, 208, 255]])
+        )
+        self.step += 1
+
+    def step_logger(self, target: NDArray):
+        """An ``on_step`` callback for :meth:`pdmap.control.Controller.reach` of a spatial
+        controller, logging every iteration towards ``target`` (a new waypoint on the
+        ``target`` timeline)."""
+        target = _finite("target", target, 3, "(λ [mm], κx, κy [1/mm])")
+        self.target += 1
+
+        def on_step(step: Any, sample: Any) -> None:
+            self.log_step(
+                sample.capture.frames,
+                target,
+                step.measured,
+                step.pressures_kpa,
+                step.error_pct,
+                step.true,
             )
 
         return on_step
