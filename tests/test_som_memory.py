@@ -165,3 +165,10 @@ def test_the_default_beats_a_tuned_polynomial_on_hysteretic_babbling(hysteretic)
     polynomial_rms = float(np.sqrt(np.mean((polynomial - pressures) ** 2)))
     som = SOM(SIDE, SIDE, seed=0).fit(X, feature_names=NAMES)
     assert _pressure_rms_pct(som, robot) < 0.7 * polynomial_rms
+
+
+def test_too_few_rows_for_a_hysteresis_model_fit_without_memory(hysteretic) -> None:
+    _, X = hysteretic
+    som = SOM(3, 3, seed=0).fit(X[:15], epochs=2, feature_names=NAMES)
+    assert som.compensation_.is_identity
+    assert som.readout_offsets_ is None

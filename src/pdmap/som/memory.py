@@ -58,8 +58,13 @@ def fit(
 ) -> tuple[prandtl_ishlinskii.PressureCompensation, NDArray[np.float64] | None]:
     """The compensation of the ``inputs`` columns of ``data`` ``(n, d)`` (rows in time
     order, one run per ``series`` id, each from the vented robot) and the offsets u − p
-    ``(n, d)`` it gives every row (zero outside ``inputs``), or None for the identity."""
+    ``(n, d)`` it gives every row (zero outside ``inputs``), or None for the identity
+    (always for fewer rows than :data:`pdmap.prandtl_ishlinskii.MIN_ROWS`: too few to tell
+    hysteresis from noise)."""
     others = [c for c in range(data.shape[1]) if c not in inputs]
+    if len(data) < prandtl_ishlinskii.MIN_ROWS:
+        identity = prandtl_ishlinskii.PrandtlIshlinskii((0.0,), (1.0,))
+        return prandtl_ishlinskii.PressureCompensation((identity,) * len(inputs)), None
     compensation = prandtl_ishlinskii.fit(
         data[:, inputs], data[:, others], series, dt_s=sample_interval_s
     )
