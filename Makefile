@@ -26,8 +26,12 @@ reproduce: $(STAMP)
 	@$(BIN)/python -m pdmap._repo.notebooks --timeout $(TIMEOUT)
 	@echo "figures in results/figures/, tables in results/tables/, executed notebooks in results/notebooks/"
 
+# On every core (pytest-xdist): each notebook run is a test of its own, every other module
+# runs whole on one worker, the longest first (tests/conftest.py). JOBS=0: in pytest's own
+# process, one test at a time.
+JOBS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(JOBS)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -r benchmarks/requirements.txt

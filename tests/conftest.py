@@ -1,4 +1,5 @@
-"""Shared test settings (a headless matplotlib backend) and fixtures."""
+"""Shared test settings (a headless matplotlib backend), the order and grouping of tests
+for ``make test`` (pytest-xdist), and fixtures."""
 
 import os
 import shutil
@@ -10,6 +11,57 @@ import pytest
 from pdmap.acquisition import babbling, session
 from pdmap.hardware.rig import SimulatedRig
 from pdmap.physics.robot import SimulatedSegment
+
+# -- make test runs the suite on every core (-n auto: the Makefile; --dist loadgroup: pyproject)
+#: Tests that run one notebook each: the longest, and independent of each other, so each
+#: goes to whichever worker is free. Every other module runs whole on one worker, so that
+#: its module-scoped fixtures (the course site of test_docs, trained maps) are built once.
+ONE_BY_ONE = ("test_notebooks.py", "test_exercises.py")
+#: Rough seconds on two cores of a unit of work (a module, or a test of ONE_BY_ONE), by the
+#: start of its name (the first match counts): the longest start first, so that the run
+#: does not end on one long unit while the other cores wait. Only an order: a unit missing
+#: here runs all the same (as 1 s), in the collection's order among its equals.
+SECONDS = (
+    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[09", 60),
+    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[05", 50),
+    ("test_exercises.py::test_every_exercise_runs[05", 50),
+    ("test_exercises.py::test_every_exercise_runs[09", 40),
+    ("test_docs.py", 30),
+    ("test_control.py", 30),
+    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[08", 30),
+    ("test_memory.py", 25),
+    ("test_exercises.py::test_every_exercise_runs[08", 16),
+    ("test_faults.py", 16),
+    ("test_notebooks.py::test_", 12),
+    ("test_signal_storm.py", 11),
+    ("test_exercises.py::test_every_exercise_runs", 8),
+    ("test_cli.py", 8),
+    ("test_clusters.py", 8),
+)
+
+
+def _unit(item: pytest.Item) -> str:
+    """The unit of work ``item`` belongs to: its module, or itself in :data:`ONE_BY_ONE`."""
+    module = item.nodeid.split("::")[0].removeprefix("tests/")
+    return item.nodeid.removeprefix("tests/") if module in ONE_BY_ONE else module
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks
+def pytest_collection_modifyitems(items):
+    """One xdist_group per module but :data:`ONE_BY_ONE`; the units ordered longest first
+    by :data:`SECONDS`. The order is the same in every worker, as xdist requires; without
+    xdist only the order changes."""
+    first_seen: dict[str, int] = {}
+    for item in items:
+        unit = _unit(item)
+        first_seen.setdefault(unit, len(first_seen))
+        if unit.endswith(".py"):
+            item.add_marker(pytest.mark.xdist_group(unit))
+
+    def seconds(unit: str) -> float:
+        return next((s for start, s in SECONDS if unit.startswith(start)), 1.0)
+
+    items.sort(key=lambda item: (-seconds(_unit(item)), first_seen[_unit(item)]))
 
 
 @pytest.fixture(scope="session")

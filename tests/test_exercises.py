@@ -5,12 +5,13 @@ in the "Try this" list that ends a notebook. It must name that notebook, write i
 results under /tmp (never into the repository), give each parameter a value of the type
 the notebook's ``parameters`` cell declares (lists through ``-y``), and run: each is
 executed with the test sizes of ``test_notebooks.SMALL`` for the parameters it does not
-set, two at a time.
+set, as a test of its own (``make test`` runs them side by side on every core, pytest-xdist).
+An exercise that asks for the student's own dataset (``-p dataset path/to/your_dataset.csv``)
+runs on the foreign arm of ``conftest.foreign_arm_dataset``: a lab's dataset, imported.
 """
 
 import json
 import shlex
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import papermill as pm
@@ -87,30 +88,28 @@ def test_every_exercise_writes_to_its_own_folder():
     assert len(folders) == len(set(folders))
 
 
-def run_exercise(notebook: Path, command: str, folder: Path) -> None:
-    """Run one exercise as written, with the test sizes for what it does not set and its
-    folders moved under ``folder`` (the test leaves /tmp as it was)."""
+#: What an exercise writes for the student's own dataset; the test gives it a lab's dataset.
+YOUR_DATASET = "path/to/your_dataset.csv"
+
+
+def run_exercise(notebook: Path, command: str, folder: Path, dataset: Path) -> None:
+    """Run one exercise as written, with the test sizes for what it does not set, its
+    folders moved under ``folder`` (the test leaves /tmp as it was) and ``dataset`` for
+    :data:`YOUR_DATASET`."""
     folder.mkdir(parents=True)
     _, _, parameters = parse(command)
     known = pm.inspect_notebook(str(notebook))
     moved = {k: str(folder / Path(v).name) for k, v in parameters.items() if k.endswith("_dir")}
+    own = {k: str(dataset) for k, v in parameters.items() if v == YOUR_DATASET}
     small = {k: v for k, v in SMALL[notebook.stem].items() if k in known}
-    notebooks.run(notebook, folder / "executed.ipynb", {**small, **parameters, **moved}, 900)
+    notebooks.run(notebook, folder / "executed.ipynb", {**small, **parameters, **moved, **own}, 900)
     if not list((folder / Path(parameters["results_dir"]).name / "figures").glob("*.png")):
         raise AssertionError("the exercise wrote no figure")
 
 
-def test_every_exercise_runs(tmp_path: Path):
-    """All of them, two kernels at a time; a failure names the exercise and its error."""
-    failed = []
-    with ProcessPoolExecutor(2) as pool:
-        running = {
-            name: pool.submit(run_exercise, notebook, command, tmp_path / name)
-            for name, (notebook, command) in zip(IDS, COMMANDS, strict=True)
-        }
-        for name, done in running.items():
-            try:
-                done.result()
-            except Exception as error:  # noqa: BLE001 (every failure is reported)
-                failed.append(f"{name}: {type(error).__name__}: {str(error)[-300:]}")
-    assert not failed, "\n".join(failed)
+@pytest.mark.parametrize(("notebook", "command"), COMMANDS, ids=IDS)
+def test_every_exercise_runs(notebook: Path, command: str, tmp_path: Path, request):
+    """Each one as written; a failure names the exercise (the test's id) and papermill the
+    cell and its error. The lab's dataset is only built for an exercise that asks for it."""
+    dataset = request.getfixturevalue("foreign_arm_dataset") if YOUR_DATASET in command else Path()
+    run_exercise(notebook, command, tmp_path / Path(parse(command)[1]).stem, dataset)
