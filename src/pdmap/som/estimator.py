@@ -396,9 +396,10 @@ class SOM:
         new.feature_names = list(feature_names) if feature_names is not None else None
         new.sigma_, new.gamma_, new.n_updates_ = self.initial_sigma(), float(self.gamma), 0
         new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
-        new.support_ = new._residuals(scaled)
-        new.hits_ = new._hits(scaled)
-        read_as = new._fit_memory(data, scaled, series, sample_interval_s)
+        winners = kernels.nearest_nodes(new._flat(), scaled)[1]  # once, for all three
+        new.support_ = new._residuals(scaled, winners)
+        new.hits_ = new._hits(scaled, winners=winners)
+        read_as = new._fit_memory(data, scaled, winners, series, sample_interval_s)
         if self.smoothing == "cv":
             new.smoothing_, _ = smoothing.choose_smoothing(
                 new._flat(), scaled, self.lattice.shape, read_as=read_as
@@ -417,7 +418,12 @@ class SOM:
         return self._adopt(new)
 
     def _fit_memory(
-        self, data: NDArray, scaled: NDArray, series: ArrayLike | None, interval_s: float
+        self,
+        data: NDArray,
+        scaled: NDArray,
+        winners: NDArray,
+        series: ArrayLike | None,
+        interval_s: float,
     ) -> NDArray | None:
         """Fit the read-out's memory (:mod:`pdmap.som.memory`) where it applies; returns the
         samples as the read-out sees them (scaled), or None when it sees them as they are."""
@@ -429,7 +435,6 @@ class SOM:
         if offsets is None:
             return None
         offsets = offsets / self.scale_
-        winners = kernels.nearest_nodes(self._flat(), scaled)[1]
         self.readout_offsets_ = memory.node_offsets(winners, offsets, self.lattice.n_nodes)
         return scaled + offsets
 
@@ -494,10 +499,11 @@ class SOM:
             eta if eta is not None else self.eta,
             on_epoch,
         )
-        new.extend_support(new._residuals(scaled))
+        winners = kernels.nearest_nodes(new._flat(), scaled)[1]
+        new.extend_support(new._residuals(scaled, winners))
         if new.readout_offsets_ is not None:  # the new samples: a run from the vented robot
-            new.readout_offsets_ = new._merged_offsets(scaled)
-        new.hits_ = new._hits(scaled, new.hits_)
+            new.readout_offsets_ = new._merged_offsets(scaled, winners)
+        new.hits_ = new._hits(scaled, new.hits_, winners)
         new.trained_on_ = None  # no longer the map of one fit
         return self._adopt(new)
 
@@ -513,10 +519,10 @@ class SOM:
         data[:, inputs] = self.compensation_.effective_runs(data[:, inputs], series)
         return data
 
-    def _merged_offsets(self, scaled: NDArray) -> NDArray:
-        """The memory's node offsets with those of new samples (scaled, one run) merged in."""
+    def _merged_offsets(self, scaled: NDArray, winners: NDArray) -> NDArray:
+        """The memory's node offsets with those of new samples (scaled, one run, won by
+        ``winners``) merged in."""
         offsets = self.to_scaled(self.effective(self.offset_ + self.scale_ * scaled)) - scaled
-        winners = kernels.nearest_nodes(self._flat(), scaled)[1]
         return memory.node_offsets(
             winners, offsets, len(self.hits_), (self.hits_, self.readout_offsets_)
         )
@@ -556,16 +562,20 @@ class SOM:
             setattr(self, name, getattr(trained, name))
         return self
 
-    def _residuals(self, scaled: NDArray) -> NDArray:
-        """Scaled residuals x - w^i of training samples to their winners (the map's support)."""
-        flat = self._flat()
-        winners = kernels.nearest_nodes(flat, scaled)[1]
-        return self._subsample(scaled - flat[winners])
+    def _winners(self, scaled: NDArray, winners: NDArray | None) -> NDArray:
+        return kernels.nearest_nodes(self._flat(), scaled)[1] if winners is None else winners
 
-    def _hits(self, scaled: NDArray, before: NDArray | None = None) -> NDArray:
+    def _residuals(self, scaled: NDArray, winners: NDArray | None = None) -> NDArray:
+        """Scaled residuals x - w^i of training samples to their winners (the map's support;
+        ``winners``: their nodes, if already found)."""
+        return self._subsample(scaled - self._flat()[self._winners(scaled, winners)])
+
+    def _hits(
+        self, scaled: NDArray, before: NDArray | None = None, winners: NDArray | None = None
+    ) -> NDArray:
         """How many of ``scaled`` each node wins, added to ``before`` (flat, float)."""
         flat = self._flat()
-        counts = np.bincount(kernels.nearest_nodes(flat, scaled)[1], minlength=len(flat))
+        counts = np.bincount(self._winners(scaled, winners), minlength=len(flat))
         return counts.astype(float) + (0.0 if before is None else before)
 
     def readout_weights(self) -> NDArray[np.float64]:
