@@ -23,7 +23,6 @@ from pdmap.analysis import baselines, spatial
 from pdmap.analysis.experiments import one_blas_thread
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.robots import VISION_NOISE_SD, UnseenRobot
-from pdmap.physics.dynamics import SegmentSimulation
 from pdmap.som import SOM
 
 #: The methods of :func:`score_robot`, in table order: pdmap's map and the tuned polynomial
@@ -44,12 +43,12 @@ def simulate_babbling(
     """Noise-free spatial training vectors [p1, p2, p3, λ, κx, κy] ``(n, 6)`` of the spatial
     babbling (ramps at ``rate_kpa_per_s``, held ``hold_s`` at each knot, waypoints seeded by
     ``seed``) on ``robot``, from the vented robot: the valves' pressures as a rig logs them
-    and the segment's shapes."""
-    _, commands = babbling.spatial_babbling(
+    and the segment's shapes, run as the simulated rig runs it (:func:`spatial.record`)."""
+    times, commands = babbling.spatial_babbling(
         n_samples, sample_rate_hz, max_pressure_kpa, rate_kpa_per_s, hold_s, seed=seed
     )
-    ran = SegmentSimulation(robot.segment, robot.dynamics).run(commands, 1.0 / sample_rate_hz)
-    return SPATIAL.vector(ran["p_valve_kpa"], ran["q"])
+    _, pressures, states = spatial.record(robot.segment, times, commands, robot.dynamics)
+    return SPATIAL.vector(pressures, states)
 
 
 def measured(robot: UnseenRobot, clean: NDArray, seed: int) -> NDArray[np.float64]:
