@@ -1,5 +1,7 @@
 """pdmap.SOM: equations 5-8, batch training, masked prediction, persistence, bad input."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -8,6 +10,7 @@ from pdmap.som import FINAL_GAP, schedule, time_constant_for, training_curve
 from pdmap.som.grid import Lattice
 from pdmap.som.init import initial_weights
 from pdmap.som.kernels import batch_epoch, online_epoch
+from pdmap.som.prediction import PREVIOUS_RIDGE
 
 
 def planar_dataset(n=400, seed=0):
@@ -254,16 +257,31 @@ def test_loading_an_unknown_version_or_a_damaged_file_fails_clearly(trained, tmp
     path = som.save(tmp_path / "map")
     with np.load(path) as archive:
         arrays = dict(archive)
-    arrays["metadata"] = np.frombuffer(
-        arrays["metadata"].tobytes().replace(b'"format_version": 5', b'"format_version": 99'),
-        dtype=np.uint8,
-    )
+    meta = json.loads(arrays["metadata"].tobytes())
+    arrays["metadata"] = np.frombuffer(json.dumps(meta | {"format_version": 99}).encode(), np.uint8)
     np.savez(tmp_path / "future.npz", **arrays)
     with pytest.raises(ValueError, match="version 99"):
         SOM.load(tmp_path / "future.npz")
     (tmp_path / "cut.npz").write_bytes(path.read_bytes()[:500])
     with pytest.raises(ValueError, match=r"cut\.npz"):
         SOM.load(tmp_path / "cut.npz")
+
+
+def test_a_map_saved_before_the_ridge_parameter_reads_out_as_it_did(trained, tmp_path):
+    som, X = trained
+    with np.load(som.save(tmp_path / "map")) as archive:
+        arrays = dict(archive)
+    meta = json.loads(arrays["metadata"].tobytes())
+    del meta["params"]["ridge"]  # what a format-5 file holds
+    arrays["metadata"] = np.frombuffer(json.dumps(meta | {"format_version": 5}).encode(), np.uint8)
+    np.savez(tmp_path / "v5.npz", **arrays)
+    old = SOM.load(tmp_path / "v5.npz")
+    assert old.ridge == PREVIOUS_RIDGE == 1e-2
+    assert som.ridge == "auto"  # 1e-3 for the two known columns of these queries
+    query = X[:30].copy()
+    query[:, :2] = np.nan
+    np.testing.assert_array_equal(old.complete(query), som.complete(query, ridge=1e-2))
+    assert np.abs(old.complete(query) - som.complete(query))[:, :2].max() > 1e-6
 
 
 # -- bad input -------------------------------------------------------------------------------

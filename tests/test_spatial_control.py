@@ -20,6 +20,7 @@ from pdmap.hardware import live
 from pdmap.hardware.rig import SimulatedRig, SpatialSimulatedRig
 from pdmap.physics.dynamics import Dynamics
 from pdmap.physics.robot import SimulatedSegment
+from pdmap.som.prediction import PREVIOUS_RIDGE
 from pdmap.vision3d import tube_distances
 
 
@@ -126,11 +127,14 @@ def test_maps_of_other_columns_are_refused_naming_them(spatial_map):
 
 def test_the_planar_controller_gives_the_results_it_gave_before_3d():
     """The planar controller of commit 5662d41 (before 3-D control) gave these pressures
-    on this map, rig and targets; they must not change (rtol 1e-8)."""
+    on this map (read out with the ridge of its time), rig and targets; they must not
+    change (rtol 1e-8)."""
     X = load_dataset(paths.PROCESSED / "babbling_planar.csv").X
     rig = json.loads((paths.RAW / "babbling_planar" / "recording.json").read_text())["rig"]
     segment = SimulatedSegment.from_description(rig)
-    som = SOM(12, 12, seed=0).fit(X, epochs=10, progress=False, feature_names=list(PLANAR.names))
+    som = SOM(12, 12, seed=0, ridge=PREVIOUS_RIDGE).fit(
+        X, epochs=10, progress=False, feature_names=list(PLANAR.names)
+    )
     span = evaluation.training_span(X)[2:]
     targets = [np.array(segment.planar_equilibrium(a, b)) for a, b in ((60.0, 10.0), (20.0, 60.0))]
     with SimulatedRig(segment) as rig:

@@ -32,6 +32,7 @@ from pdmap.acquisition.schema import PLANAR
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.tuning import Completer, Tuned, cross_validate, setting_key
 from pdmap.som import SOM, local_linear, memory
+from pdmap.som.prediction import PREVIOUS_RIDGE
 
 #: A predictor is trained on X (n, d) with a seed and returns complete(rows with NaN) -> filled rows.
 Predictor = Callable[[NDArray, int], Callable[[NDArray], NDArray]]
@@ -290,15 +291,19 @@ def _describe(setting: dict) -> str:
 
 
 def _som_predictor(
-    method: str, rows: int = 60, smoothing: str | None = "cv", memory: str | None = "auto"
+    method: str,
+    rows: int = 60,
+    smoothing: str | None = "cv",
+    memory: str | None = "auto",
+    ridge: float | str = "auto",
 ) -> Predictor:
     def train(X: NDArray, seed: int) -> Callable[[NDArray], NDArray]:
         # planar columns named, so that the default read-out's memory knows the pressures
         # (wider rows, e.g. with history columns, stay unnamed)
         names = list(PLANAR.names) if np.shape(X)[1] == len(PLANAR) else None
-        som = SOM(rows, rows, seed=seed, smoothing=smoothing, memory=memory).fit(
-            X, feature_names=names
-        )
+        som = SOM(
+            rows, rows, seed=seed, smoothing=smoothing, memory=memory, ridge=ridge
+        ).fit(X, feature_names=names)
 
         def complete(query: NDArray) -> NDArray:
             return som.complete(query, method=method, on_outside="ignore")
@@ -350,10 +355,10 @@ def predictor_for(method: str, lattice: int = 60, minisom_epochs: int = 10) -> P
         return _som_predictor("local", rows=lattice)
     if method == METHOD_NAMES[1]:
         return _som_predictor("bmu", rows=lattice, smoothing=None)
-    if method == UNSMOOTHED_NAME:
-        return _som_predictor("local", rows=lattice, smoothing=None)
-    if method == NO_MEMORY_NAME:
-        return _som_predictor("local", rows=lattice, memory=None)
+    if method == UNSMOOTHED_NAME:  # pdmap 0.x's read-out, its ridge too
+        return _som_predictor("local", rows=lattice, smoothing=None, ridge=PREVIOUS_RIDGE)
+    if method == NO_MEMORY_NAME:  # the default before the memory, with the ridge of its time
+        return _som_predictor("local", rows=lattice, memory=None, ridge=PREVIOUS_RIDGE)
     if method == MEMORY_POLYNOMIAL_NAME:
         return behind_memory(POLYNOMIAL)
     if method == MINISOM_NAME:

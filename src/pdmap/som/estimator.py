@@ -35,7 +35,6 @@ from pdmap.som import (
     dimension,
     files,
     kernels,
-    local_linear,
     memory,
     prediction,
     quality,
@@ -63,6 +62,7 @@ PARAMETERS = (
     "init",
     "smoothing",
     "memory",
+    "ridge",
 )
 #: Fitted attributes: the map's state, saved with it (pdmap.som.files) and replaced as a whole.
 FITTED = (
@@ -138,6 +138,13 @@ class SOM:
         order (:mod:`pdmap.som.memory`), kept only if held-out runs show
         hysteresis or creep. ``None``: the read-out takes the pressures as
         recorded.
+    ridge
+        α of the default read-out's local linear fit (:mod:`pdmap.som.local_linear`): a
+        direction of the neighbourhood whose spread is below about √α of its radius
+        carries no slope. ``"auto"`` (default): 1e-3 where no more columns are known than
+        the lattice has dimensions (the inverse and forward queries), 1e-2 where more are
+        (:func:`pdmap.som.prediction.resolve_ridge`); a number fixes it for every pattern.
+        The smoothing's cross-validation reads the map out with it too.
     seed
         Seeds the sample order of every epoch and the random initialisation;
         it is resolved in ``fit``, so fitting twice gives the same map.
@@ -174,13 +181,14 @@ class SOM:
         init: str | ArrayLike = "pca",
         smoothing: float | str | None = "cv",
         memory: str | None = "auto",
+        ridge: float | str = "auto",
     ) -> None:
         self.rows, self.cols, self.seed = rows, cols, seed
         self.shape = _as_shape(shape)
         self.sigma, self.sigma_final = sigma, sigma_final
         self.gamma, self.gamma_final, self.eta = gamma, gamma_final, eta
         self.init = init if isinstance(init, str) else np.array(init, dtype=float)
-        self.smoothing, self.memory = smoothing, memory
+        self.smoothing, self.memory, self.ridge = smoothing, memory, ridge
         self._check_parameters()
         for name in FITTED:
             setattr(self, name, None)
@@ -334,6 +342,7 @@ class SOM:
                 )
         if self.memory not in ("auto", None):
             raise ValueError(f"memory must be 'auto' or None, got {self.memory!r}")
+        prediction.check_ridge(self.ridge)
         training.check_gain("gamma", self.gamma)
         training.check_gain("gamma_final", self.gamma_final)
         training.check_eta(self.eta)
@@ -402,7 +411,12 @@ class SOM:
         read_as = new._fit_memory(data, scaled, winners, series, sample_interval_s)
         if self.smoothing == "cv":
             new.smoothing_, _ = smoothing.choose_smoothing(
-                new._flat(), scaled, self.lattice.shape, read_as=read_as
+                new._flat(),
+                scaled,
+                self.lattice.shape,
+                read_as=read_as,
+                neighbours=new.readout_neighbours(),
+                ridge=prediction.resolve_ridge(self.ridge, data.shape[1] - 1, self.lattice.ndim),
             )
         else:
             new.smoothing_ = float(self.smoothing or 0.0)
@@ -675,8 +689,8 @@ class SOM:
         X: ArrayLike,
         method: str = "local",
         *,
-        neighbours: int = local_linear.DEFAULT_NEIGHBOURS,
-        ridge: float = local_linear.DEFAULT_RIDGE,
+        neighbours: int | None = None,
+        ridge: float | str | None = None,
         on_outside: str = "warn",
     ) -> NDArray[np.float64]:
         """Fill in the NaN entries of each row from the map (partial-vector prediction).
@@ -699,8 +713,12 @@ class SOM:
         (:meth:`outside`) are handled by ``on_outside``: ``"warn"`` (default)
         predicts and warns with :class:`OutsideMapWarning` naming the rows,
         ``"nan"`` leaves their unknown entries NaN, ``"raise"`` raises
-        ``ValueError``, ``"ignore"`` predicts silently.
+        ``ValueError``, ``"ignore"`` predicts silently. ``neighbours`` (default
+        :meth:`readout_neighbours`) and ``ridge`` (default: the map's ``ridge``) are the
+        local fit's.
         """
+        neighbours = self.readout_neighbours() if neighbours is None else neighbours
+        ridge = self.ridge if ridge is None else ridge
         prediction.check_options(method, on_outside, neighbours, ridge)
         data = self._validate_partial(X)
         flat = self.readout_weights() if method == "local" else self._flat()
@@ -714,13 +732,14 @@ class SOM:
             neighbours,
             ridge,
             on_outside,
+            self.lattice.ndim,
         )
 
     def jacobian(
         self,
         X: ArrayLike,
-        neighbours: int = local_linear.DEFAULT_NEIGHBOURS,
-        ridge: float = local_linear.DEFAULT_RIDGE,
+        neighbours: int | None = None,
+        ridge: float | str | None = None,
     ) -> NDArray[np.float64]:
         """The map's local Jacobian ∂x_U/∂x_K at each row, in physical units, ``(n, |U|, |K|)``.
 
@@ -728,13 +747,27 @@ class SOM:
         the derivative is the slope of the local linear model that
         :meth:`complete` evaluates (:func:`pdmap.som.local_linear.local_affine`):
         with [p1, p23, NaN, NaN] rows, ∂(λ, κ)/∂(p1, p23), the "local
-        Jacobian-like transformation" a controller needs.
+        Jacobian-like transformation" a controller needs. ``ridge``: as for :meth:`complete`.
         """
+        neighbours = self.readout_neighbours() if neighbours is None else neighbours
+        ridge = self.ridge if ridge is None else ridge
         prediction.check_options("local", "warn", neighbours, ridge)
         data = self._validate_partial(X)
         return prediction.jacobian(
-            self.readout_weights(), self.offset_, self.scale_, data, neighbours, ridge
+            self.readout_weights(),
+            self.offset_,
+            self.scale_,
+            data,
+            neighbours,
+            ridge,
+            self.lattice.ndim,
         )
+
+    def readout_neighbours(self) -> int:
+        """Nodes in each local fit of the default read-out: 7 along each lattice axis
+        (:func:`pdmap.som.prediction.default_neighbours`; 49 on the paper's 2-D lattice,
+        343 on a 3-D one), at most a quarter of the map (:func:`pdmap.som.local_linear.local_affine`)."""
+        return prediction.default_neighbours(self.lattice.ndim)
 
     def outside(self, X: ArrayLike) -> NDArray[np.bool_]:
         """Whether each row's known part lies outside what the map learned, ``(n,)``.

@@ -19,17 +19,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pdmap import atomic
-from pdmap.som import memory
+from pdmap.som import memory, prediction
 
 if TYPE_CHECKING:
     from pdmap.som.estimator import SOM
 
-FORMAT_VERSION = 5
+FORMAT_VERSION = 6
 #: Versions :func:`load` reads (version 1 files carry no training support; versions 1 and 2
 #: hold 2-D lattices as rows and cols; before version 4 no hit counts and no smoothing, so
 #: such maps read out their weights unsmoothed; before version 5 no memory, so such maps
-#: read out the pressures as recorded).
-READABLE_VERSIONS = (1, 2, 3, 4, 5)
+#: read out the pressures as recorded; before version 6 no ridge parameter, so such maps
+#: read out with the ridge of their time, :data:`pdmap.som.prediction.PREVIOUS_RIDGE`).
+READABLE_VERSIONS = (1, 2, 3, 4, 5, 6)
 _ARRAYS = {
     "weights": "weights_",
     "offset": "offset_",
@@ -137,6 +138,8 @@ def _state(meta: dict, arrays: dict) -> dict:
         params = {name: meta[name] for name in names} | {"init": meta["init"]}
     if params["init"] == "array":
         params["init"] = "pca"
+    if meta["format_version"] < 6:
+        params["ridge"] = prediction.PREVIOUS_RIDGE
     state = {"params": params}
     for key, name in _ARRAYS.items():
         value = arrays[key]

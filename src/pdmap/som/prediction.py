@@ -18,6 +18,26 @@ from pdmap.som import kernels, local_linear
 
 COMPLETION_METHODS = ("local", "bmu")
 ON_OUTSIDE = ("warn", "nan", "raise", "ignore")
+#: α of the local fit in pdmap before map format 6 (its 0.x read-out and the smoothed one
+#: without a ridge parameter): maps saved then read out with it, as they did.
+PREVIOUS_RIDGE = 1e-2
+#: α of ``ridge="auto"`` (:func:`resolve_ridge`) where no more columns are known than the
+#: lattice has dimensions (inverse and forward queries), and where more are (the smoothing's
+#: each-column-from-the-others, a map with history columns). Chosen on robots drawn with
+#: seed 1 (8 planar, 60x60 maps; 4 spatial, for_data's 3-D lattices): with as many known
+#: columns as lattice dimensions the neighbourhood spreads in every known direction and 1e-2
+#: only shrank its slopes, the median robot's maximum inverse error 12.6 % in 3-D (5.4 % at
+#: 1e-3, 4.9 % at 1e-4) and 1.8 % planar (1.1 % at 1e-3, 1.2 % at 1e-4, where the forward
+#: error rose); with more, the neighbourhood is a thin sheet across the extra directions and
+#: 1e-2 predicted better (the smoothing's cross-validation error, a history map's inverse).
+RIDGE_AS_MANY_KNOWN = 1e-3
+RIDGE_MORE_KNOWN = 1e-2
+#: Nodes along each lattice axis of the default read-out's neighbourhood: 7x7 = 49 nodes on
+#: a 2-D lattice, 7³ = 343 on a 3-D one (the same reach in lattice units). Chosen on robots
+#: drawn with seed 1 (4 spatial, for_data's 3-D lattices, α 1e-3): the median robot's maximum
+#: inverse error was 5.4 % with 49 nodes, 5.0 with 125, 4.6 with 216 and 4.2 % with 343,
+#: the shape reached under its pressures 3.6, 2.9, 2.7 and 2.5 %.
+NEIGHBOURS_PER_AXIS = 7
 #: Beyond this ridge (relative to the neighbourhood's radius squared) every local slope is 0.
 MAX_RIDGE = 1e6
 
@@ -29,10 +49,38 @@ def check_options(method: str, on_outside: str, neighbours: int, ridge: float) -
     if on_outside not in ON_OUTSIDE:
         raise ValueError(f"on_outside must be one of {ON_OUTSIDE}, got {on_outside!r}")
     checks.integer("neighbours", neighbours, 1)
-    if checks.positive("ridge", ridge) > MAX_RIDGE:
+    check_ridge(ridge)
+
+
+def default_neighbours(lattice_ndim: int) -> int:
+    """The default read-out's neighbourhood on a lattice of ``lattice_ndim`` dimensions:
+    :data:`NEIGHBOURS_PER_AXIS` to the power of the dimension."""
+    return NEIGHBOURS_PER_AXIS ** int(lattice_ndim)
+
+
+def resolve_ridge(ridge: float | str, n_known: int, lattice_ndim: int) -> float:
+    """α of the local fit for a pattern of ``n_known`` known columns on a lattice of
+    ``lattice_ndim`` dimensions: ``ridge`` itself, or for ``"auto"``
+    :data:`RIDGE_AS_MANY_KNOWN` when ``n_known <= lattice_ndim`` and
+    :data:`RIDGE_MORE_KNOWN` otherwise."""
+    if isinstance(ridge, str):
+        return RIDGE_AS_MANY_KNOWN if n_known <= lattice_ndim else RIDGE_MORE_KNOWN
+    return float(ridge)
+
+
+def check_ridge(ridge: object) -> float | str:
+    """α of the local fit: ``"auto"`` (:func:`resolve_ridge`), or a number above 0 and at
+    most :data:`MAX_RIDGE`."""
+    if isinstance(ridge, str):
+        if ridge != "auto":
+            raise ValueError(f"ridge must be 'auto' or a number above 0, got {ridge!r}")
+        return ridge
+    value = checks.positive("ridge", ridge)
+    if value > MAX_RIDGE:
         raise ValueError(
             f"ridge must be at most {MAX_RIDGE:g} (every slope is 0 by then), got {ridge}"
         )
+    return value
 
 
 def complete(
@@ -43,15 +91,21 @@ def complete(
     data: NDArray,
     method: str,
     neighbours: int,
-    ridge: float,
+    ridge: float | str,
     on_outside: str,
+    lattice_ndim: int,
 ) -> NDArray[np.float64]:
-    """Rows ``data`` (physical units, NaN where unknown) filled in: see :meth:`pdmap.SOM.complete`."""
+    """Rows ``data`` (physical units, NaN where unknown) filled in: see :meth:`pdmap.SOM.complete`
+    (``ridge`` resolved per pattern of known columns on a lattice of ``lattice_ndim``
+    dimensions, :func:`resolve_ridge`)."""
     scaled = (data - offset) / scale
     if method == "bmu":
         filled = local_linear.nearest_node(flat, scaled)
     else:
-        filled = local_linear.local_linear(flat, scaled, neighbours, ridge)
+        filled = scaled.copy()
+        for missing, index in local_linear.patterns_of(scaled):
+            alpha = resolve_ridge(ridge, int((~missing).sum()), lattice_ndim)
+            filled[index] = local_linear.local_linear(flat, scaled[index], neighbours, alpha)
     out = offset + scale * filled
     out[~np.isnan(data)] = data[~np.isnan(data)]  # known entries exactly as given
     flags = outside(flat, offset, scale, support, data)
@@ -74,7 +128,13 @@ def complete(
 
 
 def jacobian(
-    flat: NDArray, offset: NDArray, scale: NDArray, data: NDArray, neighbours: int, ridge: float
+    flat: NDArray,
+    offset: NDArray,
+    scale: NDArray,
+    data: NDArray,
+    neighbours: int,
+    ridge: float | str,
+    lattice_ndim: int,
 ) -> NDArray[np.float64]:
     """∂x_U/∂x_K at each row of ``data`` in physical units, ``(n, |U|, |K|)``: see
     :meth:`pdmap.SOM.jacobian`."""
@@ -83,7 +143,8 @@ def jacobian(
         raise ValueError("every row needs the same unknown (NaN) columns, at least one")
     known = ~missing[0]
     scaled = (data[:, known] - offset[known]) / scale[known]
-    _, slope = local_linear.local_affine(flat, scaled, known, neighbours, ridge)
+    alpha = resolve_ridge(ridge, int(known.sum()), lattice_ndim)
+    _, slope = local_linear.local_affine(flat, scaled, known, neighbours, alpha)
     return slope * scale[~known][None, :, None] / scale[known][None, None, :]
 
 
