@@ -9,6 +9,12 @@ import pytest
 from pdmap import SOM
 from pdmap.analysis import evaluation
 from pdmap.som import OutsideMapWarning, local_linear
+from pdmap.som.prediction import (
+    PREVIOUS_RIDGE,
+    RIDGE_AS_MANY_KNOWN,
+    RIDGE_MORE_KNOWN,
+    resolve_ridge,
+)
 
 
 def smooth_map(n=600, seed=0):
@@ -193,3 +199,40 @@ def test_held_out_samples_are_whole_runs_or_one_contiguous_block():
         evaluation.split_held_out(X, 0.2, run_id=runs[:-1])
     with pytest.raises(ValueError, match="too few"):
         evaluation.split_held_out(X[:6], 0.2)
+
+
+def test_auto_ridge_shrinks_no_slope_where_every_known_direction_is_spread():
+    """A 3-D map of an almost affine robot (three pressures → three shape columns): with as
+    many known columns as lattice dimensions, ``ridge="auto"`` (1e-3) leaves the local slopes
+    whole, where pdmap's earlier 1e-2 shrank them and missed the pressures over twice as far."""
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0.0, 1.0, (1500, 3))
+    A = np.array([[1.0, 0.3, -0.2], [0.1, 0.8, 0.4], [-0.3, 0.2, 1.1]])
+    som = SOM(shape=(8, 8, 8), seed=0).fit(
+        np.column_stack([p, p @ A.T + 0.05 * np.sin(3 * p)]), progress=False
+    )
+    assert som.readout_neighbours() == 7**3
+    truth = rng.uniform(0.1, 0.9, (200, 3))
+    query = np.column_stack([np.full((200, 3), np.nan), truth @ A.T + 0.05 * np.sin(3 * truth)])
+    rms = {
+        r: np.sqrt(np.mean((som.complete(query, ridge=r, on_outside="ignore")[:, :3] - truth) ** 2))
+        for r in ("auto", PREVIOUS_RIDGE)
+    }
+    assert rms["auto"] < 0.01  # 1 % of the pressure range
+    assert rms["auto"] < 0.5 * rms[PREVIOUS_RIDGE]
+
+
+def test_the_ridge_is_resolved_per_pattern_and_checked():
+    assert resolve_ridge("auto", 2, 2) == RIDGE_AS_MANY_KNOWN == 1e-3
+    assert resolve_ridge("auto", 3, 2) == RIDGE_MORE_KNOWN == 1e-2
+    assert resolve_ridge("auto", 3, 3) == 1e-3
+    assert resolve_ridge(0.5, 5, 2) == 0.5
+    assert SOM(4, 4).readout_neighbours() == 49
+    for bad, error in (
+        ("AUTO", ValueError),
+        (0.0, ValueError),
+        (True, TypeError),
+        (2e6, ValueError),
+    ):
+        with pytest.raises(error, match="ridge"):
+            SOM(4, 4, ridge=bad)
