@@ -1,7 +1,7 @@
 """Speed of pdmap.SOM against MiniSom and xpysom, in one process, on the same data.
 
     make bench              # installs benchmarks/requirements.txt into .venv, then runs this
-    .venv/bin/python benchmarks/bench_som.py [--quick]
+    .venv/bin/python benchmarks/bench_som.py [--quick] [--only online|batch]
 
 Prints a Markdown table (times are medians over repeats; ratios = peer / pdmap)
 and the peak memory of a 1,000,000-sample batch run. Errors (QE, TE) are
@@ -176,16 +176,23 @@ def bench_million() -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer epochs, for a smoke run")
-    quick = parser.parse_args().quick
+    parser.add_argument(
+        "--only", choices=("online", "batch"), help="run only the online or the batch rows"
+    )
+    options = parser.parse_args()
+    quick = options.quick
     small, large = ramp_data(734), ramp_data(100_000)
-    online_epochs, batch_epochs = (10, 10) if quick else (100, 100)
     rows = []
-    t, e, tp, ep = bench_online(small, online_epochs, repeats=3)
-    rows.append(("online, 60x60, 734 samples", online_epochs, "MiniSom", t, e, tp, ep))
-    t, e, tp, ep = bench_batch(small, batch_epochs, repeats=5, peer_repeats=3)
-    rows.append(("batch, 60x60, 734 samples", batch_epochs, "xpysom", t, e, tp, ep))
-    t, e, tp, ep = bench_batch(large, 2 if quick else 10, repeats=3, peer_repeats=1)
-    rows.append(("batch, 60x60, 100,000 samples", 2 if quick else 10, "xpysom", t, e, tp, ep))
+    if options.only != "batch":
+        for online_epochs in (10,) if quick else (30, 100):
+            t, e, tp, ep = bench_online(small, online_epochs, repeats=3)
+            rows.append(("online, 60x60, 734 samples", online_epochs, "MiniSom", t, e, tp, ep))
+    if options.only != "online":
+        batch_epochs = 10 if quick else 100
+        t, e, tp, ep = bench_batch(small, batch_epochs, repeats=5, peer_repeats=3)
+        rows.append(("batch, 60x60, 734 samples", batch_epochs, "xpysom", t, e, tp, ep))
+        t, e, tp, ep = bench_batch(large, 2 if quick else 10, repeats=3, peer_repeats=1)
+        rows.append(("batch, 60x60, 100,000 samples", 2 if quick else 10, "xpysom", t, e, tp, ep))
     print(
         f"Python {platform.python_version()}, numpy {np.__version__}, numba {version('numba')}, "
         f"MiniSom {version('minisom')}, xpysom {version('xpysom')}, "
@@ -200,7 +207,7 @@ def main() -> None:
             f"| {name} | {epochs} | {peer} | {t:.3f} | {qe:.4f} / {te:.3f} | {tp:.3f} | "
             f"{qep:.4f} / {tep:.3f} | **{tp / t:.1f}x** |"
         )
-    if not quick:
+    if not quick and options.only != "online":
         seconds, peak_mb = bench_million()
         print(
             f"\n1,000,000 x 4 samples, 60x60, 10 batch epochs: {seconds:.1f} s, "

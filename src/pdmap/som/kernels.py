@@ -20,8 +20,12 @@ NEIGHBOURHOOD_CUTOFF_SIGMAS = 9.0
 
 
 _FAST = {"contract", "nsz", "reassoc"}
-#: Nearest candidates inspected for exact ties in :func:`nearest_nodes`.
-TIE_PROBE = 4
+#: Codebook nodes per grid cell in :func:`nearest_nodes` (about a k-d tree's leaf).
+NODES_PER_CELL = 2.0
+#: Share of the codebook beyond which :func:`_grid_query` leaves a query to the k-d tree.
+GRID_SHARE = 0.25
+#: Extra candidates the k-d tree returns so that exact ties are ordered by index.
+TIE_PROBE = 3
 #: Distances are searched for their minimum block by block (vectorised), then within one block.
 _BLOCK = 64
 
@@ -48,22 +52,27 @@ def _squared_distances(weights_t: NDArray, x: NDArray, dist: NDArray) -> None:
             dist[n] += t * t
 
 
-@njit(cache=True, fastmath=_FAST)
-def _first_minimum(dist: NDArray, block_min: NDArray) -> int:
-    """Index of the first smallest entry (equation 5's argmin, ties to the lowest index)."""
-    n_nodes = dist.size
+@njit(cache=True)
+def _first_minimum(bits: NDArray, block_min: NDArray) -> int:
+    """Index of the first smallest entry (equation 5's argmin, ties to the lowest index).
+
+    ``bits`` are squared distances viewed as int64: for non-negative float64
+    the bit patterns order as the values, and integer minima run in vector
+    registers (a float minimum would not, for its NaN rules).
+    """
+    n_nodes = bits.size
     for b in range(block_min.size):
-        block = dist[b * _BLOCK : min(n_nodes, (b + 1) * _BLOCK)]
-        m = np.inf
+        block = bits[b * _BLOCK : min(n_nodes, (b + 1) * _BLOCK)]
+        m = block[0]
         for v in range(block.size):
             m = min(m, block[v])
         block_min[b] = m
-    best, first = np.inf, 0
-    for b in range(block_min.size):
+    best, first = block_min[0], 0
+    for b in range(1, block_min.size):
         if block_min[b] < best:
             best, first = block_min[b], b
     winner = first * _BLOCK
-    while dist[winner] != best:
+    while bits[winner] != best:
         winner += 1
     return winner
 
@@ -122,22 +131,27 @@ def online_epoch(
     n_nodes = weights_t.shape[1]
     rows = n_nodes // cols
     dist = np.empty(n_nodes)
-    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK)
+    bits = dist.view(np.int64)
+    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK, dtype=np.int64)
     h_row = np.empty(rows)
     h_col = np.empty(cols)
+    h_offset = np.empty(max(rows, cols))
     for k in order:
         x = data[k]
         _squared_distances(weights_t, x, dist)
-        winner = _first_minimum(dist, block_min)
+        winner = _first_minimum(bits, block_min)
         bi, bj = winner // cols, winner % cols
         two_sigma_sq = 2.0 * sigma * sigma
         reach = int(NEIGHBOURHOOD_CUTOFF_SIGMAS * sigma) + 1
         i0, i1 = max(0, bi - reach), min(rows, bi + reach + 1)
         j0, j1 = max(0, bj - reach), min(cols, bj + reach + 1)
+        farthest = max(bi - i0, i1 - 1 - bi, bj - j0, j1 - 1 - bj)
+        for offset in range(farthest + 1):  # one exp per lattice offset, rows and columns alike
+            h_offset[offset] = math.exp(-(offset**2) / two_sigma_sq)
         for i in range(i0, i1):
-            h_row[i] = math.exp(-((i - bi) ** 2) / two_sigma_sq) * gamma
+            h_row[i] = h_offset[abs(i - bi)] * gamma
         for j in range(j0, j1):
-            h_col[j] = math.exp(-((j - bj) ** 2) / two_sigma_sq)
+            h_col[j] = h_offset[abs(j - bj)]
         _pull(weights_t, cols, x, h_row, h_col[j0:j1], i0, i1, j0, j1)
         sigma = sigma - (sigma - sigma_final) / eta
         gamma = gamma - (gamma - gamma_final) / eta
@@ -168,7 +182,8 @@ def online_epoch_nd(
     for a in range(ndim - 2, -1, -1):
         strides[a] = strides[a + 1] * shape[a + 1]
     dist = np.empty(n_nodes)
-    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK)
+    bits = dist.view(np.int64)
+    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK, dtype=np.int64)
     h = np.empty((ndim, shape.max()))
     lo = np.empty(ndim, dtype=np.int64)
     hi = np.empty(ndim, dtype=np.int64)
@@ -177,7 +192,7 @@ def online_epoch_nd(
     for k in order:
         x = data[k]
         _squared_distances(weights_t, x, dist)
-        rest = _first_minimum(dist, block_min)
+        rest = _first_minimum(bits, block_min)
         two_sigma_sq = 2.0 * sigma * sigma
         reach = int(NEIGHBOURHOOD_CUTOFF_SIGMAS * sigma) + 1
         for a in range(ndim - 1, -1, -1):
@@ -213,27 +228,196 @@ def online_epoch_nd(
     return sigma, gamma
 
 
-def nearest_nodes(
-    codebook: NDArray, data: NDArray, k: int = 1, chunk: int = 200_000
-) -> tuple[NDArray, NDArray]:
-    """Exact k nearest codebook rows of each data row (KD-tree), in chunks to bound memory.
+@njit(cache=True)
+def _cell(value: float, low: float, width: float, size: int) -> int:
+    """The grid cell, along one axis, of a projected coordinate (clipped to the grid)."""
+    return int(min(max(math.floor((value - low) / width), 0), size - 1))
 
-    Returns distances and indices, ``(n,)`` for k = 1 or ``(n, k)``. For k = 1,
-    exact ties go to the lowest index, as in training (equation 5's argmin,
-    :func:`_first_minimum`); the tree alone would break them arbitrarily.
+
+@njit(cache=True)
+def _kth_smallest(values: NDArray, m: int, kth: int) -> float:
+    """The kth smallest (from 0) of values[:m], which it reorders (Hoare's selection)."""
+    if kth == 0:
+        best = values[0]
+        for j in range(1, m):
+            best = min(best, values[j])
+        return best
+    lo, hi = 0, m - 1
+    while lo < hi:
+        pivot = values[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while values[i] < pivot:
+                i += 1
+            while values[j] > pivot:
+                j -= 1
+            if i <= j:
+                values[i], values[j] = values[j], values[i]
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            break
+    return values[kth]
+
+
+@njit(cache=True)
+def _sort_pairs(dist: NDArray, node: NDArray, m: int) -> None:
+    """Sort the first m (distance, node) pairs by distance, then node (insertion sort)."""
+    for a in range(1, m):
+        dv, nv = dist[a], node[a]
+        b = a
+        while b > 0 and (dv < dist[b - 1] or (dv == dist[b - 1] and nv < node[b - 1])):
+            dist[b], node[b] = dist[b - 1], node[b - 1]
+            b -= 1
+        dist[b], node[b] = dv, nv
+
+
+@njit(cache=True)
+def _squared_distance(points: NDArray, p: int, x: NDArray) -> float:
+    """Σ_f (points[p, f] - x_f)², summed in feature order."""
+    s = 0.0
+    for f in range(points.shape[1]):
+        t = points[p, f] - x[f]
+        s += t * t
+    return s
+
+
+@njit(cache=True)
+def _grid_query(
+    points, node_of, starts, table, centre, axes, low, width, shape, data, k, dist, idx
+):
+    """The k nearest of ``points`` to each row of ``data``, into ``dist`` and ``idx`` ``(n, k)``.
+
+    Points are sorted by their cell on a grid over their projection on two
+    orthonormal ``axes`` (``starts`` the CSR offsets, ``table`` the cells'
+    summed-area counts). A projection never lengthens a distance, so: the
+    k-th nearest of the points in the smallest box of cells around the query
+    holding k of them bounds the k-th distance, and every point within that
+    bound lies in the cells the bound's square reaches; those are measured
+    exactly (full dimension) and the k nearest kept, by distance, then index.
+    A query whose square holds more than GRID_SHARE of the points (one far
+    off the codebook's principal plane, where the projection prunes little)
+    is left with ``idx[q, 0] = -1``.
     """
-    tree = cKDTree(codebook)
-    probe = min(TIE_PROBE, len(codebook)) if k == 1 else k
-    dists, idx = [], []
-    for start in range(0, len(data), chunk):
-        d, i = tree.query(data[start : start + chunk], k=probe)
-        if k == 1 and probe > 1:
-            tied = d == d[:, :1]  # the nearest and every node exactly as near
-            i = np.where(tied, i, np.iinfo(np.int64).max).min(axis=1)
-            d = d[:, 0]
-        dists.append(d)
-        idx.append(i)
-    return np.concatenate(dists), np.concatenate(idx)
+    n = points.shape[0]
+    rows, cols = shape[0], shape[1]
+    cand_d = np.empty(n)
+    cand_i = np.empty(n, dtype=np.int64)
+    projected = np.empty(2)
+    for q in range(data.shape[0]):
+        x = data[q]
+        for a in range(2):
+            s = 0.0
+            for f in range(x.size):
+                s += (x[f] - centre[f]) * axes[a, f]
+            projected[a] = s
+        c0 = _cell(projected[0], low[0], width, rows)
+        c1 = _cell(projected[1], low[1], width, cols)
+        r = 0
+        while True:
+            a0, b0 = max(c0 - r, 0), min(c0 + r, rows - 1)
+            a1, b1 = max(c1 - r, 0), min(c1 + r, cols - 1)
+            count = table[b0 + 1, b1 + 1] - table[a0, b1 + 1] - table[b0 + 1, a1] + table[a0, a1]
+            if count >= k:
+                break
+            r += 1
+        m = 0
+        for i in range(a0, b0 + 1):
+            for p in range(starts[i * cols + a1], starts[i * cols + b1 + 1]):
+                cand_d[m] = _squared_distance(points, p, x)
+                m += 1
+        bound = _kth_smallest(cand_d, m, k - 1)
+        reach = math.sqrt(bound) * (1.0 + 1e-9) + 1e-12  # margin for the projection's rounding
+        a0 = _cell(projected[0] - reach, low[0], width, rows)
+        b0 = _cell(projected[0] + reach, low[0], width, rows)
+        a1 = _cell(projected[1] - reach, low[1], width, cols)
+        b1 = _cell(projected[1] + reach, low[1], width, cols)
+        count = table[b0 + 1, b1 + 1] - table[a0, b1 + 1] - table[b0 + 1, a1] + table[a0, a1]
+        if count > GRID_SHARE * n:  # far from the codebook's plane: left to the k-d tree
+            idx[q, 0] = -1
+            continue
+        m = 0
+        for i in range(a0, b0 + 1):
+            for p in range(starts[i * cols + a1], starts[i * cols + b1 + 1]):
+                s = _squared_distance(points, p, x)
+                if s <= bound:
+                    cand_d[m], cand_i[m] = s, node_of[p]
+                    m += 1
+        _sort_pairs(cand_d, cand_i, m)
+        for j in range(k):
+            dist[q, j] = math.sqrt(cand_d[j])
+            idx[q, j] = cand_i[j]
+
+
+def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray, NDArray]:
+    """Exact k nearest codebook rows of each data row, by Euclidean distance.
+
+    Returns distances and indices, ``(n,)`` for k = 1 or ``(n, k)`` nearest
+    first; exact ties go to the lowest index, as in training (equation 5's
+    argmin, :func:`_first_minimum`). Beyond the codebook's size, distances are
+    inf and indices ``len(codebook)`` (as scipy's k-d tree reports them). The
+    search (:func:`_grid_query`) runs over a grid of cells of about
+    NODES_PER_CELL nodes on the codebook's two principal axes; the queries it
+    leaves, far from that plane, go to a k-d tree (ties ordered among the
+    TIE_PROBE candidates beyond the k-th).
+    """
+    codebook = np.ascontiguousarray(codebook, dtype=float)
+    data = np.ascontiguousarray(data, dtype=float)
+    n_nodes, dim = codebook.shape
+    found = min(k, n_nodes)
+    dist = np.full((len(data), k), np.inf)
+    idx = np.full((len(data), k), n_nodes, dtype=np.int64)
+    if len(data) and found:
+        centre = codebook.mean(axis=0)
+        axes = np.zeros((2, dim))
+        principal = np.linalg.svd(codebook - centre, full_matrices=False)[2][:2]
+        axes[: len(principal)] = principal
+        projected = (codebook - centre) @ axes.T
+        low = projected.min(axis=0)
+        extent = projected.max(axis=0) - low
+        cells = n_nodes / NODES_PER_CELL
+        if extent[1] > 0:
+            width = math.sqrt(extent[0] * extent[1] / cells)
+        else:
+            width = extent[0] / cells if extent[0] > 0 else 1.0
+        shape = np.minimum(np.floor(extent / width).astype(np.int64) + 1, 4 * int(cells) + 1)
+        cell = np.minimum(np.floor((projected - low) / width).astype(np.int64), shape - 1)
+        flat = cell[:, 0] * shape[1] + cell[:, 1]
+        order = np.argsort(flat, kind="stable")
+        counts = np.bincount(flat, minlength=shape[0] * shape[1])
+        table = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
+        table[1:, 1:] = counts.reshape(shape).cumsum(axis=0).cumsum(axis=1)
+        starts = np.concatenate([[0], counts.cumsum()])
+        found_d, found_i = dist[:, :found], idx[:, :found]
+        _grid_query(
+            codebook[order],
+            order,
+            starts,
+            table,
+            centre,
+            axes,
+            low,
+            width,
+            shape,
+            data,
+            found,
+            found_d,
+            found_i,
+        )
+        left = np.flatnonzero(found_i[:, 0] < 0)
+        if len(left):  # by the k-d tree, with a few more candidates to order exact ties
+            probe = min(n_nodes, found + TIE_PROBE)
+            d, i = cKDTree(codebook).query(data[left], k=probe)
+            d, i = d.reshape(len(left), probe), i.reshape(len(left), probe)
+            by = np.lexsort((i, d), axis=-1)[:, :found]
+            found_d[left] = np.take_along_axis(d, by, axis=1)
+            found_i[left] = np.take_along_axis(i, by, axis=1)
+        dist[:, :found], idx[:, :found] = found_d, found_i
+    return (dist[:, 0], idx[:, 0]) if k == 1 else (dist, idx)
 
 
 def batch_epoch(weights: NDArray, data: NDArray, sigma: float) -> NDArray:

@@ -27,8 +27,8 @@ of columns and any mix of patterns (inverse, forward, mixed) works in one call.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from pdmap.som.kernels import nearest_nodes
 
@@ -71,6 +71,71 @@ def nearest_node(codebook: NDArray, rows: NDArray) -> NDArray[np.float64]:
     return out
 
 
+@njit(cache=True)
+def _solve(a: NDArray, b: NDArray) -> None:
+    """b ← a⁻¹ b for one small system (Gaussian elimination, partial pivoting; a is overwritten)."""
+    m = a.shape[0]
+    for c in range(m):
+        pivot = c
+        for r in range(c + 1, m):
+            if abs(a[r, c]) > abs(a[pivot, c]):
+                pivot = r
+        if pivot != c:
+            for j in range(m):
+                a[c, j], a[pivot, j] = a[pivot, j], a[c, j]
+            for j in range(b.shape[1]):
+                b[c, j], b[pivot, j] = b[pivot, j], b[c, j]
+        for r in range(c + 1, m):
+            factor = a[r, c] / a[c, c]
+            for j in range(c, m):
+                a[r, j] -= factor * a[c, j]
+            for j in range(b.shape[1]):
+                b[r, j] -= factor * b[c, j]
+    for c in range(m - 1, -1, -1):
+        for j in range(b.shape[1]):
+            t = b[c, j]
+            for r in range(c + 1, m):
+                t -= a[c, r] * b[r, j]
+            b[c, j] = t / a[c, c]
+
+
+@njit(cache=True)
+def _affine_fits(nodes_known, nodes_unknown, x_known, distance, nearest, ridge, values, slopes):
+    """Each query's ridge-regularised tricube-weighted affine fit (the module's formula) over
+    its ``nearest`` nodes: the value a into ``values`` (n, |U|), J into ``slopes`` (n, |U|, |K|)."""
+    n, k = nearest.shape
+    n_known, n_unknown = nodes_known.shape[1], nodes_unknown.shape[1]
+    m = n_known + 1
+    z = np.empty(m)
+    gram = np.empty((m, m))
+    rhs = np.empty((m, n_unknown))
+    for q in range(n):
+        radius = max(distance[q, k - 1] * (1.0 + 1e-6), 1e-9)
+        gram[:] = 0.0
+        rhs[:] = 0.0
+        total = 0.0
+        for j in range(k):
+            node = nearest[q, j]
+            weight = (1.0 - (distance[q, j] / radius) ** 3) ** 3  # tricube
+            total += weight
+            z[0] = 1.0
+            for f in range(n_known):
+                z[f + 1] = nodes_known[node, f] - x_known[q, f]
+            for r in range(m):
+                wz = weight * z[r]
+                for c in range(m):
+                    gram[r, c] += wz * z[c]
+                for u in range(n_unknown):
+                    rhs[r, u] += wz * nodes_unknown[node, u]
+        for f in range(1, m):  # the intercept is not shrunk
+            gram[f, f] += ridge * total * radius**2
+        _solve(gram, rhs)
+        for u in range(n_unknown):
+            values[q, u] = rhs[0, u]
+            for f in range(n_known):
+                slopes[q, u, f] = rhs[f + 1, u]
+
+
 def local_affine(
     codebook: NDArray,
     x_known: NDArray,
@@ -83,21 +148,23 @@ def local_affine(
     n_nodes = len(codebook)
     n_known = int(known.sum())
     k = min(n_nodes, max(n_known + 2, min(int(neighbours), n_nodes // 4)))
-    distance, nearest = cKDTree(codebook[:, known]).query(x_known, k=k)
+    nodes_known = np.ascontiguousarray(codebook[:, known])
+    x_known = np.ascontiguousarray(x_known, dtype=float)
+    distance, nearest = nearest_nodes(nodes_known, x_known, k)
     distance, nearest = distance.reshape(len(x_known), k), nearest.reshape(len(x_known), k)
-    radius = np.maximum(distance[:, -1:] * (1.0 + 1e-6), 1e-9)
-    weight = (1.0 - (distance / radius) ** 3) ** 3  # tricube, (n, k)
-    nodes = codebook[nearest]  # (n, k, d)
-    design = np.concatenate(
-        [np.ones((len(x_known), k, 1)), nodes[:, :, known] - x_known[:, None, :]], axis=-1
+    values = np.empty((len(x_known), codebook.shape[1] - n_known))
+    slopes = np.empty((len(x_known), values.shape[1], n_known))
+    _affine_fits(
+        nodes_known,
+        np.ascontiguousarray(codebook[:, ~known]),
+        x_known,
+        distance,
+        nearest,
+        float(ridge),
+        values,
+        slopes,
     )
-    weighted = design.transpose(0, 2, 1) * weight[:, None, :]  # (n, 1 + |K|, k)
-    gram = weighted @ design
-    penalty = np.eye(n_known + 1)
-    penalty[0, 0] = 0.0  # the intercept is not shrunk
-    gram += (ridge * weight.sum(axis=1) * radius[:, 0] ** 2)[:, None, None] * penalty
-    coef = np.linalg.solve(gram, weighted @ nodes[:, :, ~known])  # (n, 1 + |K|, |U|)
-    return coef[:, 0, :], coef[:, 1:, :].transpose(0, 2, 1)
+    return values, slopes
 
 
 def local_linear(
