@@ -9,7 +9,7 @@ point after another (the same solver called per point, as the simulator did
 before it was vectorised); then one babbling sample of the simulated rig,
 step by step (advance through valve, hysteresis and creep; render colour and
 depth; seeded camera noise; vision), over the first 200 samples of the shipped
-babbling run (4 samples a second).
+babbling run (4 samples a second): the mean and the median of each step per sample.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def rig_sample(n_samples: int = 200) -> None:
     times, commands = times[:n_samples], commands[:n_samples]
     steps = np.diff(times, append=times[-1] + times[1] - times[0])
     noise = render.CameraNoise(seed=0)
-    parts = dict.fromkeys(("advance", "render", "camera noise", "vision"), 0.0)
+    parts = {key: [] for key in ("advance", "render", "camera noise", "vision")}
     with SimulatedRig() as rig:
         for k, (command, step) in enumerate(zip(commands, steps, strict=True)):
             t0 = time.perf_counter()
@@ -71,12 +71,14 @@ def rig_sample(n_samples: int = 200) -> None:
             vision.measure(frames, rig.calibration)
             t4 = time.perf_counter()
             for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
-                parts[key] += dt
-    print("| one babbling sample of the simulated rig, 640x480 | ms |")
-    print("|---|---|")
-    for key, total in parts.items():
-        print(f"| {key} | {1e3 * total / n_samples:.2f} |")
-    print(f"| **in all** | **{1e3 * sum(parts.values()) / n_samples:.2f}** |")
+                parts[key].append(dt)
+    # the mean is what a babbling run costs; the median leaves out the samples another
+    # process on the machine interrupted
+    totals = np.sum(list(parts.values()), axis=0)
+    print("| one babbling sample of the simulated rig, 640x480 | mean ms | median ms |")
+    print("|---|---|---|")
+    for key, spent in (*parts.items(), ("**in all**", totals)):
+        print(f"| {key} | {1e3 * np.mean(spent):.2f} | {1e3 * np.median(spent):.2f} |")
 
 
 if __name__ == "__main__":

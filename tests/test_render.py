@@ -53,3 +53,17 @@ def test_noise_saturates_at_the_ends_of_the_ranges_and_leaves_the_input_alone():
 def test_noise_refuses_negative_levels():
     with pytest.raises(ValueError, match="noise levels"):
         render.CameraNoise(seed=0, grey_sigma=-1.0)
+
+
+def test_noise_is_the_same_deviates_added_and_clipped_at_every_level():
+    noise = render.CameraNoise(seed=5, grey_sigma=30.0, depth_sigma_mm=3.0)
+    mid_color, mid_depth = noise(GREY, DEPTH, 4)
+    grey = mid_color.astype(int) - 128  # |deviate| < 128 here: the deviates themselves
+    mm = mid_depth.astype(int) - 900
+    assert abs(grey).max() < 128
+    for level in (0, 40, 250, 255):
+        color, _ = noise(np.full_like(GREY, level), DEPTH, 4)
+        np.testing.assert_array_equal(color, np.clip(level + grey, 0, 255))
+    for level in (0, 2, 65534):
+        _, depth = noise(GREY, np.full_like(DEPTH, level), 4)
+        np.testing.assert_array_equal(depth, np.clip(level + mm, 0, 65535))

@@ -55,3 +55,26 @@ def test_kernels_started_side_by_side_get_sockets_of_their_own():
     assert first.transport == "ipc"
     assert first.ip != second.ip
     assert Path(first.ip).is_absolute()  # not in the notebooks' working directory
+
+
+def test_a_notebook_run_by_the_runner_sends_its_kernel_no_sigint(tmp_path, monkeypatch):
+    # a SIGINT that lands while the kernel still handles its last request is what printed
+    # "[IPKernelApp] ERROR | KeyboardInterrupt caught in kernel." after a finished notebook
+    import nbformat
+
+    sent = []
+    manager = notebooks.ipc_kernel_manager()
+
+    class Recording(manager):
+        async def _async_signal_kernel(self, signum):
+            sent.append(signum)
+            await super()._async_signal_kernel(signum)
+
+    monkeypatch.setattr(notebooks, "ipc_kernel_manager", lambda: Recording)
+    notebook = nbformat.v4.new_notebook()
+    notebook.cells = [nbformat.v4.new_code_cell("answer = 6 * 7\nprint(answer)")]
+    nbformat.write(notebook, tmp_path / "tiny.ipynb")
+    notebooks.run(tmp_path / "tiny.ipynb", tmp_path / "executed.ipynb", timeout_s=60)
+    executed = nbformat.read(tmp_path / "executed.ipynb", as_version=4)
+    assert executed.cells[0].outputs[0]["text"] == "42\n"
+    assert sent == []

@@ -176,3 +176,61 @@ def test_a_half_hidden_or_enlarged_marker_is_caught_by_its_diameter():
     )  # a green patch touching it
     merged = vision.measure(Frameset(1, 0.0, grown, frames.depth_raw, frames.intrinsics), checked)
     assert not merged.found
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_colour_rules_select_exactly_the_pixels_they_define(seed):
+    rng = np.random.default_rng(seed)
+    image = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    image[:20] = rng.integers(100, 256, (20, 80, 3), dtype=np.uint8)  # light pixels too
+    for _ in range(25):
+        margin_rb, red_min, margin_g, green_min = (int(v) for v in rng.integers(-255, 256, 4))
+        rules = vision.Segmentation(
+            margin_rb,
+            red_min,
+            margin_g,
+            green_min,
+            tuple(int(k) for k in rng.permutation(3)),
+            tuple(int(k) for k in rng.permutation(3)),
+        )
+        planes = image.astype(np.int16)
+        blue, red = planes[..., rules.body_channels[0]], planes[..., rules.body_channels[2]]
+        body = (red - blue > margin_rb) & (red > red_min)
+        b, g, r = (planes[..., k] for k in rules.marker_channels)
+        marker = (g - np.maximum(b, r) > margin_g) & (g > green_min)
+        np.testing.assert_array_equal(vision.body_mask(image, rules), body)
+        np.testing.assert_array_equal(vision.marker_mask(image, rules), marker)
+        # measure applies the rules only inside a window: it must hold every pixel they select
+        rows, cols = vision._candidate_window(image, rules)
+        outside = np.ones(body.shape, bool)
+        outside[rows, cols] = False
+        assert not (body | marker)[outside].any()
+
+
+def test_dark_things_far_from_the_robot_change_no_measurement():
+    frames = frame_of(135.0, -0.008, noise_seed=5)
+    alone = vision.measure(frames, CALIBRATION)
+    cluttered = frames.color_bgr.copy()
+    cluttered[440:470, 10:40] = (30, 30, 30)  # a dark block in a far corner widens the window
+    cluttered[5:15, 600:630] = (0, 90, 200)  # and a small orange patch, another body region
+    other = vision.measure(
+        Frameset(1, 0.0, cluttered, frames.depth_raw, frames.intrinsics), CALIBRATION
+    )
+    assert alone.found
+    assert other.found
+    assert (other.lambda_mm, other.kappa_per_mm, other.tip_px) == (
+        alone.lambda_mm,
+        alone.kappa_per_mm,
+        alone.tip_px,
+    )
+
+
+def test_the_depth_median_is_numpys_median_of_the_scaled_depths():
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 10, 11, 6137):
+        raw = rng.integers(1, 65536, n).astype(np.uint16)
+        for scale in (1.0, 1e-3 * 1e3, 0.1, 0.125 * 7.3):
+            assert vision._median(raw, scale) == np.median(raw * scale)
+        lateral = rng.normal(0.0, 30.0, n)
+        assert vision._median(lateral) == np.median(lateral)
+    assert np.isnan(vision._median(np.zeros(0, np.uint16), 1.0))

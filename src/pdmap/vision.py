@@ -136,27 +136,72 @@ class Measurement:
 
 def body_mask(color_bgr: NDArray[np.uint8], rules: Segmentation | None = None) -> NDArray[np.bool_]:
     """Body pixels (default orange: red high, blue low)."""
-    rules = rules or Segmentation()
-    planes = cv2.split(color_bgr)
-    blue, red = planes[rules.body_channels[0]], planes[rules.body_channels[2]]
-    return (_difference(red, blue) > rules.body_red_minus_blue) & (red > rules.body_red_min)
+    return _body_pixels(cv2.split(color_bgr), rules or Segmentation())
 
 
 def marker_mask(
     color_bgr: NDArray[np.uint8], rules: Segmentation | None = None
 ) -> NDArray[np.bool_]:
     """Marker pixels (default green: green well above red and blue)."""
-    rules = rules or Segmentation()
-    planes = cv2.split(color_bgr)
+    return _marker_pixels(cv2.split(color_bgr), rules or Segmentation())
+
+
+def _body_pixels(planes: tuple[NDArray[np.uint8], ...], rules: Segmentation) -> NDArray[np.bool_]:
+    """:func:`body_mask` of a frame split into its three channel planes."""
+    blue, red = planes[rules.body_channels[0]], planes[rules.body_channels[2]]
+    return _both(_exceeds(red, blue, rules.body_red_minus_blue), _above(red, rules.body_red_min))
+
+
+def _marker_pixels(planes: tuple[NDArray[np.uint8], ...], rules: Segmentation) -> NDArray[np.bool_]:
+    """:func:`marker_mask` of a frame split into its three channel planes."""
     blue, green, red = (planes[k] for k in rules.marker_channels)
-    return (_difference(green, cv2.max(blue, red)) > rules.marker_green_margin) & (
-        green > rules.marker_green_min
+    return _both(
+        _exceeds(green, cv2.max(blue, red), rules.marker_green_margin),
+        _above(green, rules.marker_green_min),
     )
 
 
-def _difference(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> NDArray[np.int16]:
-    """a - b of two channels as signed integers, in one pass (it may be negative)."""
-    return cv2.subtract(a, b, dtype=cv2.CV_16S)
+def _above(a: NDArray[np.uint8], level: int) -> NDArray[np.uint8]:
+    """1 where a > level, else 0 (``level`` any integer in -255 .. 255)."""
+    return cv2.threshold(a, level, 1, cv2.THRESH_BINARY)[1]
+
+
+def _exceeds(a: NDArray[np.uint8], b: NDArray[np.uint8], margin: int) -> NDArray[np.uint8]:
+    """1 where a − b > margin, else 0, on 8-bit channels without a signed copy: for margin >= 0
+    the saturating difference a ⊖ b (0 where b >= a) exceeds it exactly where a − b does; for
+    margin < 0, a − b > margin is b − a < −margin, i.e. b ⊖ a <= −margin − 1."""
+    if margin >= 0:
+        return cv2.threshold(cv2.subtract(a, b), margin, 1, cv2.THRESH_BINARY)[1]
+    return cv2.threshold(cv2.subtract(b, a), -margin - 1, 1, cv2.THRESH_BINARY_INV)[1]
+
+
+def _both(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """The pixels where two 0/1 masks are both 1, as booleans."""
+    return cv2.bitwise_and(a, b).view(np.bool_)
+
+
+def _candidate_window(color_bgr: NDArray[np.uint8], rules: Segmentation) -> tuple[slice, slice]:
+    """Rows and columns of a window of the frame that holds every body and marker pixel.
+
+    Either rule needs a channel well below full scale: a body pixel has its rule's
+    blue below red − ``body_red_minus_blue`` <= 255 − ``body_red_minus_blue``, a marker
+    pixel its blue and red below 255 − ``marker_green_margin``. The window is the
+    bounding box of the pixels with some channel at most 254 − the smaller margin (the
+    robot and its mount on a light background): the rows whose darkest byte is that
+    dark, then the columns of those rows; the colour rules then run inside it only. A
+    margin below 0 bounds nothing: the window is the whole frame. An empty window
+    (0 x 0) has no body and no marker.
+    """
+    height, width = color_bgr.shape[:2]
+    limit = 254 - min(rules.body_red_minus_blue, rules.marker_green_margin)
+    if limit >= 255:
+        return slice(0, height), slice(0, width)
+    rows = np.flatnonzero(color_bgr.reshape(height, -1).min(axis=1) <= limit)
+    if rows.size == 0:
+        return slice(0, 0), slice(0, 0)
+    band = color_bgr[rows[0] : rows[-1] + 1].reshape(-1, width * 3)
+    cols = np.flatnonzero(band.min(axis=0).reshape(width, 3).min(axis=1) <= limit)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
 
 
 def mask_overlay(
@@ -170,32 +215,20 @@ def mask_overlay(
     return rgb.astype(np.uint8)
 
 
-def _bounding_box(mask: NDArray[np.bool_]) -> tuple[slice, slice]:
-    """Rows and columns of the smallest window holding every pixel of ``mask`` (labelling
-    connected regions there instead of in the whole frame finds the same regions)."""
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:
-        return slice(0, 0), slice(0, 0)
-    return slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
-
-
-def _regions(mask: NDArray[np.bool_]) -> tuple[int, NDArray, NDArray, NDArray, tuple[int, int]]:
-    """``cv2.connectedComponentsWithStats`` (8-connected) of ``mask`` inside its bounding box:
-    count, labels and stats of the window, centroids in frame pixels, the window's origin (x, y)."""
-    rows, cols = _bounding_box(mask)
-    window = np.ascontiguousarray(mask[rows, cols], dtype=np.uint8)
-    if window.size == 0:
-        return 1, window, np.zeros((1, 5), np.int32), np.zeros((1, 2)), (0, 0)
-    n, labels, stats, centroids = cv2.connectedComponentsWithStats(window, 8)
-    origin = (cols.start, rows.start)
-    return n, labels, stats, centroids + np.asarray(origin, dtype=float), origin
-
-
-def _blobs(mask: NDArray[np.bool_], min_pixels: int) -> tuple[NDArray, NDArray]:
-    """Areas and centroids (frame pixels) of the connected regions of at least ``min_pixels``."""
-    n, _, stats, centroids, _ = _regions(mask)
+def _blobs(
+    mask: NDArray[np.bool_], min_pixels: int, origin: tuple[int, int] = (0, 0)
+) -> tuple[NDArray, NDArray]:
+    """Areas and centroids (frame pixels) of the connected regions (8-connected) of at least
+    ``min_pixels``, ``mask`` covering the frame from pixel ``origin`` (x, y) on. They are
+    labelled inside the mask's bounding box, where they are the regions of the whole frame."""
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0:
+        return np.zeros(0, np.int32), np.zeros((0, 2))
+    box = np.ascontiguousarray(mask[y : y + h, x : x + w], dtype=np.uint8)
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(box, 8)
     keep = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_pixels]
-    return stats[keep, cv2.CC_STAT_AREA], centroids[keep]
+    corner = np.asarray((origin[0] + x, origin[1] + y), dtype=float)
+    return stats[keep, cv2.CC_STAT_AREA], centroids[keep] + corner
 
 
 def arc_from_tip(displacement_mm: NDArray, calibration: Calibration) -> tuple[float, float]:
@@ -221,12 +254,35 @@ def arc_pixels(
     return np.asarray(calibration.base_px) + (np.outer(v, t) + np.outer(u, n)) / mm_per_px
 
 
-def scale_mm_per_px(frames: Frameset, mask: NDArray[np.bool_], calibration: Calibration) -> float:
+def scale_mm_per_px(
+    frames: Frameset,
+    mask: NDArray[np.bool_],
+    calibration: Calibration,
+    origin: tuple[int, int] = (0, 0),
+) -> float:
+    """Millimetres per pixel at the body: the calibration's fixed scale, else the median
+    depth over the pixels of ``mask`` (the body; 0, no depth, left out) divided by fx.
+    ``mask`` covers the frame from pixel ``origin`` (x, y) on (the whole frame by default)."""
     if calibration.mm_per_px is not None:
         return calibration.mm_per_px
-    depth = frames.depth_raw[mask] * (frames.depth_scale_m * 1e3)  # the body's pixels only
-    depth = depth[depth > 0]
-    return float(np.median(depth)) / frames.intrinsics.fx
+    x, y = origin
+    raw = frames.depth_raw[y : y + mask.shape[0], x : x + mask.shape[1]][mask]  # the body's
+    return _median(raw[raw > 0], frames.depth_scale_m * 1e3) / frames.intrinsics.fx
+
+
+def _median(values: NDArray, scale: float = 1.0) -> float:
+    """``np.median(values * scale)`` for ``scale`` > 0, from one partition of ``values`` (no
+    scaled copy, no check for NaN): the middle order statistic times ``scale``, or the mean
+    of the two middle ones. Rounding keeps the order of the products, so the order
+    statistics of the scaled values are those of ``values``, scaled. NaN for no values."""
+    n = len(values)
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    if n % 2:
+        return float(np.partition(values, k)[k]) * scale
+    low, high = np.partition(values, (k - 1, k))[k - 1 : k + 1]
+    return (float(low) * scale + float(high) * scale) / 2.0
 
 
 def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) -> Measurement:
@@ -239,22 +295,31 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
             f"{depth.shape[1]}x{depth.shape[0]} differ in size (align depth to colour)",
         )
     rules = calibration.segmentation
-    body = body_mask(color, rules)
-    if body.sum() < 20 * min_pixels:
+    # the rules run only in the window that can hold body or marker pixels (the same masks)
+    rows, cols = _candidate_window(color, rules)
+    window, origin = color[rows, cols], (cols.start, rows.start)
+    if window.size == 0:
         return Measurement(False, reason="robot body not found")
-    if body.mean() > MAX_BODY_SHARE:
+    # one copy of the window: OpenCV splits a contiguous image several times faster than a view
+    planes = cv2.split(np.ascontiguousarray(window))
+    body = _body_pixels(planes, rules)
+    body_pixels = cv2.countNonZero(body.view(np.uint8))
+    if body_pixels < 20 * min_pixels:
+        return Measurement(False, reason="robot body not found")
+    share = body_pixels / (color.shape[0] * color.shape[1])
+    if share > MAX_BODY_SHARE:
         return Measurement(
             False,
-            reason=f"the body's colour rule matches {body.mean():.0%} of the image: the "
+            reason=f"the body's colour rule matches {share:.0%} of the image: the "
             "background, not the robot (tighten the vision rules)",
         )
-    areas, centroids = _blobs(marker_mask(color, rules), min_pixels)
+    areas, centroids = _blobs(_marker_pixels(planes, rules), min_pixels, origin)
     if len(areas) == 0:
         return Measurement(False, reason="tip marker not found")
     if len(areas) > 1:
         return Measurement(False, reason=f"{len(areas)} green regions: the tip marker is ambiguous")
     tip = (float(centroids[0, 0]), float(centroids[0, 1]))
-    mm_per_px = scale_mm_per_px(frames, body, calibration)
+    mm_per_px = scale_mm_per_px(frames, body, calibration, origin)
     if not np.isfinite(mm_per_px) or mm_per_px <= 0:
         return Measurement(False, tip_px=tip, reason="no valid depth over the body")
     if calibration.marker_diameter_mm is not None:
@@ -266,7 +331,7 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
                 reason=f"the tip marker covers {areas[0] / expected_px:.0%} of its expected area "
                 "(half hidden, or another green patch merged into it)",
             )
-    problem = _body_problem(body, tip, calibration)
+    problem = _body_problem(body, origin, tip, calibration)
     if problem:
         return Measurement(False, tip_px=tip, reason=problem)
     d = (np.asarray(tip) - np.asarray(calibration.base_px)) * mm_per_px
@@ -276,7 +341,7 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     if calibration.body_diameter_mm is not None:
         # area / length in pixels is the apparent width, whatever the scale; at the scale
         # measured it must be the body's known diameter
-        width_mm = body.sum() * mm_per_px**2 / length
+        width_mm = body_pixels * mm_per_px**2 / length
         if abs(width_mm / calibration.body_diameter_mm - 1.0) > WIDTH_TOLERANCE:
             return Measurement(
                 False,
@@ -302,15 +367,30 @@ def measure(frames: Frameset, calibration: Calibration, min_pixels: int = 30) ->
     # the arc must run inside the body; a stray green blob elsewhere fails this
     arc = arc_pixels(length, kappa, calibration, mm_per_px)
     pts = np.round(arc[5:-5]).astype(int)
-    h, w = body.shape
+    h, w = color.shape[:2]
     inside = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
-    if not inside.all() or body[pts[:, 1], pts[:, 0]].mean() < 0.9:
+    if not inside.all() or _covered(body, origin, pts).mean() < 0.9:
         return Measurement(False, tip_px=tip, reason="fitted arc leaves the body", arc_px=arc)
     return Measurement(True, length, kappa, tip, arc_px=arc)
 
 
+def _covered(
+    mask: NDArray[np.bool_], origin: tuple[int, int], points_px: NDArray[np.int64]
+) -> NDArray[np.bool_]:
+    """Whether each frame pixel (x, y) of ``points_px`` is in ``mask``, which covers the frame
+    from pixel ``origin`` on (False outside it)."""
+    x, y = points_px[:, 0] - origin[0], points_px[:, 1] - origin[1]
+    within = (x >= 0) & (x < mask.shape[1]) & (y >= 0) & (y < mask.shape[0])
+    covered = np.zeros(len(points_px), dtype=bool)
+    covered[within] = mask[y[within], x[within]]
+    return covered
+
+
 def _body_problem(
-    body: NDArray[np.bool_], tip: tuple[float, float], calibration: Calibration
+    body: NDArray[np.bool_],
+    origin: tuple[int, int],
+    tip: tuple[float, float],
+    calibration: Calibration,
 ) -> str:
     """Why the body and the marker do not form one robot from the base to the tip, or "".
 
@@ -318,27 +398,45 @@ def _body_problem(
     widths) and must not go on along the base tangent past the marker by more
     than about a body width (then the marker is not at the tip). Along the
     tangent an arc is monotonic up to a quarter turn, beyond any soft
-    segment's workspace here.
+    segment's workspace here. ``body`` covers the frame from pixel ``origin`` (x, y) on.
     """
-    _, labels, stats, _, origin = _regions(body)
-    main = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    ys, xs = np.nonzero(labels == main)
-    pixels = np.column_stack([xs, ys]) + np.asarray(origin) - np.asarray(calibration.base_px)
-    tip_offset = np.asarray(tip) - np.asarray(calibration.base_px)
-    along = pixels @ np.asarray(calibration.tangent)
-    width = stats[main, cv2.CC_STAT_AREA] / max(1.0, float(np.ptp(along)))  # body diameter [px]
-    if np.hypot(pixels[:, 0], pixels[:, 1]).min() > 3.0 * width + 5.0:
+    # the regions in the body's bounding box, labelled as cv2.connectedComponentsWithStats
+    # does; their areas counted from the labels where there are several (several times
+    # faster than its statistics), the mask's own count where the body is one region
+    x, y, w, h = cv2.boundingRect(body.view(np.uint8))
+    box = np.ascontiguousarray(body[y : y + h, x : x + w], dtype=np.uint8)
+    n, labels = cv2.connectedComponents(box, connectivity=8)
+    if n == 2:
+        main, area, region = 1, cv2.countNonZero(box), box
+    else:
+        areas = np.bincount(labels.ravel(), minlength=n)
+        main = 1 + int(np.argmax(areas[1:]))
+        area, region = areas[main], cv2.compare(labels, main, cv2.CMP_EQ)
+    points = cv2.findNonZero(region).reshape(-1, 2)  # (x, y) in the box, row by row
+    # the region's pixels from the base, one coordinate at a time (whole numbers: exact)
+    bx, by = calibration.base_px
+    px = points[:, 0].astype(np.float64)
+    px += origin[0] + x
+    px -= bx
+    py = points[:, 1].astype(np.float64)
+    py += origin[1] + y
+    py -= by
+    (tx, ty), (nx, ny) = calibration.tangent, calibration.normal
+    along = px * tx + py * ty
+    width = area / max(1.0, float(np.ptp(along)))  # body diameter [px]
+    if float((px * px + py * py).min()) > (3.0 * width + 5.0) ** 2:
         return "the body does not start at the calibrated base"
     # where the body begins, its middle must be the calibrated base (a base a few pixels off
     # bends every arc fitted from it)
     start = (along >= 0) & (along <= width)
-    if start.sum() > 10:
-        lateral = float(np.median(pixels[start] @ np.asarray(calibration.normal)))
+    if np.count_nonzero(start) > 10:
+        lateral = _median(px[start] * nx + py[start] * ny)
         if abs(lateral) > BASE_TOLERANCE * width:
             return (
                 f"the body begins {abs(lateral):.0f} px beside the calibrated base "
                 "(recalibrate base_px)"
             )
-    if along.max() - tip_offset @ np.asarray(calibration.tangent) > width:
+    tip_along = (tip[0] - bx) * tx + (tip[1] - by) * ty
+    if along.max() - tip_along > width:
         return "the body goes on past the green marker: the marker is not at the tip"
     return ""

@@ -58,20 +58,32 @@ class Scene:
         return np.column_stack([u, v]), depth
 
 
-def _fill(image: NDArray, polygon_px: NDArray, color: tuple[int, ...], antialias: bool) -> None:
-    pts = np.round(polygon_px * (1 << _SUBPIXEL_BITS)).astype(np.int32)
+def _fixed_point(polygon_px: NDArray) -> NDArray[np.int32]:
+    """Polygon vertices in OpenCV's fixed point (:data:`_SUBPIXEL_BITS` fractional bits)."""
+    return np.round(polygon_px * (1 << _SUBPIXEL_BITS)).astype(np.int32)
+
+
+def _fill(
+    image: NDArray, points: NDArray[np.int32], color: tuple[int, ...], antialias: bool
+) -> None:
+    """Fill the polygon of fixed-point vertices ``points`` (:func:`_fixed_point`) on ``image``."""
     line = cv2.LINE_AA if antialias else cv2.LINE_8
-    cv2.fillPoly(image, [pts], color, lineType=line, shift=_SUBPIXEL_BITS)
+    cv2.fillPoly(image, [points], color, lineType=line, shift=_SUBPIXEL_BITS)
 
 
 def body_outline(centreline_px: NDArray, radius_px: float) -> NDArray:
-    """Polygon of the body: ±radius normal offsets of the centreline, joined by a flat tip face."""
-    tangent = np.gradient(centreline_px, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-    return np.vstack(
-        [centreline_px + radius_px * normal, (centreline_px - radius_px * normal)[::-1]]
-    )
+    """Polygon of the body: ±radius normal offsets of the centreline, joined by a flat tip face.
+
+    The tangent is the centreline's central difference (one-sided at the ends, as
+    ``np.gradient``), normalised; the normal is the tangent turned by +90°.
+    """
+    tangent = np.empty_like(centreline_px, dtype=np.float64)
+    tangent[1:-1] = (centreline_px[2:] - centreline_px[:-2]) / 2.0
+    tangent[0] = centreline_px[1] - centreline_px[0]
+    tangent[-1] = centreline_px[-1] - centreline_px[-2]
+    tangent /= np.sqrt(tangent[:, :1] ** 2 + tangent[:, 1:] ** 2)
+    offset = radius_px * np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    return np.vstack([centreline_px + offset, (centreline_px - offset)[::-1]])
 
 
 def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArray[np.uint16]]:
@@ -81,17 +93,9 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
     px_per_mm = k.fx / scene.distance_mm
     radius_px = scene.body_radius_mm * px_per_mm
     color = _background(k.height, k.width).copy()
-    outline = body_outline(centre_px, radius_px)
+    outline = _fixed_point(body_outline(centre_px, radius_px))
     _fill(color, outline, BODY_BGR, antialias=ANTIALIAS)
-    bu, bv = scene.base_pixel
-    mount = np.array(
-        [
-            [bu - 1.4 * radius_px, 0],
-            [bu + 1.4 * radius_px, 0],
-            [bu + 1.4 * radius_px, bv],
-            [bu - 1.4 * radius_px, bv],
-        ]
-    )
+    mount = _mount(*scene.base_pixel, 1.4 * radius_px)
     _fill(color, mount, MOUNT_BGR, antialias=ANTIALIAS)
     tip = centre_px[-1]
     marker_px = scene.marker_radius_mm * px_per_mm
@@ -111,6 +115,24 @@ def render(scene: Scene, backbone_mm: NDArray) -> tuple[NDArray[np.uint8], NDArr
     return color, depth_mm
 
 
+@lru_cache(maxsize=16)
+def _mount(bu: float, bv: float, half_width_px: float) -> NDArray[np.int32]:
+    """The mount: a block from the image's top edge down to the base pixel (bu, bv),
+    ``half_width_px`` either side of it (fixed-point vertices, read-only)."""
+    points = _fixed_point(
+        np.array(
+            [
+                [bu - half_width_px, 0],
+                [bu + half_width_px, 0],
+                [bu + half_width_px, bv],
+                [bu - half_width_px, bv],
+            ]
+        )
+    )
+    points.flags.writeable = False
+    return points
+
+
 @lru_cache(maxsize=4)
 def _background(height: int, width: int) -> NDArray[np.uint8]:
     """The empty scene's colour frame (read-only; render draws on a copy)."""
@@ -126,9 +148,9 @@ class CameraNoise:
 
     The deviates are drawn once, from ``seed``, into banks twice a frame's size;
     each frame's noise is the window of the banks at offsets drawn from
-    (seed, frame number). A frame then costs one integer addition per pixel,
-    not a million fresh Gaussian draws, and a replay gives the same noisy frame
-    whatever order or subset of frames it sees.
+    (seed, frame number). A frame then costs two saturating integer passes per
+    pixel, not a million fresh Gaussian draws, and a replay gives the same noisy
+    frame whatever order or subset of frames it sees.
     """
 
     def __init__(self, seed: int, grey_sigma: float = 4.0, depth_sigma_mm: float = 1.0) -> None:
@@ -137,17 +159,17 @@ class CameraNoise:
         self.seed = seed
         self.grey_sigma = grey_sigma
         self.depth_sigma_mm = depth_sigma_mm
-        self._banks: dict[tuple[int, int], tuple[NDArray[np.int16], NDArray[np.int16]]] = {}
+        self._banks: dict[tuple[int, int], tuple[_Bank, _Bank]] = {}
 
-    def _banks_for(self, color_size: int, depth_size: int) -> tuple[NDArray, NDArray]:
+    def _banks_for(self, color_size: int, depth_size: int) -> tuple[_Bank, _Bank]:
         key = (color_size, depth_size)
         if key not in self._banks:
             rng = np.random.default_rng([self.seed, color_size, depth_size])
             self._banks[key] = tuple(
-                np.round(rng.normal(0.0, sigma, 2 * size)).astype(np.int16)
-                for sigma, size in (
-                    (self.grey_sigma, color_size),
-                    (self.depth_sigma_mm, depth_size),
+                _Bank(np.round(rng.normal(0.0, sigma, 2 * size)).astype(np.int16), dtype)
+                for sigma, size, dtype in (
+                    (self.grey_sigma, color_size, np.uint8),
+                    (self.depth_sigma_mm, depth_size, np.uint16),
                 )
             )
         return self._banks[key]
@@ -160,15 +182,29 @@ class CameraNoise:
         start_color, start_depth = np.random.default_rng([self.seed, frame_number]).integers(
             0, (color.size + 1, depth_mm.size + 1)
         )
-        # one saturating pass each: sums below 0 or above the dtype's range are clipped
-        return (
-            cv2.add(color, _window(color_bank, start_color, color.shape), dtype=cv2.CV_8U),
-            cv2.add(depth_mm, _window(depth_bank, start_depth, depth_mm.shape), dtype=cv2.CV_16U),
-        )
+        return color_bank.add(color, start_color), depth_bank.add(depth_mm, start_depth)
 
 
-def _window(bank: NDArray, start: int, shape: tuple[int, ...]) -> NDArray:
-    return bank[start : start + int(np.prod(shape))].reshape(shape)
+class _Bank:
+    """Integer deviates n, kept as their positive and negative parts n⁺ = max(n, 0) and
+    n⁻ = max(−n, 0) in the image's own unsigned type (clipped to its range).
+
+    Only one part of each deviate is nonzero, so (x ⊕ n⁺) ⊖ n⁻ with saturating ⊕ and ⊖
+    is x + n clipped to the type's range, exactly: two passes of OpenCV's SIMD
+    arithmetic on one type, several times faster than one pass adding signed 16-bit
+    deviates to 8-bit pixels.
+    """
+
+    def __init__(self, deviates: NDArray[np.int16], dtype: type[np.unsignedinteger]) -> None:
+        top, wide = np.iinfo(dtype).max, deviates.astype(np.int32)
+        self.positive = np.clip(wide, 0, top).astype(dtype)
+        self.negative = np.clip(-wide, 0, top).astype(dtype)
+
+    def add(self, image: NDArray, start: int) -> NDArray:
+        """``image`` plus the deviates from ``start`` on, saturated (a new array)."""
+        window = slice(start, start + image.size)
+        noisy = cv2.add(image, self.positive[window].reshape(image.shape))
+        return cv2.subtract(noisy, self.negative[window].reshape(image.shape), dst=noisy)
 
 
 # -- the segment in 3-D ----------------------------------------------------------------------
