@@ -20,7 +20,9 @@ Two formats, named by ``format_version`` in ``recording.json``:
   into the :data:`~pdmap.acquisition.schema.PLANAR` schema; the log's truth is λ
   and the planar κ (``true_lambda_mm``, ``true_kappa_per_mm``);
 * 2, spatial: a depth camera anywhere around the segment
-  (:class:`pdmap.hardware.rig.SpatialSimulatedRig`), measured by
+  (:class:`pdmap.hardware.rig.SpatialSimulatedRig`, or a
+  :class:`pdmap.hardware.rig.LabRig` whose configuration has a ``[spatial]`` section:
+  :func:`record_spatial_babbling_on`), measured by
   :mod:`pdmap.vision3d` into the :data:`~pdmap.acquisition.schema.SPATIAL` schema;
   the log's truth is λ, κx and κy (``true_lambda_mm``, ``true_kappa_x_per_mm``,
   ``true_kappa_y_per_mm``) and the rig's calibration a
@@ -69,7 +71,8 @@ from pdmap.hardware.camera import (
     play_recording,
     recorded_frame_counts,
 )
-from pdmap.hardware.rig import Capture, Rig, SpatialSimulatedRig
+from pdmap.hardware.lab_config import LabConfig, load_lab_config
+from pdmap.hardware.rig import Capture, LabRig, Rig, SpatialSimulatedRig
 from pdmap.physics.robot import SimulatedSegment
 from pdmap.vision import Calibration, Measurement
 from pdmap.vision3d import CameraPose, SpatialCalibration, SpatialMeasurement
@@ -620,6 +623,75 @@ def record_spatial_babbling(
     scene = render.SpatialScene(intrinsics=intrinsics)
     return record(
         lambda camera: SpatialSimulatedRig(segment, scene=scene, record_to=camera),
+        folder,
+        times,
+        commands,
+        protocol,
+        seed=seed,
+        progress=progress,
+    )
+
+
+def record_spatial_babbling_on(
+    config: LabConfig | str | Path,
+    folder: str | Path,
+    n_samples: int,
+    seed: int = 0,
+    sample_rate_hz: float = 4.0,
+    max_pressure_kpa: float | None = None,
+    rate_kpa_per_s: float = babbling.SLOW_RATE_KPA_PER_S,
+    hold_s: float = 1.0,
+    ring_points: int = 24,
+    progress: bool = False,
+    rig_factory: Callable[[LabConfig, Path], Rig] = LabRig,
+) -> Path:
+    """Record :func:`pdmap.acquisition.babbling.spatial_babbling` on a lab's 3-D rig into the
+    new folder ``folder`` (a format-2 recording that :func:`load_recording` and
+    :func:`extract_dataset` replay through :mod:`pdmap.vision3d`); returns the folder.
+
+    ``config``: the lab configuration, or the path of its file (:func:`load_lab_config`);
+    it must drive three chambers and have a ``[spatial]`` section (the depth camera's pose),
+    else a ValueError naming the file is raised before anything moves. The schedule:
+    ``n_samples`` (at least its fixed part, which grows with the maximum pressure: 1,309 at
+    120 kPa with the defaults; fewer is refused before anything moves) at
+    ``sample_rate_hz`` [Hz] over [0, ``max_pressure_kpa``]³ [kPa] (None:
+    the configuration's ``max_pressure_kpa``; a higher value is clamped by the rig, with a
+    warning), ramps of ``rate_kpa_per_s``, holds of ``hold_s`` [s], a ring of
+    ``ring_points`` bending directions, waypoints seeded by ``seed``.
+    ``rig_factory(config, camera_file)`` builds the rig (:class:`LabRig`, recording its
+    camera to ``camera_file``); :func:`record` vents it on every exit path and keeps every
+    sample taken.
+    """
+    if not isinstance(config, LabConfig):
+        config = load_lab_config(config)
+    config.require_chambers(
+        babbling.SCHEDULE_CHAMBERS, babbling.why_three_chambers("spatial_babbling")
+    )
+    if config.spatial is None:
+        where = f"{config.source}: " if config.source is not None else ""
+        raise ValueError(
+            f"{where}spatial: missing: the spatial babbling is measured in 3-D by a depth "
+            f"camera whose pose in the robot's base frame the [spatial] section gives "
+            f"(rotation, translation_mm, body_radius_mm, marker_radius_mm: docs/lab.md); "
+            f"this configuration describes a planar camera, which records the planar "
+            f"babbling (notebook 02, -p mode lab)"
+        )
+    peak = config.max_pressure_kpa if max_pressure_kpa is None else max_pressure_kpa
+    times, commands = babbling.spatial_babbling(
+        n_samples, sample_rate_hz, peak, rate_kpa_per_s, hold_s, ring_points, seed=seed
+    )
+    protocol = {
+        "name": "spatial_babbling",
+        "n_samples": n_samples,
+        "sample_rate_hz": sample_rate_hz,
+        "max_pressure_kpa": peak,
+        "rate_kpa_per_s": rate_kpa_per_s,
+        "hold_s": hold_s,
+        "ring_points": ring_points,
+        "lab_config": None if config.source is None else str(config.source),
+    }
+    return record(
+        lambda camera_file: rig_factory(config, camera_file),
         folder,
         times,
         commands,

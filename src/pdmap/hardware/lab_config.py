@@ -28,6 +28,12 @@ A lab writes one file (TOML, so that it can comment it; JSON still loads)::
     [vision]
     marker_green_margin = 60
 
+    [spatial]                                # optional: a depth camera measuring in 3-D
+    rotation = [[1, 0, 0], [0, -0.6428, 0.7660], [0, -0.7660, -0.6428]]
+    translation_mm = [0, -57.5, 548.2]       # X_c = R x + t: the base frame in the camera's
+    body_radius_mm = 15
+    marker_radius_mm = 7
+
 Every section is a pydantic model that forbids keys it does not declare;
 types and ranges are declared once, on the fields. An error names the file,
 the key path and the problem; an unknown key gets the closest known one, a
@@ -38,8 +44,17 @@ each (and none or one input each): the valve bank, jogging, holding and venting 
 any of them. What needs the paper's three chambers (the babbling schedules, recorded
 sessions) asks :meth:`LabConfig.require_chambers`, which names the file and the problem. The checks that concern
 the objects built from the file (:class:`LabConfig`, :class:`pdmap.hardware.valves.ValveBank`,
-:class:`pdmap.vision.Calibration`) are theirs, so code that builds them
-without a file gets them too.
+:class:`pdmap.vision.Calibration`, :class:`pdmap.vision3d.CameraPose`) are theirs, so code
+that builds them without a file gets them too.
+
+The optional ``[spatial]`` section makes the rig a 3-D one (:attr:`LabConfig.spatial`, a
+:class:`pdmap.vision3d.SpatialCalibration`): the camera's pose (``rotation`` R, three rows,
+and ``translation_mm`` t of the robot's base frame in camera coordinates, X_c = R x + t),
+the body's and the tip marker's radii and, optionally, the workspace a measurement must fall
+in. It needs three outputs (the spatial babbling drives three independent chambers). A
+rotation off orthonormal by at most :data:`ROTATION_TOLERANCE` (one typed to three decimals)
+is replaced by the nearest rotation; values that look like another unit (a translation in
+metres, radii in metres) load with a :class:`pdmap.errors.UnitsWarning` naming the key.
 """
 
 from __future__ import annotations
@@ -48,10 +63,12 @@ import difflib
 import json
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, get_origin
 
+import numpy as np
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -62,6 +79,7 @@ from pydantic import (
 )
 
 from pdmap import checks
+from pdmap.errors import UnitsWarning
 from pdmap.hardware.valves import (
     FAILSAFE_RANGE_MS,
     MAX_CHAMBERS,
@@ -71,6 +89,7 @@ from pdmap.hardware.valves import (
     valve_model,
 )
 from pdmap.vision import Calibration, Segmentation
+from pdmap.vision3d import CameraPose, SpatialCalibration
 
 
 def _integer(low: int, high: int | None = None) -> BeforeValidator:
@@ -107,6 +126,18 @@ def _pair(value: Any) -> Any:
     return value
 
 
+def _triple(value: Any) -> Any:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise ValueError(f"must be a list of 3 numbers, got {value!r}")
+    return value
+
+
+def _three_rows(value: Any) -> Any:
+    if not isinstance(value, list | tuple) or len(value) != 3:
+        raise ValueError(f"must be 3 rows of 3 numbers (a 3x3 matrix), got {value!r}")
+    return value
+
+
 def _text(value: Any) -> str:
     if not isinstance(value, str):
         raise ValueError(f"must be a string, got {value!r}")  # noqa: TRY004 (as above)
@@ -118,6 +149,7 @@ Channel3 = Annotated[int, _integer(0, 2)]  # a colour channel of a BGR image
 Positive = Annotated[float, _number(positive=True)]
 Finite = Annotated[float, _number(positive=False)]
 Pair = Annotated[tuple[Finite, Finite], BeforeValidator(_pair)]
+Triple = Annotated[tuple[Finite, Finite, Finite], BeforeValidator(_triple)]
 Text = Annotated[str, BeforeValidator(_text)]
 
 
@@ -230,6 +262,106 @@ class VisionSection(_Section):
     marker_channels: tuple[Channel3, Channel3, Channel3] = (0, 1, 2)
 
 
+#: Chambers a spatial (3-D) rig drives: the spatial babbling's p1, p2, p3.
+SPATIAL_CHAMBERS = 3
+
+
+def _why_spatial_chambers(n: int) -> str:
+    return (
+        f"3-D babbling drives three independent chambers (p1, p2, p3, one each), and "
+        f"valves.outputs has {n}; remove [spatial] to jog or hold this robot"
+    )
+
+
+#: How far from orthonormal (the largest entry of RᵀR − I) a configured rotation may be; the
+#: nearest rotation replaces it (a rotation typed to three decimals is about 2e-4 off).
+ROTATION_TOLERANCE = 1e-3
+
+
+def _proper_rotation(rows: tuple[tuple[float, float, float], ...]) -> tuple:
+    """``rows`` as given if :class:`CameraPose` takes them; else, within
+    :data:`ROTATION_TOLERANCE` of orthonormal and not a mirror, the nearest rotation
+    (U Vᵀ of the singular value decomposition); else a ValueError saying what is wrong."""
+    r = np.asarray(rows, dtype=float)
+    off = float(np.abs(r.T @ r - np.eye(3)).max())
+    if off > ROTATION_TOLERANCE:
+        raise ValueError(
+            f"not a rotation: RᵀR differs from I by up to {off:.2g} (rows must have unit "
+            f"length and be at right angles; give them to 3 decimals or better)"
+        )
+    if np.linalg.det(r) < 0:
+        raise ValueError(
+            "det R = -1: a mirror image, not a camera pose (one row has the wrong sign)"
+        )
+    try:
+        CameraPose(rows, (0.0, 0.0, 0.0))
+    except ValueError:
+        u, _, vt = np.linalg.svd(r)
+        return tuple(map(tuple, (u @ vt).tolist()))
+    return rows
+
+
+def _workspace(value: tuple[float, float]) -> tuple[float, float]:
+    low, high = value
+    if not 0 <= low < high:
+        raise ValueError(f"must be (low, high) with 0 <= low < high, got {list(value)}")
+    return value
+
+
+class SpatialSection(_Section):
+    """The depth camera's pose in the robot's base frame, the radii and the workspace
+    (:class:`pdmap.vision3d.SpatialCalibration`): present, the rig measures in 3-D."""
+
+    rotation: Annotated[
+        tuple[Triple, Triple, Triple],
+        BeforeValidator(_three_rows),
+        AfterValidator(_proper_rotation),
+    ]
+    translation_mm: Triple
+    body_radius_mm: Positive
+    marker_radius_mm: Positive
+    lambda_range_mm: Annotated[Pair, AfterValidator(_workspace)] = (30.0, 500.0)
+    max_abs_kappa_per_mm: Positive = 0.05
+
+
+#: Values of ``[spatial]`` that load but look like another unit: key, test, what it suggests.
+SPATIAL_UNITS_CHECKS = (
+    (
+        "translation_mm",
+        lambda s: float(np.linalg.norm(s.translation_mm)) < 5.0,
+        "the camera less than 5 mm from the base: is it given in metres, not mm?",
+    ),
+    (
+        "translation_mm",
+        lambda s: float(np.linalg.norm(s.translation_mm)) > 5000.0,
+        (
+            "the camera over 5 m from the base, beyond a RealSense's depth range: is it "
+            "given in µm, not mm?"
+        ),
+    ),
+    (
+        "body_radius_mm",
+        lambda s: s.body_radius_mm < 1.0,
+        "a body under 1 mm in radius: is it given in metres, not mm?",
+    ),
+    (
+        "marker_radius_mm",
+        lambda s: s.marker_radius_mm < 1.0,
+        "a marker under 1 mm in radius: is it given in metres, not mm?",
+    ),
+    (
+        "lambda_range_mm",
+        lambda s: s.lambda_range_mm[1] < 5.0,
+        "lengths under 5 mm: are they given in metres, not mm?",
+    ),
+    (
+        "max_abs_kappa_per_mm",
+        lambda s: s.max_abs_kappa_per_mm > 1.0,
+        "a bend radius under 1 mm: is the curvature given in 1/m, not 1/mm?",
+    ),
+)
+
+
 class LabFile(_Section):
     """The whole file."""
 
@@ -238,6 +370,7 @@ class LabFile(_Section):
     calibration: CalibrationSection
     camera: CameraSection = CameraSection()
     vision: VisionSection = VisionSection()
+    spatial: SpatialSection | None = None
     failsafe_ms: Annotated[int, _integer(*FAILSAFE_RANGE_MS)] = 1000
 
     @model_validator(mode="after")
@@ -257,6 +390,8 @@ class LabFile(_Section):
                 f"calibration.base_px: ({x:g}, {y:g}) lies outside the "
                 f"{self.camera.width}x{self.camera.height} image"
             )
+        if self.spatial is not None and n_out != SPATIAL_CHAMBERS:
+            raise ValueError(f"spatial: {_why_spatial_chambers(n_out)}")
         return self
 
 
@@ -266,7 +401,7 @@ def _sections(model: type[BaseModel], prefix: str = "") -> dict[str, set[str]]:
     for name, info in model.model_fields.items():
         inner = _section_of(info.annotation)
         if inner is not None:
-            many = info.annotation is not inner
+            many = get_origin(info.annotation) is tuple  # a list of sections, not one
             keys |= _sections(inner, f"{prefix}.{name}".lstrip(".") + ("[]" if many else ""))
     return keys
 
@@ -301,6 +436,8 @@ class LabConfig:
     camera_width: int = 640
     camera_height: int = 480
     camera_fps: int = 30
+    #: the depth camera's 3-D calibration (``[spatial]``): the rig measures in 3-D; None: planar
+    spatial: SpatialCalibration | None = None
     #: the file it was read from (:func:`load_lab_config`), named by its errors; None: built in code
     source: Path | None = field(default=None, compare=False)
     full_scale_kpa: float = field(init=False)
@@ -326,6 +463,13 @@ class LabConfig:
                 f"need 1 to {MAX_CHAMBERS} output channels (one per chamber) and none or one "
                 f"input channel per output, got {n_out} and {n_in}"
             )
+        if self.spatial is not None:
+            if not isinstance(self.spatial, SpatialCalibration):
+                raise TypeError(
+                    f"spatial must be a SpatialCalibration or None, got {type(self.spatial).__name__}"
+                )
+            if n_out != SPATIAL_CHAMBERS:
+                raise ValueError(f"spatial: {_why_spatial_chambers(n_out)}")
 
     @property
     def n_chambers(self) -> int:
@@ -363,6 +507,15 @@ def load_lab_config(path: str | Path) -> LabConfig:
         calibration = _calibration(parsed)
     except ValueError as error:
         raise ValueError(f"{path}: calibration: {error}") from None
+    spatial = parsed.spatial
+    if spatial is not None:
+        for key, implausible, why in SPATIAL_UNITS_CHECKS:
+            if implausible(spatial):
+                warnings.warn(
+                    f"{path}: spatial.{key} = {_shown(getattr(spatial, key))}: {why}",
+                    UnitsWarning,
+                    stacklevel=2,
+                )
     valves = parsed.valves
     return LabConfig(
         valve_part_number=valves.part_number,
@@ -376,7 +529,25 @@ def load_lab_config(path: str | Path) -> LabConfig:
         camera_width=parsed.camera.width,
         camera_height=parsed.camera.height,
         camera_fps=parsed.camera.fps,
+        spatial=None if spatial is None else _spatial(spatial, calibration.segmentation),
         source=path,
+    )
+
+
+def _shown(value: Any) -> str:
+    """A key's value as the file writes it (a list for a tuple)."""
+    return json.dumps(list(value) if isinstance(value, tuple) else value)
+
+
+def _spatial(section: SpatialSection, segmentation: Segmentation) -> SpatialCalibration:
+    """The 3-D calibration of a checked ``[spatial]`` section, with ``[vision]``'s colours."""
+    return SpatialCalibration(
+        CameraPose(section.rotation, section.translation_mm),
+        body_radius_mm=section.body_radius_mm,
+        marker_radius_mm=section.marker_radius_mm,
+        lambda_range_mm=section.lambda_range_mm,
+        max_abs_kappa_per_mm=section.max_abs_kappa_per_mm,
+        segmentation=segmentation,
     )
 
 

@@ -223,6 +223,11 @@ class LabRig(Rig):
     chamber, clamped, and every valve is vented on every exit path. A command of
     another length, or a schedule that needs another number of chambers
     (:meth:`require_chambers`), is refused with an error naming the configuration file.
+    A configuration with a ``[spatial]`` section (:attr:`LabConfig.spatial`) makes the rig
+    a 3-D one: :attr:`spatial` is True and :attr:`calibration` is that
+    :class:`pdmap.vision3d.SpatialCalibration`, so that its recordings are spatial
+    (format 2) and measured by :mod:`pdmap.vision3d`; otherwise :attr:`calibration` is
+    the planar :class:`pdmap.vision.Calibration`.
     ``valve_api`` and ``camera`` let tests substitute fakes of the real APIs.
     """
 
@@ -236,7 +241,8 @@ class LabRig(Rig):
         self.config = config
         self.n_chambers = config.n_chambers
         self.max_pressure_kpa = config.max_pressure_kpa
-        self.calibration = config.calibration
+        self.spatial = config.spatial is not None
+        self.calibration = config.spatial if config.spatial is not None else config.calibration
         self._valves = valve_bank(config, valve_api)
         # vent at interpreter exit too; SIGINT and SIGTERM vent before they raise (the
         # valve bank guards them), so every `with`/`finally` block runs on vented valves
@@ -295,8 +301,13 @@ class LabRig(Rig):
         return self._valves.vented
 
     def describe(self) -> dict[str, Any]:
+        """Provenance for recording.json: the valves, channels, camera and the calibration the
+        frames are measured with; a spatial rig's is the
+        :class:`pdmap.vision3d.SpatialCalibration` (the pose's rotation and translation [mm],
+        the radii [mm], the workspace, the colours), with ``vision``, the module that
+        measures its frames, and ``planar_calibration``, the file's ``[calibration]``."""
         c = self.config
-        return {
+        described = {
             "kind": "lab",
             "valve_part_number": c.valve_part_number,
             "valve_full_scale_kpa": c.full_scale_kpa,
@@ -305,6 +316,9 @@ class LabRig(Rig):
             "inputs": [asdict(ch) for ch in c.inputs],
             "camera_serial": c.camera_serial,
             "camera_mode": [c.camera_width, c.camera_height, c.camera_fps],
-            "calibration": asdict(c.calibration),
+            "calibration": asdict(self.calibration),
             "hardware_failsafe": self._valves.hardware_failsafe,
         }
+        if self.spatial:
+            described |= {"vision": "pdmap.vision3d", "planar_calibration": asdict(c.calibration)}
+        return described
