@@ -230,7 +230,9 @@ def choose_smoothing(
     ``read_as`` (optional, like ``samples``): what each sample is read out as, e.g. with
     the effective pressures of the read-out's memory (:mod:`pdmap.som.memory`): the maps
     are smoothed from it and scored on it; each sample's node is found from ``samples``.
-    ``neighbours`` and ``ridge``: the local linear read-out's, as the map reads itself out.
+    ``neighbours`` and ``ridge``: the local linear read-out's neighbourhood and α for this
+    pattern (:meth:`pdmap.SOM.fit` passes the α its ``ridge`` gives a pattern of d − 1
+    known columns).
 
     Returns λ and the RMS error (scaled units) of every λ tried: :data:`COARSE`, then
     a decade on each side of the best, then half a decade on each side of the new best. With fewer
