@@ -1,4 +1,5 @@
-"""The pdmap command: preview, jog, import, reproduce; and pdmap installed outside a checkout."""
+"""The pdmap command: preview, jog, calibrate (planar and 3-D rigs), import, reproduce; and pdmap
+installed outside a checkout."""
 
 import os
 import subprocess
@@ -13,7 +14,10 @@ from fake_devices import Board, FakeCamera, RenderingCamera, phidget_api
 
 from pdmap import cli, optional
 from pdmap._repo import paths
+from pdmap.hardware import render
+from pdmap.hardware.camera import Frameset
 from pdmap.hardware.valves import Channel, ValveBank
+from pdmap.physics import kinematics
 from pdmap.physics.robot import SimulatedSegment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -281,3 +285,119 @@ def test_calibrate_finds_the_view_from_two_frames_on_the_rig_and_vents(config_fi
     np.testing.assert_allclose(pair("normal"), [-1.0, 0.0], atol=0.02)
     assert "# was [300.0, 80.0]" in printed
     assert all(ch.voltage == 0.0 for ch in board.channels[:3])
+
+
+# -- a 3-D rig: a [spatial] section ------------------------------------------------------------
+SPATIAL_SCENE = render.SpatialScene()  # the simulated 3-D camera, 640x480
+
+
+@pytest.fixture
+def spatial_config_file(tmp_path):
+    """The three-chamber configuration with the simulated 3-D camera's pose in ``[spatial]``."""
+    pose = SPATIAL_SCENE.pose
+    rows = ", ".join(f"[{', '.join(repr(v) for v in row)}]" for row in pose.rotation)
+    spatial = f"""
+[spatial]
+rotation = [{rows}]
+translation_mm = [{", ".join(repr(v) for v in pose.translation_mm)}]
+body_radius_mm = {SPATIAL_SCENE.body_radius_mm}
+marker_radius_mm = {SPATIAL_SCENE.marker_radius_mm}
+"""
+    path = tmp_path / "lab3d.toml"
+    path.write_text(CONFIG.replace("{inputs}", "") + spatial)
+    return path
+
+
+class FramesCamera(FakeCamera):
+    """A camera whose grab() returns one given frameset."""
+
+    def __init__(self, frames):
+        super().__init__()
+        self.frames = frames
+
+    def grab(self, timeout_ms=5000):  # noqa: ARG002 (the real signature)
+        return self.frames
+
+
+def spatial_frames(length_mm, kappa_x_per_mm, kappa_y_per_mm):
+    """The simulated 3-D camera's frameset of the arc (λ, κx, κy)."""
+    centreline = kinematics.backbone(
+        length_mm,
+        np.hypot(kappa_x_per_mm, kappa_y_per_mm),
+        np.arctan2(kappa_y_per_mm, kappa_x_per_mm),
+        80,
+    )
+    color, depth = render.render_spatial(SPATIAL_SCENE, centreline)
+    return Frameset(1, 0.0, color, depth, SPATIAL_SCENE.intrinsics), centreline
+
+
+def pixel(point_mm):
+    """Where the simulated 3-D camera sees a base-frame point: u = ppx + fx X/Z, v = ppy + fy Y/Z."""
+    k = SPATIAL_SCENE.intrinsics
+    x, y, z = SPATIAL_SCENE.pose.to_camera(np.asarray([point_mm]))[0]
+    return np.array([k.ppx + k.fx * x / z, k.ppy + k.fy * y / z])
+
+
+def test_preview_of_a_3d_rig_measures_lambda_and_both_curvatures_and_draws_them(
+    spatial_config_file, tmp_path, capsys
+):
+    """A frame of the simulated segment bent by p = (60, 10, 30) kPa, seen by the simulated
+    3-D camera: preview prints λ, κx and κy within 1 mm and 0.3 1/m, and draws the base
+    cross on the projected base, the arc along the projected backbone and the tip on it."""
+    lam, kx, ky = SimulatedSegment().equilibrium([[60.0, 10.0, 30.0]])[0]
+    frames, centreline = spatial_frames(lam, kx, ky)
+    out = tmp_path / "check" / "preview3d.png"
+    argv = ["preview", "--config", str(spatial_config_file), "--out", str(out)]
+    assert cli.main(argv, camera=FramesCamera(frames)) == 0
+    printed = capsys.readouterr().out
+
+    def value(name, unit):
+        return float(printed.split(f"{name} = ")[1].split(f" {unit}")[0])
+
+    assert value("λ", "mm") == pytest.approx(lam, abs=1.0)
+    assert value("κx", "1/m") == pytest.approx(1e3 * kx, abs=0.3)
+    assert value("κy", "1/m") == pytest.approx(1e3 * ky, abs=0.3)
+    assert 1e3 * np.hypot(kx, ky) > 2.0  # a real bend, in a direction of its own
+    magnitude = float(printed.split("(|κ| ")[1].split(" 1/m")[0])
+    assert magnitude == pytest.approx(1e3 * np.hypot(kx, ky), abs=0.3)
+    psi_deg = float(printed.split("ψ ")[1].split("°")[0])
+    assert psi_deg == pytest.approx(np.degrees(np.arctan2(ky, kx)), abs=3.0)
+    image = cv2.imread(str(out))
+    assert image.shape == (480, 640, 3)
+    arc = np.argwhere((image == cli.ARC_BGR).all(axis=2))[:, ::-1]  # (u, v)
+    assert len(arc) > 50
+    assert np.linalg.norm(arc - pixel(centreline[-1]), axis=1).min() < 3.0  # up to the tip
+    tip = np.argwhere((image == cli.TIP_BGR).all(axis=2))[:, ::-1]
+    assert np.linalg.norm(tip - pixel(centreline[-1]), axis=1).max() < 9.0  # a 6 px ring on it
+    base = np.argwhere((image == cli.BASE_BGR).all(axis=2))[:, ::-1]
+    off_base = np.linalg.norm(base - pixel([0.0, 0.0, 0.0]), axis=1)
+    assert off_base.min() < 1.5  # a 16 px cross on the base (the arc covers its lower arm)
+    assert off_base.max() < 9.5
+
+
+def test_preview_of_a_3d_rig_says_why_a_frame_was_not_measured(
+    spatial_config_file, tmp_path, capsys
+):
+    """Bent 75° straight away from the camera, the tip marker sinks behind the body."""
+    kappa = np.deg2rad(75.0) / 140.0
+    frames, _ = spatial_frames(140.0, 0.0, -kappa)
+    out = tmp_path / "preview3d.png"
+    argv = ["preview", "--config", str(spatial_config_file), "--out", str(out)]
+    assert cli.main(argv, camera=FramesCamera(frames)) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith(f"{out}: not measured: ")
+    assert "hidden" in printed or "not found" in printed
+    image = cv2.imread(str(out))
+    assert not (image == cli.ARC_BGR).all(axis=2).any()  # no arc drawn
+
+
+def test_calibrate_refuses_a_3d_configuration_naming_the_file(spatial_config_file, capsys):
+    """Before the camera opens or a valve moves: the 3-D pose is set in [spatial]."""
+    board = Board()
+    argv = ["calibrate", "--config", str(spatial_config_file), "--kpa", "40", "--settle-s", "0"]
+    assert cli.main(argv, camera=None, valve_api=phidget_api(board)) == 1
+    err = capsys.readouterr().err
+    assert f"pdmap calibrate: error: {spatial_config_file}: this is a 3-D configuration" in err
+    for named in ("[spatial]", "CameraPose.look_at", "docs/lab.md"):
+        assert named in err
+    assert board.calls == []  # no valve was opened

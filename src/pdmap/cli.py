@@ -4,6 +4,7 @@ The commands::
 
     pdmap preview --config lab.toml   grab one camera frame; write it with the colour
                                       masks and the measured arc drawn, and print λ, κ
+                                      (λ, κx, κy in 3-D, with a [spatial] section)
     pdmap jog --config lab.toml --chamber 1 --kpa 20
                                       set one chamber (of the 1 to 8 the configuration
                                       has), hold, read the valves' actual pressures
@@ -11,6 +12,7 @@ The commands::
     pdmap calibrate --config lab.toml   a frame at rest and one with chamber 1 pressurised:
                                       print the calibration (base pixel, tangent,
                                       normal) to paste into the configuration
+                                      (planar only: a 3-D pose is set in [spatial])
     pdmap import RECORDING LOG FOLDER ...
                                       a lab's RealSense recording and pressure log into
                                       a session folder (``pdmap import --help``)
@@ -33,35 +35,39 @@ from typing import Any
 import cv2
 import numpy as np
 
-from pdmap import atomic, vision
+from pdmap import atomic, vision, vision3d
 from pdmap._repo import paths
 from pdmap.calibrate import calibration_from_frames
 from pdmap.errors import RecordingError, ValveError
-from pdmap.hardware.camera import LiveCamera
+from pdmap.hardware.camera import CameraIntrinsics, Frameset, LiveCamera
 from pdmap.hardware.lab_config import LabConfig, load_lab_config, valve_bank
 from pdmap.hardware.valves import voltage_to_pressure
+from pdmap.physics import kinematics
 
 #: What ``jog`` holds a chamber for, unless told [s].
 JOG_HOLD_S = 2.0
 #: Colours of the preview's drawing (BGR): the fitted arc, the base and the tip.
 ARC_BGR, BASE_BGR, TIP_BGR = (0, 255, 255), (255, 255, 255), (0, 255, 0)
+#: Points of the measured 3-D backbone the preview draws.
+PREVIEW_BACKBONE_POINTS = 80
+#: Projected pixels are clipped to ±this [px]: off any image, inside OpenCV's coordinates.
+FAR_PX = 1e6
 
 
-def preview(config: LabConfig, camera: Any, out: Path) -> vision.Measurement:
-    """Grab one frameset from ``camera``, measure it with the configuration's calibration,
-    and write ``out`` (PNG): the frame with the body mask tinted blue, the marker
-    magenta, the base a white cross, the measured arc yellow and the tip green."""
+def preview(
+    config: LabConfig, camera: Any, out: Path
+) -> vision.Measurement | vision3d.SpatialMeasurement:
+    """Grab one frameset from ``camera``, measure it and write ``out`` (PNG): the frame with
+    the body mask tinted blue, the marker magenta, the base a white cross, the measured arc
+    yellow and the tip green. A planar configuration measures with its ``[calibration]``
+    (:func:`pdmap.vision.measure`), a spatial one with its ``[spatial]`` pose
+    (:func:`pdmap.vision3d.measure`), whose base, backbone and tip are projected into the
+    image."""
     frames = camera.grab()
-    measured = vision.measure(frames, config.calibration)
-    rgb = vision.mask_overlay(frames.color_bgr, config.calibration.segmentation)
-    image = np.ascontiguousarray(rgb[..., ::-1])  # to BGR for OpenCV
-    base = tuple(round(float(v)) for v in config.calibration.base_px)
-    cv2.drawMarker(image, base, BASE_BGR, cv2.MARKER_CROSS, 16, 2)
-    if measured.found and measured.arc_px is not None:
-        arc = np.round(measured.arc_px).astype(np.int32).reshape(-1, 1, 2)
-        cv2.polylines(image, [arc], isClosed=False, color=ARC_BGR, thickness=2)
-        tip = tuple(round(float(v)) for v in measured.tip_px)
-        cv2.circle(image, tip, 6, TIP_BGR, 2)
+    if config.spatial is not None:
+        measured, image = _spatial_preview(frames, config.spatial)
+    else:
+        measured, image = _planar_preview(frames, config.calibration)
     ok, png = cv2.imencode(".png", image)
     if not ok:
         raise ValueError(f"{out}: OpenCV could not encode the preview")
@@ -69,6 +75,60 @@ def preview(config: LabConfig, camera: Any, out: Path) -> vision.Measurement:
     with atomic.replacing(out, "wb") as stream:
         stream.write(png.tobytes())
     return measured
+
+
+def _planar_preview(
+    frames: Frameset, calibration: vision.Calibration
+) -> tuple[vision.Measurement, np.ndarray]:
+    """The planar measurement of ``frames`` and its drawing (BGR)."""
+    measured = vision.measure(frames, calibration)
+    rgb = vision.mask_overlay(frames.color_bgr, calibration.segmentation)
+    image = np.ascontiguousarray(rgb[..., ::-1])  # to BGR for OpenCV
+    base = tuple(round(float(v)) for v in calibration.base_px)
+    cv2.drawMarker(image, base, BASE_BGR, cv2.MARKER_CROSS, 16, 2)
+    if measured.found and measured.arc_px is not None:
+        arc = np.round(measured.arc_px).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(image, [arc], isClosed=False, color=ARC_BGR, thickness=2)
+        tip = tuple(round(float(v)) for v in measured.tip_px)
+        cv2.circle(image, tip, 6, TIP_BGR, 2)
+    return measured, image
+
+
+def _spatial_preview(
+    frames: Frameset, calibration: vision3d.SpatialCalibration
+) -> tuple[vision3d.SpatialMeasurement, np.ndarray]:
+    """The 3-D measurement of ``frames`` and its drawing (BGR): the base origin, the measured
+    backbone (:data:`PREVIEW_BACKBONE_POINTS` points) and the tip, projected by the pose."""
+    measured = vision3d.measure(frames, calibration)
+    rgb = vision.mask_overlay(frames.color_bgr, calibration.segmentation)
+    image = np.ascontiguousarray(rgb[..., ::-1])  # to BGR for OpenCV
+    pose, k = calibration.pose, frames.intrinsics
+    for base in _project(np.zeros((1, 3)), pose, k):
+        cv2.drawMarker(image, tuple(base.tolist()), BASE_BGR, cv2.MARKER_CROSS, 16, 2)
+    if measured.found:
+        centreline = kinematics.backbone(
+            measured.lambda_mm, measured.kappa_per_mm, measured.psi_rad, PREVIEW_BACKBONE_POINTS
+        )
+        arc = _project(centreline, pose, k).reshape(-1, 1, 2)
+        cv2.polylines(image, [arc], isClosed=False, color=ARC_BGR, thickness=2)
+        for tip in _project(np.asarray([measured.tip_mm]), pose, k):
+            cv2.circle(image, tuple(tip.tolist()), 6, TIP_BGR, 2)
+    return measured, image
+
+
+def _project(
+    points_mm: np.ndarray, pose: vision3d.CameraPose, intrinsics: CameraIntrinsics
+) -> np.ndarray:
+    """Whole pixels ``(m, 2)`` (int32) of the base-frame points ``(n, 3)`` [mm] in front of
+    the camera (camera depth Z > 0; the others are left out): X_c = R x + t, then
+    u = ppx + fx X/Z, v = ppy + fy Y/Z, each clipped to ±:data:`FAR_PX` (far off the image,
+    within OpenCV's drawing range)."""
+    camera = pose.to_camera(points_mm)
+    camera = camera[camera[:, 2] > 0]
+    k = intrinsics
+    u = k.ppx + k.fx * camera[:, 0] / camera[:, 2]
+    v = k.ppy + k.fy * camera[:, 1] / camera[:, 2]
+    return np.round(np.clip(np.column_stack([u, v]), -FAR_PX, FAR_PX)).astype(np.int32)
 
 
 def jog(
@@ -105,7 +165,9 @@ def calibrate(
     config: LabConfig, camera: Any, pressure_kpa: float, settle_s: float, valve_api: Any = None
 ) -> vision.Calibration:
     """The camera calibration from the rig itself (:mod:`pdmap.calibrate`): a frame with every
-    chamber vented, then one with chamber 1 at ``pressure_kpa`` after ``settle_s``; vents."""
+    chamber vented, then one with chamber 1 at ``pressure_kpa`` after ``settle_s``; vents.
+    A spatial configuration is refused (:func:`_require_planar`)."""
+    _require_planar(config)
     if not np.isfinite(pressure_kpa) or pressure_kpa <= 0:
         raise ValueError(f"the pressure must be a finite number > 0 kPa, got {pressure_kpa}")
     bank = valve_bank(config, valve_api)
@@ -119,6 +181,19 @@ def calibrate(
     finally:
         bank.vent()
     return calibration_from_frames(rest, bent, like=config.calibration)
+
+
+def _require_planar(config: LabConfig) -> None:
+    """A ValueError naming the file if ``config`` has ``[spatial]``: calibrate finds the planar
+    view only, and a 3-D camera pose is measured and written into ``[spatial]``."""
+    if config.spatial is not None:
+        where = f"{config.source}: " if config.source is not None else ""
+        raise ValueError(
+            f"{where}this is a 3-D configuration ([spatial]): calibrate finds the planar "
+            "[calibration] (base_px, tangent, normal) only; the 3-D camera pose is set in "
+            "[spatial] (rotation, translation_mm), e.g. with CameraPose.look_at from where the "
+            'camera is (docs/lab.md, "The rig in 3-D")'
+        )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -143,7 +218,7 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--kpa", required=True, type=float, help="pressure to set [kPa]")
     j.add_argument("--hold-s", type=float, default=JOG_HOLD_S, help="seconds to hold")
     c = commands.add_parser(
-        "calibrate", help="find the base pixel, tangent and normal from two frames on the rig"
+        "calibrate", help="find the base pixel, tangent and normal from two frames on a planar rig"
     )
     c.add_argument("--config", required=True, type=Path, help="the lab configuration (TOML)")
     c.add_argument("--kpa", type=float, default=40.0, help="chamber 1's pressure for the bend")
@@ -202,7 +277,14 @@ def _preview(args: argparse.Namespace, camera: Any) -> int:
     finally:
         if own:
             camera.close()
-    if m.found:
+    if m.found and isinstance(m, vision3d.SpatialMeasurement):
+        print(
+            f"{args.out}: λ = {m.lambda_mm:.1f} mm, κx = {1e3 * m.kappa_x_per_mm:+.2f} 1/m, "
+            f"κy = {1e3 * m.kappa_y_per_mm:+.2f} 1/m (|κ| {1e3 * m.kappa_per_mm:.2f} 1/m, "
+            f"ψ {np.degrees(m.psi_rad):+.1f}°), tip at ({m.tip_mm[0]:.1f}, {m.tip_mm[1]:.1f}, "
+            f"{m.tip_mm[2]:.1f}) mm"
+        )
+    elif m.found:
         print(
             f"{args.out}: λ = {m.lambda_mm:.1f} mm, κ = {1e3 * m.kappa_per_mm:+.2f} 1/m, "
             f"tip at ({m.tip_px[0]:.0f}, {m.tip_px[1]:.0f}) px"
@@ -220,6 +302,7 @@ def _camera(config: LabConfig) -> LiveCamera:
 
 def _calibrate(args: argparse.Namespace, camera: Any, valve_api: Any) -> int:
     config = _config(args.config)
+    _require_planar(config)  # before the camera opens
     own = camera is None
     camera = camera or _camera(config)
     try:
