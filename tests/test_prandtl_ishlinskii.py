@@ -147,3 +147,29 @@ def test_fit_finds_a_known_creep_and_a_move_reaches_the_wanted_pressures():
     command = fitted.command(past, wanted, move)
     reached = truth_model.effective(np.vstack([past, move(past[-1], command)]))[-1]
     np.testing.assert_allclose(reached, wanted, atol=0.5)
+
+
+@pytest.mark.parametrize("creep", [True, False])
+def test_the_fit_objectives_gradient_is_exact(creep):
+    """The variable-projection gradient of the fit's error equals central differences of
+    the error itself to 1e-6 (relative), with and without creep, over two runs, on a
+    subset of the rows."""
+    rng = np.random.default_rng(3)
+    p = np.abs(np.cumsum(rng.normal(0.0, 3.0, (300, 2)), axis=0)) % 100.0
+    r = np.array(pi.THRESHOLDS_KPA)
+    features = np.stack([pi.play(p[:, c], r, initial=np.zeros(len(r))) for c in range(2)])
+    shapes = np.column_stack([np.sin(p[:, 0] / 40.0) + p[:, 1] / 90.0, p[:, 0] * p[:, 1] / 1e4])
+    fit = pi._WeightFit(features, shapes, 3, np.array([0, 170, 300]), 0.25 if creep else None)
+    theta = rng.normal(0.0, 1.0, 2 * len(r) + (2 if creep else 0))
+    if creep:
+        theta[-2:] = [0.2, np.log(1.5)]
+    rows = np.arange(300) % 3 != 0
+    error, gradient = fit.error_and_gradient(theta, rows)
+    assert error == pytest.approx(fit.error(fit.unpack(theta), rows, rows), rel=1e-12)
+    step = 1e-6
+    numeric = [
+        (fit.error_and_gradient(theta + e, rows)[0] - fit.error_and_gradient(theta - e, rows)[0])
+        / (2 * step)
+        for e in np.eye(len(theta)) * step
+    ]
+    np.testing.assert_allclose(gradient, numeric, rtol=0, atol=1e-6 * np.abs(numeric).max())

@@ -373,6 +373,21 @@ MAX_CREEP_FRACTION = 0.6
 CREEP_TIME_CONSTANTS_S = (0.1, 30.0)
 
 
+def _slow(y: NDArray, a: float) -> NDArray[np.float64]:
+    """z_t = a y_t + (1 - a) z_{t-1} down the rows of ``y``, from z = 0 (the creep's slow
+    state, :class:`Creep`)."""
+    from scipy.signal import lfilter
+
+    return lfilter([a], [1.0, a - 1.0], y, axis=0)
+
+
+#: L-BFGS-B's stopping rules for :func:`fit`, on the exact gradient: at SciPy's defaults it
+#: stopped on a flat stretch of a 3-D babbling's error (3.6-3.8 kPa of play and β 0.09 where
+#: the simulator has 3 kPa and 0.15); at these it went on to 3.0 kPa and β 0.17, at a
+#: 38 % lower error, in a fifth of the time the finite-difference gradient took.
+SEARCH_TOLERANCES = {"ftol": 1e-12, "gtol": 1e-9}
+
+
 class _WeightFit:
     """The least-squares problem of :func:`fit` on precomputed play states ``(c, n, m)``:
     the weights (softmax-parametrised) and, if ``dt_s`` is given, the creep's β and log τ."""
@@ -420,6 +435,81 @@ class _WeightFit:
         solution, *_ = np.linalg.lstsq(design[train], self.scaled[train], rcond=None)
         return float(np.mean((design[test] @ solution - self.scaled[test]) ** 2))
 
+    def error_and_gradient(
+        self, theta: NDArray, rows: NDArray
+    ) -> tuple[float, NDArray[np.float64]]:
+        """:meth:`error` on ``rows`` (trained and tested there) at the parameter vector
+        ``theta`` of :meth:`fit`, and its exact gradient with respect to ``theta``.
+
+        With the polynomial's coefficients B = argmin ‖D B − Y‖ at their optimum, the
+        residual R = D B − Y is orthogonal to D's columns, so the error f = ‖R‖²/(n k)
+        changes with the design only as df = (2 / (n k)) tr(Rᵀ dD B) (variable projection,
+        Golub and Pereyra 1973). The chain then runs back through the monomials of u, the
+        creep's first-order filter (its adjoint is the same filter run backwards) and the
+        softmax of the weights.
+        """
+        fitted = self.unpack(theta)
+        weights, beta, tau = fitted
+        n_channels, n, _ = self.features.shape
+        y = np.einsum("cnm,cm->nc", self.features, weights)
+        u, z = y, None
+        if self.dt_s is not None:
+            a = 1.0 - np.exp(-self.dt_s / tau)
+            z = np.vstack([_slow(y[i:j], a) for i, j in itertools.pairwise(self.runs)])
+            u = (1.0 - beta) * y + beta * z
+        v = np.column_stack([u / 100.0, np.ones(n)])
+        factors = v[:, self.powers]  # (n, terms, degree)
+        design = factors.prod(axis=2)
+        solution, *_ = np.linalg.lstsq(design[rows], self.scaled[rows], rcond=None)
+        residual = design[rows] @ solution - self.scaled[rows]
+        scale = 2.0 / residual.size
+        error = float(np.mean(residual**2))
+        grad_design = np.zeros_like(design)
+        grad_design[rows] = scale * residual @ solution.T  # ∂f/∂D, (n, terms)
+        grad_v = np.zeros_like(v)
+        for j in range(self.powers.shape[1]):  # each factor of each monomial in turn
+            others = np.prod(np.delete(factors, j, axis=2), axis=2)
+            contribution = grad_design * others
+            for c in range(n_channels):
+                grad_v[:, c] += contribution[:, self.powers[:, j] == c].sum(axis=1)
+        grad_u = grad_v[:, :n_channels] / 100.0
+        grad_theta = []
+        if z is None:
+            grad_y = grad_u
+        else:
+            grad_y, grad_beta, grad_a = np.empty_like(y), 0.0, 0.0
+            for i, j in itertools.pairwise(self.runs):
+                g, yr, zr = grad_u[i:j], y[i:j], z[i:j]
+                # z_t = a y_t + (1 - a) z_{t-1}: its adjoint, the same filter backwards
+                adjoint = _slow(beta * g[::-1], a)[::-1] / a
+                grad_y[i:j] = (1.0 - beta) * g + a * adjoint
+                grad_beta += float(np.sum(g * (zr - yr)))
+                previous = np.vstack([np.zeros((1, yr.shape[1])), zr[:-1]])
+                dz_da = _slow(yr - previous, a) / a  # s_t = y_t - z_{t-1} + (1 - a) s_{t-1}
+                grad_a += float(np.sum(beta * g * dz_da))
+            grad_theta = [grad_beta, grad_a * -(1.0 - a) * self.dt_s / tau]  # a(log τ)
+        grad_weights = np.einsum("cnm,nc->cm", self.features, grad_y)
+        share = self._softmax(theta)
+        mean = np.sum(share * grad_weights, axis=1, keepdims=True)
+        grad_logits = (1.0 - MIN_DIRECT_WEIGHT) * share * (grad_weights - mean)
+        return error, np.concatenate([grad_logits.ravel(), grad_theta])
+
+    def _softmax(self, theta: NDArray) -> NDArray[np.float64]:
+        n_channels, _, m = self.features.shape
+        logits = theta[: n_channels * m].reshape(n_channels, m)
+        e = np.exp(logits - logits.max(axis=1, keepdims=True))
+        return e / e.sum(axis=1, keepdims=True)
+
+    def unpack(self, theta: NDArray) -> tuple[NDArray, float, float]:
+        """The weights ``(c, m)`` (a softmax of the logits, at least
+        :data:`MIN_DIRECT_WEIGHT` on r = 0) and the creep's β and τ of a parameter vector
+        (logits, then β and log τ with creep)."""
+        weights = (1.0 - MIN_DIRECT_WEIGHT) * self._softmax(theta)
+        weights[:, 0] += MIN_DIRECT_WEIGHT
+        if self.dt_s is None:
+            return weights, 0.0, 1.0
+        return weights, float(theta[-2]), float(np.exp(theta[-1]))
+
     def fit(
         self, rows: NDArray, start: NDArray | None = None
     ) -> tuple[tuple[NDArray, float, float], NDArray]:
@@ -429,18 +519,6 @@ class _WeightFit:
         one to begin from)."""
         n_channels, _, m = self.features.shape
         creep = self.dt_s is not None
-
-        def unpack(theta: NDArray) -> tuple[NDArray, float, float]:
-            logits = theta[: n_channels * m].reshape(n_channels, m)
-            e = np.exp(logits - logits.max(axis=1, keepdims=True))
-            weights = (1.0 - MIN_DIRECT_WEIGHT) * e / e.sum(axis=1, keepdims=True)
-            weights[:, 0] += MIN_DIRECT_WEIGHT
-            return (
-                (weights, float(theta[-2]), float(np.exp(theta[-1])))
-                if creep
-                else (weights, 0.0, 1.0)
-            )
-
         if start is None:
             start = np.zeros(n_channels * m)
             start.reshape(n_channels, m)[:, 0] = 2.0  # a start with weight on every play
@@ -450,6 +528,12 @@ class _WeightFit:
         if creep:
             bounds += [(0.0, MAX_CREEP_FRACTION), tuple(np.log(CREEP_TIME_CONSTANTS_S))]
         best = minimize(
-            lambda t: self.error(unpack(t), rows, rows), start, method="L-BFGS-B", bounds=bounds
+            self.error_and_gradient,
+            start,
+            args=(rows,),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options=SEARCH_TOLERANCES,
         )
-        return unpack(best.x), best.x
+        return self.unpack(best.x), best.x
