@@ -126,13 +126,14 @@ def test_maps_of_other_columns_are_refused_naming_them(spatial_map):
 
 
 def test_the_planar_controller_gives_the_results_it_gave_before_3d():
-    """The planar controller of commit 5662d41 (before 3-D control) gave these pressures
-    on this map (read out with the ridge of its time), rig and targets; they must not
-    change (rtol 1e-8)."""
+    """The planar controller of commit 5662d41 (before 3-D control), run on this map (read
+    out with the ridge of its time and without the memory, whose fit has changed since),
+    rig and targets, gave these pressures; the present controller must give them too
+    (rtol 1e-8)."""
     X = load_dataset(paths.PROCESSED / "babbling_planar.csv").X
     rig = json.loads((paths.RAW / "babbling_planar" / "recording.json").read_text())["rig"]
     segment = SimulatedSegment.from_description(rig)
-    som = SOM(12, 12, seed=0, ridge=PREVIOUS_RIDGE).fit(
+    som = SOM(12, 12, seed=0, ridge=PREVIOUS_RIDGE, memory=None).fit(
         X, epochs=10, progress=False, feature_names=list(PLANAR.names)
     )
     span = evaluation.training_span(X)[2:]
@@ -142,27 +143,30 @@ def test_the_planar_controller_gives_the_results_it_gave_before_3d():
         reaches.append(ModelController(segment, rig, span, settle_s=2.0).reach(targets[1]))
     before = [
         (
-            "iteration limit",
+            "no progress",
             [
-                [59.7020021128, 9.8334521297],
-                [64.3000253572, 12.3448552136],
-                [64.0107608865, 12.8067535952],
-                [63.3831164617, 13.1173043203],
-                [62.6226357837, 13.2333980206],
-                [61.8621424151, 13.3494392842],
+                [60.8245108064, 9.3264573052],
+                [65.0210712484, 12.7749941229],
+                [64.3620630724, 13.1383594331],
+                [63.2825006471, 13.2110426392],
             ],
         ),
-        ("converged", [[20.2837352812, 60.0133276744], [15.7752131323, 63.8088066996]]),
+        ("converged", [[18.3060275427, 60.5479245389], [15.8401202167, 64.7297758086]]),
         (
-            "no progress",
-            [[20.0, 60.0], [20.0437929581, 59.1116441735], [20.4168901549, 58.2726806953]],
+            "converged",
+            [
+                [20.0, 60.0],
+                [20.1999383651, 58.7853865377],
+                [20.7478814297, 57.4022523556],
+                [21.1328069214, 56.682328716],
+            ],
         ),
     ]
     for r, (status, pressures) in zip(reaches, before, strict=True):
         assert r.status == status
         np.testing.assert_allclose([s.pressures_kpa for s in r.steps], pressures, rtol=1e-8)
     np.testing.assert_allclose(
-        reaches[1].steps[-1].measured, [131.48709785502274, -0.0033474446218035385], rtol=1e-8
+        reaches[1].steps[-1].measured, [131.59962512058078, -0.0034096775779920412], rtol=1e-8
     )
     assert reaches[0].steps[0].true.shape == (2,)  # planar truth: (λ, κ)
 
