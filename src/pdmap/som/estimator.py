@@ -416,7 +416,7 @@ class SOM:
                 self.lattice.shape,
                 read_as=read_as,
                 # each column from all the others: 49 nodes (on a 3-D lattice the 343 of
-                # the read-out chose about the same λ on the seed-1 draws at 3.6x the cost)
+                # the read-out chose about the same λ on the seed-1 draws at 3.7x the cost)
                 ridge=prediction.resolve_ridge(self.ridge, data.shape[1] - 1, self.lattice.ndim),
             )
         else:
