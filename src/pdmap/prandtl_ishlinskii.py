@@ -384,7 +384,7 @@ def _slow(y: NDArray, a: float) -> NDArray[np.float64]:
 #: L-BFGS-B's stopping rules for :func:`fit`, on the exact gradient: at SciPy's defaults it
 #: stopped on a flat stretch of a 3-D babbling's error (3.6-3.8 kPa of play and β 0.09 where
 #: the simulator has 3 kPa and 0.15); at these it went on to 3.0 kPa and β 0.17, at a
-#: 38 % lower error, in a fifth of the time the finite-difference gradient took.
+#: 38 % lower error (11 % below the finite-difference search), in a third of its time.
 SEARCH_TOLERANCES = {"ftol": 1e-12, "gtol": 1e-9}
 
 
@@ -414,24 +414,25 @@ class _WeightFit:
         weights[:, 0] = 1.0
         return weights, 0.0, 1.0
 
-    def _effective(self, fitted: tuple[NDArray, float, float]) -> NDArray:
+    def _forward(
+        self, fitted: tuple[NDArray, float, float], slow: bool
+    ) -> tuple[NDArray, NDArray | None, float, NDArray]:
+        """y ``(n, c)`` of the weighted plays, the creep's slow state z (with ``slow``, else
+        None), its filter gain a = 1 − e^(−Δt/τ), and the factors ``(n, terms, degree)`` of
+        each row's monomials of u/100 (u = (1 − β) y + β z), whose products are the design."""
         weights, beta, tau = fitted
         y = np.einsum("cnm,cm->nc", self.features, weights)
-        if beta == 0:
-            return y
-        creep = Creep(beta, tau)
-        return np.vstack(
-            [creep.apply(y[a:b], self.dt_s)[0] for a, b in itertools.pairwise(self.runs)]
-        )
-
-    def _design(self, fitted: tuple[NDArray, float, float]) -> NDArray:
-        """The polynomial's design matrix ``(n, terms)`` of every row."""
-        u = self._effective(fitted) / 100.0  # O(1) for the fit
-        return np.column_stack([u, np.ones(len(u))])[:, self.powers].prod(axis=2)
+        z, a, u = None, 0.0, y
+        if slow:
+            a = 1.0 - np.exp(-self.dt_s / tau)
+            z = np.vstack([_slow(y[i:j], a) for i, j in itertools.pairwise(self.runs)])
+            u = (1.0 - beta) * y + beta * z
+        v = np.column_stack([u / 100.0, np.ones(len(u))])  # O(1) for the fit
+        return y, z, a, v[:, self.powers]
 
     def error(self, fitted: tuple[NDArray, float, float], train: NDArray, test: NDArray) -> float:
         """Mean squared residual on ``test`` rows of the polynomial fitted on ``train`` rows."""
-        design = self._design(fitted)
+        design = self._forward(fitted, slow=fitted[1] != 0)[3].prod(axis=2)
         solution, *_ = np.linalg.lstsq(design[train], self.scaled[train], rcond=None)
         return float(np.mean((design[test] @ solution - self.scaled[test]) ** 2))
 
@@ -449,16 +450,9 @@ class _WeightFit:
         softmax of the weights.
         """
         fitted = self.unpack(theta)
-        weights, beta, tau = fitted
-        n_channels, n, _ = self.features.shape
-        y = np.einsum("cnm,cm->nc", self.features, weights)
-        u, z = y, None
-        if self.dt_s is not None:
-            a = 1.0 - np.exp(-self.dt_s / tau)
-            z = np.vstack([_slow(y[i:j], a) for i, j in itertools.pairwise(self.runs)])
-            u = (1.0 - beta) * y + beta * z
-        v = np.column_stack([u / 100.0, np.ones(n)])
-        factors = v[:, self.powers]  # (n, terms, degree)
+        _, beta, tau = fitted
+        n_channels = self.features.shape[0]
+        y, z, a, factors = self._forward(fitted, slow=self.dt_s is not None)
         design = factors.prod(axis=2)
         solution, *_ = np.linalg.lstsq(design[rows], self.scaled[rows], rcond=None)
         residual = design[rows] @ solution - self.scaled[rows]
@@ -466,7 +460,7 @@ class _WeightFit:
         error = float(np.mean(residual**2))
         grad_design = np.zeros_like(design)
         grad_design[rows] = scale * residual @ solution.T  # ∂f/∂D, (n, terms)
-        grad_v = np.zeros_like(v)
+        grad_v = np.zeros((len(y), n_channels + 1))
         for j in range(self.powers.shape[1]):  # each factor of each monomial in turn
             others = np.prod(np.delete(factors, j, axis=2), axis=2)
             contribution = grad_design * others

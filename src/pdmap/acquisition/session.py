@@ -608,25 +608,53 @@ def record_spatial_babbling(
     into the new folder ``folder`` (a format-2 recording); returns the folder.
     ``data/raw/babbling_spatial`` is ``record_spatial_babbling(folder)``.
     """
-    sample_rate_hz, max_pressure_kpa = 4.0, 100.0
+    segment = SimulatedSegment.with_fabrication_errors(seed)
+    scene = render.SpatialScene(intrinsics=intrinsics)
+    return _record_spatial_schedule(
+        lambda camera: SpatialSimulatedRig(segment, scene=scene, record_to=camera),
+        folder,
+        n_samples,
+        seed,
+        progress,
+        sample_rate_hz=4.0,
+        max_pressure_kpa=100.0,
+    )
+
+
+def _record_spatial_schedule(
+    rig_factory: Callable[[Path], Rig],
+    folder: str | Path,
+    n_samples: int,
+    seed: int,
+    progress: bool,
+    sample_rate_hz: float,
+    max_pressure_kpa: float,
+    rate_kpa_per_s: float = babbling.SLOW_RATE_KPA_PER_S,
+    hold_s: float = 1.0,
+    ring_points: int = 24,
+    provenance: dict[str, Any] | None = None,
+) -> Path:
+    """:func:`record` of :func:`pdmap.acquisition.babbling.spatial_babbling` with these
+    arguments (waypoints seeded by ``seed``) on the rig ``rig_factory`` builds; the protocol
+    logged names the schedule, its arguments and ``provenance``."""
     times, commands = babbling.spatial_babbling(
-        n_samples, sample_rate_hz, max_pressure_kpa, seed=seed
+        n_samples, sample_rate_hz, max_pressure_kpa, rate_kpa_per_s, hold_s, ring_points, seed=seed
     )
     protocol = {
         "name": "spatial_babbling",
         "n_samples": n_samples,
         "sample_rate_hz": sample_rate_hz,
         "max_pressure_kpa": max_pressure_kpa,
-        "rate_kpa_per_s": babbling.SLOW_RATE_KPA_PER_S,
+        "rate_kpa_per_s": rate_kpa_per_s,
+        "hold_s": hold_s,
+        "ring_points": ring_points,
     }
-    segment = SimulatedSegment.with_fabrication_errors(seed)
-    scene = render.SpatialScene(intrinsics=intrinsics)
     return record(
-        lambda camera: SpatialSimulatedRig(segment, scene=scene, record_to=camera),
+        rig_factory,
         folder,
         times,
         commands,
-        protocol,
+        protocol | (provenance or {}),
         seed=seed,
         progress=progress,
     )
@@ -676,28 +704,18 @@ def record_spatial_babbling_on(
             f"this configuration describes a planar camera, which records the planar "
             f"babbling (notebook 02, -p mode lab)"
         )
-    peak = config.max_pressure_kpa if max_pressure_kpa is None else max_pressure_kpa
-    times, commands = babbling.spatial_babbling(
-        n_samples, sample_rate_hz, peak, rate_kpa_per_s, hold_s, ring_points, seed=seed
-    )
-    protocol = {
-        "name": "spatial_babbling",
-        "n_samples": n_samples,
-        "sample_rate_hz": sample_rate_hz,
-        "max_pressure_kpa": peak,
-        "rate_kpa_per_s": rate_kpa_per_s,
-        "hold_s": hold_s,
-        "ring_points": ring_points,
-        "lab_config": None if config.source is None else str(config.source),
-    }
-    return record(
+    return _record_spatial_schedule(
         lambda camera_file: rig_factory(config, camera_file),
         folder,
-        times,
-        commands,
-        protocol,
-        seed=seed,
-        progress=progress,
+        n_samples,
+        seed,
+        progress,
+        provenance={"lab_config": None if config.source is None else str(config.source)},
+        sample_rate_hz=sample_rate_hz,
+        max_pressure_kpa=config.max_pressure_kpa if max_pressure_kpa is None else max_pressure_kpa,
+        rate_kpa_per_s=rate_kpa_per_s,
+        hold_s=hold_s,
+        ring_points=ring_points,
     )
 
 

@@ -60,7 +60,7 @@ from threadpoolctl import ThreadpoolController
 
 from pdmap.acquisition.folds import contiguous_folds
 from pdmap.som.kernels import nearest_nodes
-from pdmap.som.local_linear import DEFAULT_NEIGHBOURS, DEFAULT_RIDGE, local_linear
+from pdmap.som.local_linear import DEFAULT_RIDGE, local_linear
 
 #: λ :func:`choose_smoothing` starts from: every third decade; it then refines around the best
 #: by a decade on each side, then by half a decade (8 settings in all, 1 to 10^9.5).
@@ -219,7 +219,6 @@ def choose_smoothing(
     shape: tuple[int, ...],
     n_folds: int = N_FOLDS,
     read_as: NDArray | None = None,
-    neighbours: int = DEFAULT_NEIGHBOURS,
     ridge: float = DEFAULT_RIDGE,
 ) -> tuple[float, dict[float, float]]:
     """λ by cross-validation over ``n_folds`` contiguous blocks of ``samples`` (time order,
@@ -230,9 +229,9 @@ def choose_smoothing(
     ``read_as`` (optional, like ``samples``): what each sample is read out as, e.g. with
     the effective pressures of the read-out's memory (:mod:`pdmap.som.memory`): the maps
     are smoothed from it and scored on it; each sample's node is found from ``samples``.
-    ``neighbours`` and ``ridge``: the local linear read-out's neighbourhood and α for this
-    pattern (:meth:`pdmap.SOM.fit` passes the α its ``ridge`` gives a pattern of d − 1
-    known columns).
+    ``ridge``: the local linear read-out's α for this pattern (:meth:`pdmap.SOM.fit` passes
+    the α its ``ridge`` gives a pattern of d − 1 known columns); its neighbourhood is
+    :data:`pdmap.som.local_linear.DEFAULT_NEIGHBOURS` nodes on any lattice.
 
     Returns λ and the RMS error (scaled units) of every λ tried: :data:`COARSE`, then
     a decade on each side of the best, then half a decade on each side of the new best. With fewer
@@ -254,7 +253,7 @@ def choose_smoothing(
             for column in range(held.shape[1]):  # each column from the others
                 query = held.copy()
                 query[:, column] = np.nan
-                miss = local_linear(codebook, query, neighbours, ridge)[:, column] - held[:, column]
+                miss = local_linear(codebook, query, ridge=ridge)[:, column] - held[:, column]
                 squared += float(miss @ miss) / held.shape[1]
         return float(np.sqrt(squared / sum(len(held) for _, held in folds)))
 
