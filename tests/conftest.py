@@ -5,6 +5,11 @@ import os
 import shutil
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One BLAS thread in each worker and in each notebook kernel it starts (before numpy loads
+# OpenBLAS): tests run side by side on every core, and BLAS threads that outnumber the cores
+# spin against each other (pdmap._repo.notebooks.blas_threads).
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
 import pytest
 

@@ -78,3 +78,32 @@ def test_a_notebook_run_by_the_runner_sends_its_kernel_no_sigint(tmp_path, monke
     executed = nbformat.read(tmp_path / "executed.ipynb", as_version=4)
     assert executed.cells[0].outputs[0]["text"] == "42\n"
     assert sent == []
+
+
+def test_the_cores_are_shared_out_among_the_kernels_blas_threads():
+    assert notebooks.blas_threads(jobs=2, cores=2) == 1
+    assert notebooks.blas_threads(jobs=1, cores=2) == 2
+    assert notebooks.blas_threads(jobs=3, cores=8) == 2
+    assert notebooks.blas_threads(jobs=4, cores=2) == 1  # never none
+
+
+def test_a_kernel_runs_on_the_blas_threads_it_is_given(tmp_path):
+    import os
+
+    import nbformat
+
+    notebook = nbformat.v4.new_notebook()
+    notebook.cells = [
+        nbformat.v4.new_code_cell(
+            "import os, numpy\nfrom threadpoolctl import threadpool_info\n"
+            "print(os.environ['OPENBLAS_NUM_THREADS'], "
+            "max(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'))"
+        )
+    ]
+    nbformat.write(notebook, tmp_path / "threads.ipynb")
+    before = {name: os.environ.get(name) for name in notebooks.BLAS_THREAD_VARIABLES}
+    notebooks.run(tmp_path / "threads.ipynb", tmp_path / "executed.ipynb", timeout_s=60, threads=2)
+    executed = nbformat.read(tmp_path / "executed.ipynb", as_version=4)
+    # the tests' own default is one (conftest); OpenBLAS uses no more threads than cores
+    assert executed.cells[0].outputs[0]["text"] == f"2 {min(2, os.cpu_count())}\n"
+    assert {name: os.environ.get(name) for name in notebooks.BLAS_THREAD_VARIABLES} == before

@@ -4,7 +4,8 @@ What ``make reproduce`` runs. Each notebook executes in ``notebooks/`` with
 its parameters (defaults unless given), its executed copy goes to
 ``results/notebooks/``, and one line per notebook says how long it took.
 Notebooks that do not depend on each other run at the same time
-(:data:`STAGES`), as many as there are cores. The kernel talks to papermill
+(:data:`STAGES`), as many as there are cores, and the cores are shared out among
+their kernels' BLAS threads (:data:`BLAS_THREAD_VARIABLES`). The kernel talks to papermill
 over IPC sockets rather than TCP: nothing crosses the network, and the kernel
 has no transport warning to print.
 """
@@ -12,6 +13,7 @@ has no transport warning to print.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import tempfile
@@ -53,6 +55,35 @@ def ipc_kernel_manager():
     return IPCKernelManager
 
 
+#: What OpenBLAS, OpenMP and MKL read for their thread count when a kernel loads them.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def blas_threads(jobs: int, cores: int | None = None) -> int:
+    """BLAS threads for each of ``jobs`` kernels running at once on ``cores`` (default: this
+    machine's): the cores shared out, at least one. BLAS threads that outnumber the cores
+    spin against each other: notebook 09's experiment took 106 s beside another job with
+    two threads on two cores, 31 s with one."""
+    return max(1, (cores or os.cpu_count() or 1) // jobs)
+
+
+@contextlib.contextmanager
+def kernel_environment(threads: int | None):
+    """Within the block, kernels started from this process use ``threads`` BLAS threads
+    (None: as the environment says); the environment is restored after it."""
+    saved = {name: os.environ.get(name) for name in BLAS_THREAD_VARIABLES}
+    if threads is not None:
+        os.environ.update({name: str(threads) for name in BLAS_THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def notebooks() -> list[Path]:
     """The numbered notebooks, in order."""
     return sorted(NOTEBOOK_DIR.glob("[0-9][0-9]_*.ipynb"))
@@ -71,21 +102,24 @@ def run(
     output: str | Path,
     parameters: dict[str, Any] | None = None,
     timeout_s: int = 3600,
+    threads: int | None = None,
 ) -> float:
-    """Execute one notebook with papermill; returns the seconds it took."""
+    """Execute one notebook with papermill, its kernel on ``threads`` BLAS threads (None: as
+    the environment says); returns the seconds it took."""
     import papermill as pm
 
     start = time.perf_counter()
-    pm.execute_notebook(
-        str(notebook),
-        str(output),
-        parameters=parameters or {},
-        kernel_name="python3",
-        cwd=str(NOTEBOOK_DIR),
-        execution_timeout=timeout_s,
-        progress_bar=False,
-        kernel_manager_class=ipc_kernel_manager(),
-    )
+    with kernel_environment(threads):
+        pm.execute_notebook(
+            str(notebook),
+            str(output),
+            parameters=parameters or {},
+            kernel_name="python3",
+            cwd=str(NOTEBOOK_DIR),
+            execution_timeout=timeout_s,
+            progress_bar=False,
+            kernel_manager_class=ipc_kernel_manager(),
+        )
     return time.perf_counter() - start
 
 
@@ -119,10 +153,12 @@ def main(argv: list[str] | None = None) -> int:
     before = _snapshot(paths.RESULTS)
     start = time.perf_counter()
     failed = []
+    threads = blas_threads(args.jobs)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for stage in stages(chosen):
             running = {
-                pool.submit(run, nb, executed / nb.name, None, args.timeout): nb for nb in stage
+                pool.submit(run, nb, executed / nb.name, None, args.timeout, threads): nb
+                for nb in stage
             }
             for done in as_completed(running):
                 nb = running[done]

@@ -93,13 +93,74 @@ def _polynomial(
     degree: int,
     ridge: float,
 ) -> tuple[Callable, str]:
-    from sklearn.linear_model import Ridge
-    from sklearn.pipeline import make_pipeline
+    """Ridge regression on the monomials of ``x`` up to ``degree``, the intercept not
+    penalised (scikit-learn's ``PolynomialFeatures`` and ``Ridge``, solved as its Cholesky
+    solver does): with Φ the monomials and both Φ and y centred on their means,
+    w = (ΦᵀΦ + α I)⁻¹ Φᵀy, or w = Φᵀ(ΦΦᵀ + α I)⁻¹ y where there are more monomials than
+    samples. The products are formed once per training set and degree (:func:`_design`):
+    the grid's ridges share them."""
+    from scipy.linalg import LinAlgError, solve
+
+    design = _design(x, y, degree)
+    system = design.gram.copy()
+    system.flat[:: len(system) + 1] += ridge
+    try:
+        solved = solve(system, design.moment, assume_a="pos", check_finite=False)
+    except LinAlgError:  # not definite to rounding: the SVD's ridge, as scikit-learn falls back to
+        u, sv, vt = np.linalg.svd(design.centred, full_matrices=False)
+        coefficients = vt.T @ ((sv / (sv**2 + ridge))[:, None] * (u.T @ design.y_centred))
+    else:
+        coefficients = solved if design.primal else design.centred.T @ solved
+    intercept = design.y_mean - design.x_mean @ coefficients
+
+    def predict(rows: NDArray) -> NDArray:
+        with _checked_once():
+            return design.monomials.transform(rows) @ coefficients + intercept
+
+    return predict, ""
+
+
+@dataclass(frozen=True)
+class _Design:
+    """A polynomial ridge regression's products of one training set and degree."""
+
+    monomials: object  # a fitted PolynomialFeatures
+    x_mean: NDArray
+    y_mean: NDArray
+    centred: NDArray  # Φ − mean
+    y_centred: NDArray
+    primal: bool  # gram is ΦᵀΦ (else ΦΦᵀ)
+    gram: NDArray
+    moment: NDArray  # Φᵀy (else y)
+
+
+#: The designs :func:`_design` keeps: those of the five folds and the whole set of one degree.
+_DESIGNS: dict[tuple, _Design] = {}
+_KEPT_DESIGNS = 6
+
+
+def _design(x: NDArray, y: NDArray, degree: int) -> _Design:
+    """The products of :func:`_polynomial` for ``x``, ``y`` and ``degree``: computed once and
+    kept for the next settings of the grid (keyed by the arrays' bytes)."""
+    import hashlib
+
     from sklearn.preprocessing import PolynomialFeatures
 
-    with _checked_once():
-        model = make_pipeline(PolynomialFeatures(degree), Ridge(alpha=ridge)).fit(x, y)
-    return _unchecked(model.predict), ""
+    x, y = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float)
+    key = (degree, x.shape, y.shape, hashlib.sha1(x.tobytes() + y.tobytes()).hexdigest())
+    if key not in _DESIGNS:
+        with _checked_once():
+            monomials = PolynomialFeatures(degree).fit(x)
+            features = monomials.transform(x)
+        x_mean, y_mean = features.mean(axis=0), y.mean(axis=0)
+        centred, y_centred = features - x_mean, y - y_mean
+        primal = centred.shape[1] <= centred.shape[0]
+        gram = centred.T @ centred if primal else centred @ centred.T
+        moment = centred.T @ y_centred if primal else y_centred
+        while len(_DESIGNS) >= _KEPT_DESIGNS:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = _Design(monomials, x_mean, y_mean, centred, y_centred, primal, gram, moment)
+    return _DESIGNS[key]
 
 
 def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Callable, str]:  # noqa: ARG001
