@@ -9,7 +9,9 @@ first time they are asked for it, by cross-validation over contiguous blocks
 of the babbling (:mod:`pdmap.analysis.tuning`): never on the held-out targets.
 
 * RBF interpolation (SciPy's ``RBFInterpolator``): kernel, smoothing and, for
-  the kernels that have one, the shape parameter ε.
+  the kernels that have one, the shape parameter ε. The cross-validation solves
+  SciPy's system for the five smoothings from one reduction per fold, kernel and
+  ε (:mod:`pdmap.analysis.rbf_validation`, equal to rounding); the final fit is SciPy's.
 * Polynomial least squares: degree 1-5 with a ridge (scikit-learn).
 * k nearest neighbours: k and the weighting (uniform or 1/distance); k = 1 is
   a lookup table of the training samples.
@@ -49,6 +51,8 @@ class Baseline:
     fit: Callable[..., Completer]  # (scaled training rows, seed, **setting) -> completer
     grid: tuple[dict, ...]
     n_folds: int = 5
+    #: what the cross-validation fits, if not ``fit``: the same model, computed faster
+    validation_fit: Callable[..., Completer] | None = None
 
 
 def by_pattern(regression: Regression) -> Callable[..., Completer]:
@@ -86,6 +90,22 @@ def _rbf(x: NDArray, y: NDArray, seed: int, **setting) -> tuple[Callable, str]: 
     return RBFInterpolator(x, y, **setting), ""
 
 
+def _rbf_for_validation(
+    x: NDArray,
+    y: NDArray,
+    seed: int,  # noqa: ARG001 (deterministic; the common signature)
+    kernel: str,
+    smoothing: float,
+    epsilon: float | None = None,
+) -> tuple[Callable, str]:
+    """:func:`_rbf`'s interpolant, from a system reduced once per training set, kernel and
+    ε and shared by the grid's smoothings (:mod:`pdmap.analysis.rbf_validation`)."""
+    from pdmap.analysis.rbf_validation import RbfSystem
+
+    system = _kept(("rbf", kernel, epsilon), (x, y), lambda: RbfSystem(x, y, kernel, epsilon))
+    return system.predictor(smoothing), ""
+
+
 def _polynomial(
     x: NDArray,
     y: NDArray,
@@ -97,8 +117,8 @@ def _polynomial(
     penalised (scikit-learn's ``PolynomialFeatures`` and ``Ridge``, solved as its Cholesky
     solver does): with Φ the monomials and both Φ and y centred on their means,
     w = (ΦᵀΦ + α I)⁻¹ Φᵀy, or w = Φᵀ(ΦΦᵀ + α I)⁻¹ y where there are more monomials than
-    samples. The products are formed once per training set and degree (:func:`_design`):
-    the grid's ridges share them."""
+    samples. The products are formed once per training set and degree (:func:`_design`,
+    :func:`_kept`): the grid's ridges share them."""
     from scipy.linalg import LinAlgError, solve
 
     design = _design(x, y, degree)
@@ -134,21 +154,12 @@ class _Design:
     moment: NDArray  # Φᵀy (else y)
 
 
-#: The designs :func:`_design` keeps: those of the five folds and the whole set of one degree.
-_DESIGNS: dict[tuple, _Design] = {}
-_KEPT_DESIGNS = 6
-
-
 def _design(x: NDArray, y: NDArray, degree: int) -> _Design:
-    """The products of :func:`_polynomial` for ``x``, ``y`` and ``degree``: computed once and
-    kept for the next settings of the grid (keyed by the arrays' bytes)."""
-    import hashlib
+    """The products of :func:`_polynomial` for ``x``, ``y`` and ``degree``."""
 
-    from sklearn.preprocessing import PolynomialFeatures
+    def make() -> _Design:
+        from sklearn.preprocessing import PolynomialFeatures
 
-    x, y = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float)
-    key = (degree, x.shape, y.shape, hashlib.sha1(x.tobytes() + y.tobytes()).hexdigest())
-    if key not in _DESIGNS:
         with _checked_once():
             monomials = PolynomialFeatures(degree).fit(x)
             features = monomials.transform(x)
@@ -157,10 +168,33 @@ def _design(x: NDArray, y: NDArray, degree: int) -> _Design:
         primal = centred.shape[1] <= centred.shape[0]
         gram = centred.T @ centred if primal else centred @ centred.T
         moment = centred.T @ y_centred if primal else y_centred
-        while len(_DESIGNS) >= _KEPT_DESIGNS:
-            _DESIGNS.pop(next(iter(_DESIGNS)))
-        _DESIGNS[key] = _Design(monomials, x_mean, y_mean, centred, y_centred, primal, gram, moment)
-    return _DESIGNS[key]
+        return _Design(monomials, x_mean, y_mean, centred, y_centred, primal, gram, moment)
+
+    return _kept(("polynomial", degree), (x, y), make)
+
+
+#: What :func:`_kept` keeps: the products of the last few training sets (a grid's settings
+#: go through the folds one setting after another, then the whole set).
+_KEPT: dict[tuple, object] = {}
+_KEEP = 6
+
+
+def _kept(setting: tuple, arrays: tuple[NDArray, ...], make: Callable[[], object]) -> object:
+    """``make()``, computed once for ``setting`` and the bytes of ``arrays`` and kept for
+    the next settings of a grid that share it (the oldest of :data:`_KEEP` is dropped)."""
+    import hashlib
+
+    digest = hashlib.sha1()
+    for array in arrays:
+        contiguous = np.ascontiguousarray(array, dtype=float)
+        digest.update(str(contiguous.shape).encode())
+        digest.update(contiguous.tobytes())
+    key = (*setting, digest.hexdigest())
+    if key not in _KEPT:
+        while len(_KEPT) >= _KEEP:
+            _KEPT.pop(next(iter(_KEPT)))
+        _KEPT[key] = make()
+    return _KEPT[key]
 
 
 def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Callable, str]:  # noqa: ARG001
@@ -248,7 +282,12 @@ def _rbf_grid() -> tuple[dict, ...]:
     return tuple(plain + shaped)
 
 
-RBF = Baseline("RBF interpolation (tuned)", by_pattern(_rbf), _rbf_grid())
+RBF = Baseline(
+    "RBF interpolation (tuned)",
+    by_pattern(_rbf),
+    _rbf_grid(),
+    validation_fit=by_pattern(_rbf_for_validation),
+)
 POLYNOMIAL = Baseline(
     "polynomial least squares (tuned)",
     by_pattern(_polynomial),
@@ -308,7 +347,7 @@ def tuned(baseline: Baseline) -> Predictor:
                     Tuned(dict(baseline.grid[0]), float("nan"), ())
                     if len(baseline.grid) == 1
                     else cross_validate(
-                        baseline.fit,
+                        baseline.validation_fit or baseline.fit,
                         scaled,
                         np.array(known),
                         baseline.grid,

@@ -1,0 +1,129 @@
+"""SciPy's RBF interpolant for many smoothings at once: the tuned RBF's cross-validation.
+
+``scipy.interpolate.RBFInterpolator(y, d, kernel, epsilon, smoothing)`` solves the
+saddle-point system
+
+    [K + s I   P] [a]   [d]
+    [Pᵀ        0] [b] = [0]
+
+with K_ij = φ(ε ‖y_i − y_j‖), P the monomials up to the kernel's default degree of
+the points shifted and scaled into [-1, 1], and s the smoothing; it predicts
+f(x) = Σ_i a_i φ(ε ‖x − y_i‖) + Σ_k b_k p_k(x). It builds and LU-factorises the
+whole system for each smoothing. The cross-validation of
+:data:`pdmap.analysis.baselines.RBF` tries five smoothings per kernel and ε on each
+fold, so here the system is reduced once per training set, kernel and ε: with
+P = Q [R; 0] (Householder QR, Q orthogonal) and a = Q [0; a₂] (which satisfies
+Pᵀa = 0), the system becomes
+
+    (S₂₂ + s I) a₂ = c₂,    R b = c₁ − S₁₂ a₂,    S = Qᵀ K Q,  c = Qᵀ d,
+
+and each smoothing costs one Cholesky factorisation of S₂₂ + s I (definite: every
+kernel SciPy offers is conditionally positive definite of the order its degree
+makes up for), a quarter of the LU's work. The solution is the same to rounding;
+the tuned RBF's final fit is SciPy's own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from itertools import product
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import LinAlgError, cho_factor, cho_solve, qr, solve, solve_triangular
+from scipy.linalg.lapack import dormqr
+from scipy.spatial.distance import cdist
+
+#: φ(r) of each kernel, with SciPy's signs.
+KERNELS: dict[str, Callable[[NDArray], NDArray]] = {
+    "thin_plate_spline": lambda r: np.where(r > 0, r**2 * np.log(np.where(r > 0, r, 1.0)), 0.0),
+    "cubic": lambda r: r**3,
+    "quintic": lambda r: -(r**5),
+    "multiquadric": lambda r: -np.sqrt(r**2 + 1.0),
+    "gaussian": lambda r: np.exp(-(r**2)),
+}
+#: The polynomial degree SciPy adds by default: the kernel's minimum, at least 0.
+DEGREES = {"thin_plate_spline": 1, "cubic": 1, "quintic": 2, "multiquadric": 0, "gaussian": 0}
+#: Kernels without a shape parameter (ε is 1).
+SCALE_INVARIANT = ("thin_plate_spline", "cubic", "quintic")
+
+
+def monomial_powers(ndim: int, degree: int) -> NDArray[np.int64]:
+    """The exponents ``(m, ndim)`` of every monomial of total degree at most ``degree``."""
+    powers = [p for p in product(range(degree + 1), repeat=ndim) if sum(p) <= degree]
+    return np.array(sorted(powers, key=lambda p: (sum(p), [-e for e in p])), dtype=np.int64)
+
+
+class RbfSystem:
+    """One training set's RBF system for one kernel and ε, reduced for any smoothing."""
+
+    def __init__(self, points: NDArray, values: NDArray, kernel: str, epsilon: float | None = None):
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
+        if epsilon is None:
+            if kernel not in SCALE_INVARIANT:
+                raise ValueError(f"the {kernel} kernel needs an epsilon")
+            epsilon = 1.0
+        self.points = np.asarray(points, dtype=float)
+        self.values = np.asarray(values, dtype=float).reshape(len(self.points), -1)
+        self.phi, self.epsilon = KERNELS[kernel], float(epsilon)
+        self.powers = monomial_powers(self.points.shape[1], DEGREES[kernel])
+        low, high = self.points.min(axis=0), self.points.max(axis=0)
+        self.shift, self.scale = (high + low) / 2, np.where(high > low, (high - low) / 2, 1.0)
+        m = len(self.powers)
+        if m > len(self.points):
+            raise ValueError(f"at least {m} points are needed for the {kernel} kernel's monomials")
+        kernel_matrix = self.phi(cdist(self.points * self.epsilon, self.points * self.epsilon))
+        factored, self.tau = qr(self._monomials(self.points), mode="raw")[0]
+        self.reflectors, self.r = factored, np.triu(factored[:m])
+        reduced = self._apply_q(self._apply_q(kernel_matrix, "L", "T"), "R", "N")
+        self.s22, self.s12 = reduced[m:, m:], reduced[:m, m:]
+        self.c = self._apply_q(self.values, "L", "T")
+        self._query: tuple[bytes, NDArray] | None = None
+
+    def _monomials(self, x: NDArray) -> NDArray:
+        scaled = (x - self.shift) / self.scale
+        return np.prod(scaled[:, None, :] ** self.powers[None], axis=2)
+
+    def _apply_q(self, c: NDArray, side: str, trans: str) -> NDArray:
+        """Q c, Qᵀ c (``side`` "L") or c Q (``side`` "R", ``trans`` "N") by LAPACK's dormqr."""
+        c = np.asfortranarray(c)
+        _, work, _ = dormqr(side, trans, self.reflectors, self.tau, c, -1)
+        out, _, info = dormqr(side, trans, self.reflectors, self.tau, c, max(1, int(work[0])))
+        if info != 0:
+            raise LinAlgError(f"dormqr failed (info {info})")
+        return out
+
+    def _reduced(self, smoothing: float) -> NDArray:
+        system = self.s22.copy()
+        system.flat[:: len(system) + 1] += smoothing
+        return system
+
+    def coefficients(self, smoothing: float) -> tuple[NDArray, NDArray]:
+        """(a, b): the kernel and monomial coefficients for ``smoothing``."""
+        m = len(self.powers)
+        try:
+            factor = cho_factor(
+                self._reduced(smoothing), lower=True, overwrite_a=True, check_finite=False
+            )
+            a2 = cho_solve(factor, self.c[m:], check_finite=False)
+        except LinAlgError:  # not definite to rounding (no smoothing, a flat kernel)
+            a2 = solve(self._reduced(smoothing), self.c[m:], assume_a="sym", check_finite=False)
+        b = solve_triangular(self.r, self.c[:m] - self.s12 @ a2, check_finite=False)
+        a = self._apply_q(np.vstack([np.zeros((m, a2.shape[1])), a2]), "L", "N")
+        return a, b
+
+    def predictor(self, smoothing: float) -> Callable[[NDArray], NDArray]:
+        """f(x) for ``smoothing``, ``(n, outputs)``; the last query's kernel rows are kept (the
+        cross-validation asks every smoothing for the same held-out rows)."""
+        a, b = self.coefficients(smoothing)
+
+        def predict(x: NDArray) -> NDArray:
+            x = np.ascontiguousarray(x, dtype=float)
+            key = x.tobytes() + bytes(str(x.shape), "ascii")
+            if self._query is None or self._query[0] != key:
+                rows = self.phi(cdist(x * self.epsilon, self.points * self.epsilon))
+                self._query = (key, np.hstack([rows, self._monomials(x)]))
+            return self._query[1] @ np.vstack([a, b])
+
+        return predict
