@@ -17,7 +17,8 @@ of the babbling (:mod:`pdmap.analysis.tuning`): never on the held-out targets.
   a lookup table of the training samples.
 * A Gaussian process: a Matérn 5/2 kernel with one length scale per known
   column plus white noise, every hyper-parameter by maximum marginal likelihood
-  on the training samples (scikit-learn; at most :data:`GP_MAX_SAMPLES` of them).
+  on the training samples (at most :data:`GP_MAX_SAMPLES` of them): scikit-learn's
+  model and search, computed by :mod:`pdmap.analysis.gaussian_process`.
 * MiniSom, the paper's nearest neuron on a map trained by a widely used SOM
   library: its σ and learning rate by cross-validation.
 """
@@ -228,26 +229,18 @@ GP_MAX_SAMPLES = 400
 
 
 def _gaussian_process(x: NDArray, y: NDArray, seed: int) -> tuple[Callable, str]:
-    from sklearn.gaussian_process import GaussianProcessRegressor
-    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+    from pdmap.analysis import gaussian_process
 
     if len(x) > GP_MAX_SAMPLES:
         keep = np.sort(np.random.default_rng(seed).choice(len(x), GP_MAX_SAMPLES, replace=False))
         x, y = x[keep], y[keep]
-
-    kernel = ConstantKernel() * Matern(length_scale=np.full(x.shape[1], 0.3), nu=2.5) + WhiteKernel(
-        1e-3
-    )
-    model = GaussianProcessRegressor(kernel, normalize_y=True, random_state=seed).fit(x, y)
-    fitted = model.kernel_.get_params()
-    scales = np.atleast_1d(fitted["k1__k2__length_scale"])
-    noise = fitted["k2__noise_level"]
+    process = gaussian_process.fit(x, y)
     description = (
         "Matérn 5/2, length scales "
-        + ", ".join(f"{s:.2g}" for s in scales)
-        + f", noise {noise:.1g}"
+        + ", ".join(f"{s:.2g}" for s in process.length_scales)
+        + f", noise {process.noise:.1g}"
     )
-    return model.predict, description
+    return process.predict, description
 
 
 def _minisom(
