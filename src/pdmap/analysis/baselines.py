@@ -14,7 +14,8 @@ of the babbling (:mod:`pdmap.analysis.tuning`): never on the held-out targets.
   ε (:mod:`pdmap.analysis.rbf_validation`, equal to rounding); the final fit is SciPy's.
 * Polynomial least squares: degree 1-5 with a ridge (scikit-learn).
 * k nearest neighbours: k and the weighting (uniform or 1/distance); k = 1 is
-  a lookup table of the training samples.
+  a lookup table of the training samples. The cross-validation searches each
+  fold's neighbours once for every k and weighting.
 * A Gaussian process: a Matérn 5/2 kernel with one length scale per known
   column plus white noise, every hyper-parameter by maximum marginal likelihood
   on the training samples (at most :data:`GP_MAX_SAMPLES` of them): scikit-learn's
@@ -206,6 +207,60 @@ def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Calla
     return _unchecked(model.predict), ""
 
 
+#: The neighbour counts :data:`KNN` chooses from.
+KNN_COUNTS = (1, 2, 3, 5, 8, 12, 20, 30, 50, 80, 120, 200)
+
+
+def _knn_for_validation(
+    x: NDArray,
+    y: NDArray,
+    seed: int,  # noqa: ARG001 (deterministic; the common signature)
+    k: int,
+    weights: str,
+) -> tuple[Callable, str]:
+    """:func:`_knn`'s prediction from the :data:`KNN_COUNTS`' largest neighbourhoods, searched
+    once per training set and query and shared by every k and weighting of the grid."""
+    return _kept(("knn",), (x, y), lambda: _Neighbours(x, y)).predictor(k, weights), ""
+
+
+class _Neighbours:
+    """The nearest training rows of the last query, as many as the largest k, and
+    scikit-learn's ``KNeighborsRegressor`` prediction from the first k of them."""
+
+    def __init__(self, x: NDArray, y: NDArray) -> None:
+        from sklearn.neighbors import NearestNeighbors
+
+        self.y = np.asarray(y, dtype=float).reshape(len(x), -1)
+        self.count = min(max(KNN_COUNTS), len(x))
+        with _checked_once():
+            self.search = NearestNeighbors(n_neighbors=self.count).fit(x)
+        self._last: tuple[bytes, NDArray, NDArray] | None = None
+
+    def predictor(self, k: int, weights: str) -> Callable[[NDArray], NDArray]:
+        k = min(k, self.count)
+
+        def predict(query: NDArray) -> NDArray:
+            query = np.ascontiguousarray(query, dtype=float)
+            key = query.tobytes() + str(query.shape).encode()
+            if self._last is None or self._last[0] != key:
+                with _checked_once():
+                    self._last = (key, *self.search.kneighbors(query))
+            distance, index = self._last[1][:, :k], self._last[2][:, :k]
+            if weights == "uniform":
+                return np.mean(self.y[index], axis=1)
+            with np.errstate(divide="ignore"):
+                w = 1.0 / distance
+            exact = np.isinf(w)
+            on_a_row = exact.any(axis=1)
+            w[on_a_row] = exact[on_a_row]  # a query on a training row takes that row
+            denominator = np.sum(w, axis=1)
+            return np.column_stack(
+                [np.sum(self.y[index, j] * w, axis=1) / denominator for j in range(self.y.shape[1])]
+            )
+
+        return predict
+
+
 def _checked_once():
     """scikit-learn without its per-call checks of parameters and finite values: the cross-
     validation fits hundreds of small models on arrays checked once, in :func:`tuned`
@@ -289,11 +344,8 @@ POLYNOMIAL = Baseline(
 KNN = Baseline(
     "k nearest neighbours (tuned)",
     by_pattern(_knn),
-    tuple(
-        {"k": k, "weights": w}
-        for k in (1, 2, 3, 5, 8, 12, 20, 30, 50, 80, 120, 200)
-        for w in ("uniform", "distance")
-    ),
+    tuple({"k": k, "weights": w} for k in KNN_COUNTS for w in ("uniform", "distance")),
+    validation_fit=by_pattern(_knn_for_validation),
 )
 GAUSSIAN_PROCESS = Baseline(
     "Gaussian process (marginal likelihood)", by_pattern(_gaussian_process), ({},)

@@ -1,4 +1,5 @@
-"""The tuned RBF's cross-validation solves SciPy's RBF system, reduced once for every smoothing."""
+"""The faster fits the tuned baselines' cross-validation makes predict what the plain fits predict:
+the RBF system reduced once for every smoothing, the neighbours searched once for every k."""
 
 import numpy as np
 import pytest
@@ -54,7 +55,8 @@ def test_bad_settings_are_refused_by_name():
         RbfSystem(x[:4], y[:4], "quintic")
 
 
-def test_the_tuned_rbf_chooses_as_scipy_alone_would():
+@pytest.mark.parametrize("baseline", [evaluation.RBF, evaluation.KNN], ids=["RBF", "KNN"])
+def test_the_cross_validation_chooses_as_the_plain_fits_would(baseline):
     """The same cross-validated error for every setting of the grid, and the same choice."""
     from pdmap.analysis.tuning import cross_validate
 
@@ -62,7 +64,22 @@ def test_the_tuned_rbf_chooses_as_scipy_alone_would():
     scaled = np.column_stack([y[:, 0], x])
     scaled = (scaled - scaled.min(axis=0)) / np.ptp(scaled, axis=0)
     known = np.array([False, True, True])
-    fast = cross_validate(evaluation.RBF.validation_fit, scaled, known, evaluation.RBF.grid)
-    plain = cross_validate(evaluation.RBF.fit, scaled, known, evaluation.RBF.grid)
+    fast = cross_validate(baseline.validation_fit, scaled, known, baseline.grid)
+    plain = cross_validate(baseline.fit, scaled, known, baseline.grid)
     assert fast.params == plain.params
     np.testing.assert_allclose(fast.errors_pct, plain.errors_pct, rtol=1e-8)
+
+
+@pytest.mark.parametrize("weights", ["uniform", "distance"])
+def test_the_shared_neighbour_search_predicts_what_scikit_learn_predicts(weights):
+    from sklearn.neighbors import KNeighborsRegressor
+
+    from pdmap.analysis.baselines import KNN_COUNTS, _knn_for_validation
+
+    x, y, query = noisy_surface(150, 2)
+    query = np.vstack([query, x[:3]])  # queries on training rows: their own value
+    for k in (*KNN_COUNTS, 400):  # 400: more than the rows, all of them
+        model = KNeighborsRegressor(n_neighbors=min(k, len(x)), weights=weights).fit(x, y)
+        predicted = _knn_for_validation(x, y, 0, k, weights)[0](query)
+        np.testing.assert_allclose(predicted, model.predict(query), atol=1e-12)
+    assert _knn_for_validation(x, y, 0, 5, "distance")[0](x[:3]) == pytest.approx(y[:3])
