@@ -82,3 +82,28 @@ def test_cases_scored_in_a_pool_are_reused_in_order(tmp_path, data):
     again = experiments.run_cases(CASES[::-1], data, workers=2, cache=tmp_path)
     np.testing.assert_equal(again, first[::-1])
     assert [row["seed"] for row in first] == [0, 1]
+
+
+def test_cases_that_score_the_same_computation_are_scored_once(tmp_path, data, counted):
+    polynomial = METHOD_NAMES[6]  # a baseline: no lattice
+    cases = [
+        Case("r", polynomial, 0, lattice=5),
+        Case("r", polynomial, 0, lattice=9, minisom_epochs=3),  # neither changes its score
+        Case("r", METHOD_NAMES[1], 0, lattice=5, n_samples=120),  # all 120 rows: no subset
+        Case("r", METHOD_NAMES[1], 0, lattice=5),
+        Case("r", METHOD_NAMES[1], 0, lattice=6),  # a map of another size
+    ]
+    rows = experiments.run_cases(cases, data, workers=1)
+    assert [c.lattice for c in counted] == [5, 5, 6]
+    assert [row["lattice"] for row in rows] == [5, 9, 5, 5, 6]  # each row under its own case
+    assert rows[0]["heldout_p_rms_p1"] == rows[1]["heldout_p_rms_p1"]
+    assert rows[2]["heldout_p_rms_p1"] == rows[3]["heldout_p_rms_p1"]
+    assert rows[3]["heldout_p_rms_p1"] != rows[4]["heldout_p_rms_p1"]
+    # from the cache, a baseline asked at another lattice is not scored again either
+    experiments.run_cases(cases[:1], data, workers=1, cache=tmp_path)
+    again = experiments.run_cases(
+        [Case("r", polynomial, 0, lattice=30)], data, workers=1, cache=tmp_path
+    )
+    assert len(counted) == 4
+    assert again[0]["lattice"] == 30
+    assert again[0]["heldout_p_rms_p1"] == rows[0]["heldout_p_rms_p1"]

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pdmap.analysis import case_cache
-from pdmap.analysis.baselines import MINISOM_NAME, RBF, predictor_for
+from pdmap.analysis.baselines import METHOD_NAMES, MINISOM_NAME, RBF, predictor_for
 from pdmap.analysis.metrics import score
 from pdmap.analysis.robots import measured
 
@@ -65,15 +65,18 @@ def run_cases(
 ) -> list[dict]:
     """Score every case on ``workers`` processes (default: every core); results in case order.
 
-    ``cache`` (optional): a folder of scored cases (:mod:`pdmap.analysis.case_cache`); a case
-    whose key (the case, its robot's data, pdmap's code) is there is not scored again, and
-    every case scored here is stored there.
+    Cases that score the same computation (:func:`scored_as`) are scored once. ``cache``
+    (optional): a folder of scored cases (:mod:`pdmap.analysis.case_cache`); a case whose
+    key (what it scores, its robot's data, pdmap's code) is there is not scored again,
+    and every case scored here is stored there.
     """
     from concurrent.futures import ProcessPoolExecutor
 
-    keys = _keys(cases, data) if cache is not None else [None] * len(cases)
-    rows = {k: case_cache.load(cache, key) for k, key in enumerate(keys) if key is not None}
-    todo = [k for k in range(len(cases)) if rows.get(k) is None]
+    keys = _keys(cases, data)
+    first = {key: k for k, key in reversed(list(enumerate(keys)))}  # one case per key
+    unique = sorted(first.values())
+    rows = {k: case_cache.load(cache, keys[k]) for k in unique} if cache else {}
+    todo = [k for k in unique if rows.get(k) is None]
     # the slowest cases first, so that no long one starts last and runs alone
     todo.sort(key=lambda k: -_EXPECTED_COST.get(cases[k].method, 1))
     if workers == 1:
@@ -84,13 +87,34 @@ def run_cases(
             running = {k: pool.submit(run_case, cases[k], data) for k in todo}
             for k in todo:
                 rows[k] = _kept(cache, keys[k], running[k].result())
-    return [rows[k] for k in range(len(cases))]
+    # a row stands for each case that scores it, under that case's own lattice
+    return [{**rows[first[key]], "lattice": case.lattice} for case, key in zip(cases, keys, strict=True)]
+
+
+#: The methods whose score depends on a case's lattice: pdmap's maps and MiniSom's.
+LATTICE_METHODS = (*METHOD_NAMES[:4], MINISOM_NAME)
+
+
+def scored_as(case: Case, n_rows: int) -> Case:
+    """``case`` with what cannot change its score set aside, for a training set of
+    ``n_rows``: a subset of all the rows is all of them, the lattice matters to
+    :data:`LATTICE_METHODS` only and MiniSom's epochs to MiniSom only."""
+    return replace(
+        case,
+        n_samples=None if case.n_samples is None or case.n_samples >= n_rows else case.n_samples,
+        lattice=case.lattice if case.method in LATTICE_METHODS else 0,
+        minisom_epochs=case.minisom_epochs if case.method == MINISOM_NAME else 0,
+    )
 
 
 def _keys(cases: list[Case], data: dict) -> list[str]:
-    """Each case's cache key; each robot's data is hashed once."""
+    """Each case's key: what it scores (:func:`scored_as`) and its robot's data, each
+    robot's data hashed once."""
     robots = {name: case_cache.canonical(data[name]) for name in {c.robot for c in cases}}
-    return [case_cache.key(case, robots[case.robot]) for case in cases]
+    rows = {name: len(data[name]["X" if "X" in data[name] else "clean"]) for name in robots}
+    return [
+        case_cache.key(scored_as(case, rows[case.robot]), robots[case.robot]) for case in cases
+    ]
 
 
 def _kept(cache: str | Path | None, key: str | None, row: dict) -> dict:
