@@ -172,3 +172,27 @@ def test_too_few_rows_for_a_hysteresis_model_fit_without_memory(hysteretic) -> N
     som = SOM(3, 3, seed=0).fit(X[:15], epochs=2, feature_names=NAMES)
     assert som.compensation_.is_identity
     assert som.readout_offsets_ is None
+
+
+def test_a_memory_fitted_to_the_same_rows_again_is_the_kept_one(hysteretic, monkeypatch) -> None:
+    _, X = hysteretic
+    fitted = []
+    real = memory._fit
+
+    def counted(*args):
+        fitted.append(args[2])
+        return real(*args)
+
+    monkeypatch.setattr(memory, "_FITTED", {})
+    monkeypatch.setattr(memory, "_fit", counted)
+    first, offsets = memory.fit(X, (0, 1))
+    offsets[:] = 0.0  # a caller's change to its offsets is not the next caller's
+    again, offsets_again = memory.fit(X.copy(), (0, 1))
+    assert len(fitted) == 1
+    assert again is first
+    assert np.abs(offsets_again).max() > 0
+    memory.fit(X, (0, 1), series=np.repeat([0, 1], [len(X) // 2, len(X) - len(X) // 2]))
+    memory.fit(X, (0, 1), sample_interval_s=0.5)
+    assert len(fitted) == 3  # two runs, or another interval: fitted anew
+    # and the map trained twice on it reads out the same compensation
+    assert SOM(8, 8, seed=0).fit(X, feature_names=list(PLANAR.names)).compensation_ == first

@@ -381,6 +381,19 @@ def _slow(y: NDArray, a: float) -> NDArray[np.float64]:
     return lfilter([a], [1.0, a - 1.0], y, axis=0)
 
 
+def _product(factors: NDArray, skip: int | None = None) -> NDArray[np.float64]:
+    """The product over the last axis of ``factors`` ``(n, terms, degree)``, but the factor
+    ``skip``, multiplied in order (as ``np.prod`` does, bit for bit, at a third of its
+    time: a reduction over a short last axis is slow)."""
+    kept = [k for k in range(factors.shape[2]) if k != skip]
+    if not kept:
+        return np.ones(factors.shape[:2])
+    out = factors[..., kept[0]].copy()
+    for k in kept[1:]:
+        out *= factors[..., k]
+    return out
+
+
 #: L-BFGS-B's stopping rules for :func:`fit`, on the exact gradient: at SciPy's defaults it
 #: stopped on a flat stretch of a 3-D babbling's error (3.6-3.8 kPa of play and β 0.09 where
 #: the simulator has 3 kPa and 0.15); at these it went on to 3.0 kPa and β 0.17, at a
@@ -432,7 +445,7 @@ class _WeightFit:
 
     def error(self, fitted: tuple[NDArray, float, float], train: NDArray, test: NDArray) -> float:
         """Mean squared residual on ``test`` rows of the polynomial fitted on ``train`` rows."""
-        design = self._forward(fitted, slow=fitted[1] != 0)[3].prod(axis=2)
+        design = _product(self._forward(fitted, slow=fitted[1] != 0)[3])
         solution, *_ = np.linalg.lstsq(design[train], self.scaled[train], rcond=None)
         return float(np.mean((design[test] @ solution - self.scaled[test]) ** 2))
 
@@ -453,7 +466,7 @@ class _WeightFit:
         _, beta, tau = fitted
         n_channels = self.features.shape[0]
         y, z, a, factors = self._forward(fitted, slow=self.dt_s is not None)
-        design = factors.prod(axis=2)
+        design = _product(factors)
         solution, *_ = np.linalg.lstsq(design[rows], self.scaled[rows], rcond=None)
         residual = design[rows] @ solution - self.scaled[rows]
         scale = 2.0 / residual.size
@@ -462,7 +475,7 @@ class _WeightFit:
         grad_design[rows] = scale * residual @ solution.T  # ∂f/∂D, (n, terms)
         grad_v = np.zeros((len(y), n_channels + 1))
         for j in range(self.powers.shape[1]):  # each factor of each monomial in turn
-            others = np.prod(np.delete(factors, j, axis=2), axis=2)
+            others = _product(factors, skip=j)
             contribution = grad_design * others
             for c in range(n_channels):
                 grad_v[:, c] += contribution[:, self.powers[:, j] == c].sum(axis=1)

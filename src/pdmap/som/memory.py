@@ -29,6 +29,8 @@ held-out runs (or halves of one run) show hysteresis or creep
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -60,7 +62,39 @@ def fit(
     order, one run per ``series`` id, each from the vented robot) and the offsets u − p
     ``(n, d)`` it gives every row (zero outside ``inputs``), or None for the identity
     (always for fewer rows than :data:`pdmap.prandtl_ishlinskii.MIN_ROWS`: too few to tell
-    hysteresis from noise)."""
+    hysteresis from noise).
+
+    The last few fits are kept (:data:`KEPT_FITS`), keyed by the bytes of everything
+    they depend on: maps of several lattices trained on the same babbling (notebooks 05
+    and 08) fit their memory once.
+    """
+    data = np.ascontiguousarray(data, dtype=float)
+    key = _fit_key(data, inputs, series, sample_interval_s)
+    if key not in _FITTED:
+        while len(_FITTED) >= KEPT_FITS:
+            _FITTED.pop(next(iter(_FITTED)))
+        _FITTED[key] = _fit(data, inputs, series, sample_interval_s)
+    compensation, offsets = _FITTED[key]
+    return compensation, None if offsets is None else offsets.copy()
+
+
+#: How many fits :func:`fit` keeps (each is a small set of weights and one array of offsets).
+KEPT_FITS = 4
+_FITTED: dict[str, tuple] = {}
+
+
+def _fit_key(data: NDArray, inputs: tuple[int, ...], series, sample_interval_s: float) -> str:
+    digest = hashlib.sha1(data.tobytes())
+    digest.update(repr((data.shape, tuple(inputs), float(sample_interval_s))).encode())
+    if series is not None:
+        series = np.ascontiguousarray(series)
+        digest.update(f"{series.dtype}{series.shape}".encode() + series.tobytes())
+    return digest.hexdigest()
+
+
+def _fit(
+    data: NDArray, inputs: tuple[int, ...], series: ArrayLike | None, sample_interval_s: float
+) -> tuple[prandtl_ishlinskii.PressureCompensation, NDArray[np.float64] | None]:
     others = [c for c in range(data.shape[1]) if c not in inputs]
     if len(data) < prandtl_ishlinskii.MIN_ROWS:
         identity = prandtl_ishlinskii.PrandtlIshlinskii((0.0,), (1.0,))
