@@ -20,6 +20,8 @@ def test_stages_keep_dependencies_in_order_and_run_the_rest_together():
     assert position["02"] < position["03"] < position["04"] == position["05"] == position["07"]
     just_two = notebooks.stages([nb for nb in every if nb.name[:2] in ("05", "03")])
     assert [[nb.name[:2] for nb in stage] for stage in just_two] == [["03"], ["05"]]
+    # the longest of a stage start first, the rest in their order
+    assert [nb.name[:2] for nb in grouped[-1]] == ["05", "09", "08", "06", "04", "07"]
 
 
 def test_runner_refuses_no_jobs(capsys):

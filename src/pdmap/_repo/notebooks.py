@@ -29,6 +29,10 @@ NOTEBOOK_DIR = paths.ROOT / "notebooks"
 #: What may run at the same time, by number: 02 writes the dataset 03 trains on, and 03
 #: saves the maps 04-07 load; the notebooks of one stage only read what earlier stages wrote.
 STAGES = (("00", "01", "02"), ("03",), ("04", "05", "06", "07", "08", "09"))
+#: Within a stage the longest notebooks start first (at their defaults on two cores: 05 about
+#: 250 s, 09 110 s, 08 95 s, 06 35 s, the others 15 s or less), so that no long one starts
+#: last and runs alone while the other cores wait.
+LONGEST_FIRST = ("05", "09", "08", "06")
 
 
 def ipc_kernel_manager():
@@ -124,9 +128,16 @@ def run(
 
 
 def stages(chosen: list[Path]) -> list[list[Path]]:
-    """``chosen`` notebooks grouped by :data:`STAGES`, in order; a number no stage names
-    runs alone, after the rest."""
-    grouped = [[nb for nb in chosen if nb.name[:2] in stage] for stage in STAGES]
+    """``chosen`` notebooks grouped by :data:`STAGES`, in order, each stage's
+    :data:`LONGEST_FIRST` first; a number no stage names runs alone, after the rest."""
+
+    def first(nb: Path) -> int:
+        number = nb.name[:2]
+        return LONGEST_FIRST.index(number) if number in LONGEST_FIRST else len(LONGEST_FIRST)
+
+    grouped = [
+        sorted((nb for nb in chosen if nb.name[:2] in stage), key=first) for stage in STAGES
+    ]
     staged = {nb for group in grouped for nb in group}
     return [group for group in grouped if group] + [[nb] for nb in chosen if nb not in staged]
 
