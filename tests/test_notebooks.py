@@ -74,6 +74,8 @@ SMALL = {
         "drawn_targets": 4,
         "n_free": 1,
         "control_targets": 2,
+        "lag_spacings": [4],
+        "lag_counts": [1, 2],
         "workers": 1,
     },
 }
