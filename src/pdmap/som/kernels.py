@@ -8,7 +8,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
@@ -28,6 +30,8 @@ GRID_SHARE = 0.25
 TIE_PROBE = 3
 #: Distances are searched for their minimum block by block (vectorised), then within one block.
 _BLOCK = 64
+#: The largest int64: no float64's bits exceed it, so a row's minimum is one of its distances.
+_MAX_BITS = 0x7FFFFFFFFFFFFFFF
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -77,32 +81,54 @@ def _first_minimum(bits: NDArray, block_min: NDArray) -> int:
     return winner
 
 
-@njit(cache=True, fastmath=_FAST)
-def _pull(weights_t, cols, x, h_row, h_span, i0, i1, j0, j1) -> None:
-    """w^j ← w^j - γ h^ij (w^j - x) over the lattice rectangle [i0, i1) x [j0, j1).
+@intrinsic
+def _bits(_typingctx, value):
+    """The int64 bit pattern of a float64 (for non-negative values, ordered as the values)."""
+    if value != types.float64:
+        return None
 
-    ``h_row`` already carries γ; ``h_span`` is the column factor over [j0, j1).
+    def codegen(_context, builder, _signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return types.int64(types.float64), codegen
+
+
+@njit(cache=True, fastmath=_FAST, inline="always")
+def _first_of_rows(weights_t, cols, y, row_min, row_dist) -> int:
+    """Equation 5's argmin from the lattice rows' smallest distances to y (ties to the lowest index).
+
+    ``row_min`` holds them as int64 bits (:func:`_bits`). The first row of the
+    smallest, whose distances are computed again as :func:`online_epoch`
+    computes them (so to the same bits), then that row's first smallest.
     """
     dim = weights_t.shape[0]
+    best = row_min[0]
+    for i in range(1, row_min.size):
+        best = min(best, row_min[i])
+    first = 0
+    while row_min[first] != best:
+        first += 1
+    lo = max(0, first * cols)
     if dim == 4:
-        a0, a1, a2, a3 = x[0], x[1], x[2], x[3]
-        for i in range(i0, i1):
-            lo, hi = i * cols + j0, i * cols + j1
-            s0, s1 = weights_t[0, lo:hi], weights_t[1, lo:hi]
-            s2, s3 = weights_t[2, lo:hi], weights_t[3, lo:hi]
-            for j in range(s0.size):
-                g = h_row[i] * h_span[j]
-                s0[j] -= g * (s0[j] - a0)
-                s1[j] -= g * (s1[j] - a1)
-                s2[j] -= g * (s2[j] - a2)
-                s3[j] -= g * (s3[j] - a3)
-        return
-    for f in range(dim):
-        xf = x[f]
-        for i in range(i0, i1):
-            span = weights_t[f, i * cols + j0 : i * cols + j1]
-            for j in range(span.size):
-                span[j] -= h_row[i] * h_span[j] * (span[j] - xf)
+        b0, b1, b2, b3 = y[0], y[1], y[2], y[3]
+        for j in range(cols):
+            t0, t1 = weights_t[0, lo + j] - b0, weights_t[1, lo + j] - b1
+            t2, t3 = weights_t[2, lo + j] - b2, weights_t[3, lo + j] - b3
+            row_dist[j] = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3
+    else:
+        for f in range(dim):
+            wf, yf = weights_t[f, lo : lo + cols], y[f]
+            for j in range(cols):
+                t = wf[j] - yf
+                row_dist[j] = t * t if f == 0 else row_dist[j] + t * t
+    bits = row_dist.view(np.int64)
+    smallest = bits[0]
+    for j in range(1, cols):
+        smallest = min(smallest, bits[j])
+    j = 0
+    while bits[j] != smallest:
+        j += 1
+    return lo + j
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -127,19 +153,78 @@ def online_epoch(
     out to NEIGHBOURHOOD_CUTOFF_SIGMAS; w^j ← w^j - γ_t h^ij (w^j - x^k)
     (eq. 7); then σ_{t+1} = σ_t - (σ_t - σ̃)/η and γ_{t+1} = γ_t - (γ_t - γ̃)/η
     (eq. 8). Returns (σ, γ) after the last update.
+
+    Each update is one sweep over the codebook, lattice row after row: the row
+    is pulled towards x^k (eq. 7) and, while in cache, measured against the
+    next sample, keeping its smallest distance for the next winner
+    (:func:`_first_of_rows`). Outside the rectangle's columns h is zero, and
+    w - 0 (w - x) = w leaves the weights exactly as they are, so that each row
+    is one loop. The epoch runs on a copy aligned for vector loads and stores.
     """
-    n_nodes = weights_t.shape[1]
+    dim, n_nodes = weights_t.shape
     rows = n_nodes // cols
-    dist = np.empty(n_nodes)
-    bits = dist.view(np.int64)
-    block_min = np.empty((n_nodes + _BLOCK - 1) // _BLOCK, dtype=np.int64)
+    if order.size == 0:
+        return sigma, gamma
+    codebook = weights_t
+    weights_t = np.empty((dim, n_nodes))
+    weights_t[:] = codebook
+    row_min = np.empty(rows, dtype=np.int64)
+    row_dist = np.empty(cols)
+    bits = row_dist.view(np.int64)
     h_row = np.empty(rows)
     h_col = np.empty(cols)
     h_offset = np.empty(max(rows, cols))
-    for k in order:
-        x = data[k]
-        _squared_distances(weights_t, x, dist)
-        winner = _first_minimum(bits, block_min)
+    i0 = i1 = 0  # no pull before the first sample's distances
+    x = data[order[0]]
+    for step in range(order.size + 1):
+        # the pull of x on rows [i0, i1) and the distances to the next sample y (after the
+        # last sample, to itself), as each row's smallest: eq. 7, then eq. 5
+        y = data[order[min(step, order.size - 1)]]
+        if dim == 4:  # the paper's x^k = [p1, p23, λ, κ]
+            a0, a1, a2, a3 = x[0], x[1], x[2], x[3]
+            b0, b1, b2, b3 = y[0], y[1], y[2], y[3]
+            for i in range(rows):
+                lo = max(0, i * cols)  # known non-negative: node indices need no wraparound
+                m = _MAX_BITS
+                if i0 <= i < i1:
+                    g_row = h_row[i]
+                    for j in range(cols):
+                        n = lo + j
+                        g = g_row * h_col[j]
+                        v0 = weights_t[0, n] - g * (weights_t[0, n] - a0)
+                        v1 = weights_t[1, n] - g * (weights_t[1, n] - a1)
+                        v2 = weights_t[2, n] - g * (weights_t[2, n] - a2)
+                        v3 = weights_t[3, n] - g * (weights_t[3, n] - a3)
+                        weights_t[0, n], weights_t[1, n] = v0, v1
+                        weights_t[2, n], weights_t[3, n] = v2, v3
+                        t0, t1, t2, t3 = v0 - b0, v1 - b1, v2 - b2, v3 - b3
+                        m = min(m, _bits(((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3))
+                else:
+                    for j in range(cols):
+                        n = lo + j
+                        t0, t1 = weights_t[0, n] - b0, weights_t[1, n] - b1
+                        t2, t3 = weights_t[2, n] - b2, weights_t[3, n] - b3
+                        m = min(m, _bits(((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3))
+                row_min[i] = m
+        else:
+            for i in range(rows):
+                lo = max(0, i * cols)
+                pulled = i0 <= i < i1
+                for f in range(dim):
+                    wf, xf, yf = weights_t[f, lo : lo + cols], x[f], y[f]
+                    for j in range(cols):
+                        if pulled:  # (h_row h_col) (w - x), the order of d ≠ 4's pull
+                            wf[j] -= h_row[i] * h_col[j] * (wf[j] - xf)
+                        t = wf[j] - yf
+                        row_dist[j] = t * t if f == 0 else row_dist[j] + t * t
+                m = _MAX_BITS
+                for j in range(cols):
+                    m = min(m, bits[j])
+                row_min[i] = m
+        if step == order.size:
+            break
+        x = y
+        winner = _first_of_rows(weights_t, cols, x, row_min, row_dist)
         bi, bj = winner // cols, winner % cols
         two_sigma_sq = 2.0 * sigma * sigma
         reach = int(NEIGHBOURHOOD_CUTOFF_SIGMAS * sigma) + 1
@@ -150,11 +235,12 @@ def online_epoch(
             h_offset[offset] = math.exp(-(offset**2) / two_sigma_sq)
         for i in range(i0, i1):
             h_row[i] = h_offset[abs(i - bi)] * gamma
+        h_col[:] = 0.0  # outside [j0, j1): no pull
         for j in range(j0, j1):
             h_col[j] = h_offset[abs(j - bj)]
-        _pull(weights_t, cols, x, h_row, h_col[j0:j1], i0, i1, j0, j1)
         sigma = sigma - (sigma - sigma_final) / eta
         gamma = gamma - (gamma - gamma_final) / eta
+    codebook[:] = weights_t
     return sigma, gamma
 
 
