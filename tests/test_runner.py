@@ -87,6 +87,10 @@ def test_the_cores_are_shared_out_among_the_kernels_blas_threads():
     assert notebooks.blas_threads(jobs=1, cores=2) == 2
     assert notebooks.blas_threads(jobs=3, cores=8) == 2
     assert notebooks.blas_threads(jobs=4, cores=2) == 1  # never none
+    with pytest.raises(ValueError, match="jobs must be at least 1"):
+        notebooks.blas_threads(jobs=0, cores=2)
+    with pytest.raises(ValueError, match="at least 1 BLAS thread"), notebooks.kernel_environment(0):
+        pass
 
 
 def test_a_kernel_runs_on_the_blas_threads_it_is_given(tmp_path):

@@ -53,6 +53,9 @@ def test_bad_settings_are_refused_by_name():
         RbfSystem(x, y, "gaussian")
     with pytest.raises(ValueError, match="at least 6 points"):
         RbfSystem(x[:4], y[:4], "quintic")
+    y[3, 1] = np.nan
+    with pytest.raises(ValueError, match="row 3 is not finite"):
+        RbfSystem(x, y, "cubic")
 
 
 @pytest.mark.parametrize("baseline", [evaluation.RBF, evaluation.KNN], ids=["RBF", "KNN"])

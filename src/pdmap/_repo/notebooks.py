@@ -68,6 +68,8 @@ def blas_threads(jobs: int, cores: int | None = None) -> int:
     machine's): the cores shared out, at least one. BLAS threads that outnumber the cores
     spin against each other: notebook 09's experiment took 106 s beside another job with
     two threads on two cores, 31 s with one."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {jobs}")
     return max(1, (cores or os.cpu_count() or 1) // jobs)
 
 
@@ -75,6 +77,8 @@ def blas_threads(jobs: int, cores: int | None = None) -> int:
 def kernel_environment(threads: int | None):
     """Within the block, kernels started from this process use ``threads`` BLAS threads
     (None: as the environment says); the environment is restored after it."""
+    if threads is not None and threads < 1:
+        raise ValueError(f"a kernel needs at least 1 BLAS thread, got {threads}")
     saved = {name: os.environ.get(name) for name in BLAS_THREAD_VARIABLES}
     if threads is not None:
         os.environ.update({name: str(threads) for name in BLAS_THREAD_VARIABLES})

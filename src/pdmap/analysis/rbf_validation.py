@@ -66,6 +66,10 @@ class RbfSystem:
             epsilon = 1.0
         self.points = np.asarray(points, dtype=float)
         self.values = np.asarray(values, dtype=float).reshape(len(self.points), -1)
+        finite = np.isfinite(self.points).all(axis=1) & np.isfinite(self.values).all(axis=1)
+        if not finite.all():
+            row = int(np.argmin(finite))
+            raise ValueError(f"RBF training row {row} is not finite: {self.points[row]}, {self.values[row]}")
         self.phi, self.epsilon = KERNELS[kernel], float(epsilon)
         self.powers = monomial_powers(self.points.shape[1], DEGREES[kernel])
         low, high = self.points.min(axis=0), self.points.max(axis=0)
