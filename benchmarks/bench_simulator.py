@@ -72,13 +72,16 @@ def rig_sample(n_samples: int = 200) -> None:
             t4 = time.perf_counter()
             for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
                 parts[key].append(dt)
-    # the mean is what a babbling run costs; the median leaves out the samples another
+    # the first sample also draws the camera noise's banks (once a run); the mean of the
+    # others is what each further sample costs, the median leaves out the samples another
     # process on the machine interrupted
     totals = np.sum(list(parts.values()), axis=0)
-    print("| one babbling sample of the simulated rig, 640x480 | mean ms | median ms |")
+    print(f"first sample, with the noise banks drawn once a run: {1e3 * totals[0]:.1f} ms")
+    print()
+    print("| one babbling sample of the simulated rig, 640x480 (samples 2-200) | mean ms | median ms |")
     print("|---|---|---|")
     for key, spent in (*parts.items(), ("**in all**", totals)):
-        print(f"| {key} | {1e3 * np.mean(spent):.2f} | {1e3 * np.median(spent):.2f} |")
+        print(f"| {key} | {1e3 * np.mean(spent[1:]):.2f} | {1e3 * np.median(spent[1:]):.2f} |")
 
 
 if __name__ == "__main__":
