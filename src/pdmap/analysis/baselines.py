@@ -134,10 +134,11 @@ def _polynomial(
     else:
         coefficients = solved if design.primal else design.centred.T @ solved
     intercept = design.y_mean - design.x_mean @ coefficients
+    monomials = design.monomials  # not the design: the cross-validation keeps every predictor
 
     def predict(rows: NDArray) -> NDArray:
         with _checked_once():
-            return design.monomials.transform(rows) @ coefficients + intercept
+            return monomials.transform(rows) @ coefficients + intercept
 
     return predict, ""
 

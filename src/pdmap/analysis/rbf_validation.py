@@ -25,7 +25,9 @@ the tuned RBF's final fit is SciPy's own.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
+from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
@@ -54,8 +56,33 @@ def monomial_powers(ndim: int, degree: int) -> NDArray[np.int64]:
     return np.array(sorted(powers, key=lambda p: (sum(p), [-e for e in p])), dtype=np.int64)
 
 
+@dataclass(frozen=True)
+class KernelRows:
+    """The rows [φ(ε ‖x − y_1‖) … φ(ε ‖x − y_n‖), p_1(x) … p_m(x)] of queries x: what
+    the interpolant's coefficients multiply (small: the points and the monomials' scaling)."""
+
+    points: NDArray  # the training points y_i
+    phi: Callable[[NDArray], NDArray]
+    epsilon: float
+    powers: NDArray  # (m, d) exponents of the monomials
+    shift: NDArray
+    scale: NDArray
+
+    def monomials(self, x: NDArray) -> NDArray:
+        scaled = (x - self.shift) / self.scale
+        return np.prod(scaled[:, None, :] ** self.powers[None], axis=2)
+
+    def __call__(self, x: NDArray) -> NDArray:
+        distances = cdist(x * self.epsilon, self.points * self.epsilon)
+        return np.hstack([self.phi(distances), self.monomials(x)])
+
+
 class RbfSystem:
-    """One training set's RBF system for one kernel and ε, reduced for any smoothing."""
+    """One training set's RBF system for one kernel and ε, reduced for any smoothing.
+
+    Its predictors keep only the coefficients and the small :class:`KernelRows`; the
+    reduced system (about 8 n² bytes) lives as long as the system itself.
+    """
 
     def __init__(self, points: NDArray, values: NDArray, kernel: str, epsilon: float | None = None):
         if kernel not in KERNELS:
@@ -70,24 +97,26 @@ class RbfSystem:
         if not finite.all():
             row = int(np.argmin(finite))
             raise ValueError(f"RBF training row {row} is not finite: {self.points[row]}, {self.values[row]}")
-        self.phi, self.epsilon = KERNELS[kernel], float(epsilon)
-        self.powers = monomial_powers(self.points.shape[1], DEGREES[kernel])
         low, high = self.points.min(axis=0), self.points.max(axis=0)
-        self.shift, self.scale = (high + low) / 2, np.where(high > low, (high - low) / 2, 1.0)
-        m = len(self.powers)
+        self.rows = KernelRows(
+            self.points,
+            KERNELS[kernel],
+            float(epsilon),
+            monomial_powers(self.points.shape[1], DEGREES[kernel]),
+            (high + low) / 2,
+            np.where(high > low, (high - low) / 2, 1.0),
+        )
+        m = len(self.rows.powers)
         if m > len(self.points):
             raise ValueError(f"at least {m} points are needed for the {kernel} kernel's monomials")
-        kernel_matrix = self.phi(cdist(self.points * self.epsilon, self.points * self.epsilon))
-        factored, self.tau = qr(self._monomials(self.points), mode="raw")[0]
+        scaled = self.points * self.rows.epsilon
+        kernel_matrix = self.rows.phi(cdist(scaled, scaled))
+        factored, self.tau = qr(self.rows.monomials(self.points), mode="raw")[0]
         self.reflectors, self.r = factored, np.triu(factored[:m])
         reduced = self._apply_q(self._apply_q(kernel_matrix, "L", "T"), "R", "N")
         self.s22, self.s12 = reduced[m:, m:], reduced[:m, m:]
         self.c = self._apply_q(self.values, "L", "T")
         self._query: tuple[bytes, NDArray] | None = None
-
-    def _monomials(self, x: NDArray) -> NDArray:
-        scaled = (x - self.shift) / self.scale
-        return np.prod(scaled[:, None, :] ** self.powers[None], axis=2)
 
     def _apply_q(self, c: NDArray, side: str, trans: str) -> NDArray:
         """Q c, Qᵀ c (``side`` "L") or c Q (``side`` "R", ``trans`` "N") by LAPACK's dormqr."""
@@ -105,7 +134,7 @@ class RbfSystem:
 
     def coefficients(self, smoothing: float) -> tuple[NDArray, NDArray]:
         """(a, b): the kernel and monomial coefficients for ``smoothing``."""
-        m = len(self.powers)
+        m = len(self.rows.powers)
         try:
             factor = cho_factor(
                 self._reduced(smoothing), lower=True, overwrite_a=True, check_finite=False
@@ -118,16 +147,20 @@ class RbfSystem:
         return a, b
 
     def predictor(self, smoothing: float) -> Callable[[NDArray], NDArray]:
-        """f(x) for ``smoothing``, ``(n, outputs)``; the last query's kernel rows are kept (the
-        cross-validation asks every smoothing for the same held-out rows)."""
-        a, b = self.coefficients(smoothing)
+        """f(x) for ``smoothing``, ``(n, outputs)``. While the system lives, the last query's
+        rows are kept with it (the cross-validation asks every smoothing for the same
+        held-out rows); the predictor holds the system only weakly."""
+        coefficients = np.vstack(self.coefficients(smoothing))
+        rows, system = self.rows, weakref.ref(self)
 
         def predict(x: NDArray) -> NDArray:
             x = np.ascontiguousarray(x, dtype=float)
             key = x.tobytes() + bytes(str(x.shape), "ascii")
-            if self._query is None or self._query[0] != key:
-                rows = self.phi(cdist(x * self.epsilon, self.points * self.epsilon))
-                self._query = (key, np.hstack([rows, self._monomials(x)]))
-            return self._query[1] @ np.vstack([a, b])
+            owner = system()
+            if owner is None:
+                return rows(x) @ coefficients
+            if owner._query is None or owner._query[0] != key:
+                owner._query = (key, rows(x))
+            return owner._query[1] @ coefficients
 
         return predict
