@@ -8,6 +8,7 @@ import pytest
 from pdmap import SOM
 from pdmap.acquisition.schema import PLANAR
 from pdmap.analysis.robots import UnseenRobot, held_out_targets, measured, simulate_babbling
+from pdmap.kept import Kept
 from pdmap.physics.dynamics import Dynamics
 from pdmap.physics.robot import SimulatedSegment
 from pdmap.som import memory
@@ -183,7 +184,7 @@ def test_a_memory_fitted_to_the_same_rows_again_is_the_kept_one(hysteretic, monk
         fitted.append(args[2])
         return real(*args)
 
-    monkeypatch.setattr(memory, "_FITTED", {})
+    monkeypatch.setattr(memory, "_FITTED", Kept(4))
     monkeypatch.setattr(memory, "_fit", counted)
     first, offsets = memory.fit(X, (0, 1))
     offsets[:] = 0.0  # a caller's change to its offsets is not the next caller's
@@ -194,5 +195,6 @@ def test_a_memory_fitted_to_the_same_rows_again_is_the_kept_one(hysteretic, monk
     memory.fit(X, (0, 1), series=np.repeat([0, 1], [len(X) // 2, len(X) - len(X) // 2]))
     memory.fit(X, (0, 1), sample_interval_s=0.5)
     assert len(fitted) == 3  # two runs, or another interval: fitted anew
-    # and the map trained twice on it reads out the same compensation
-    assert SOM(8, 8, seed=0).fit(X, feature_names=list(PLANAR.names)).compensation_ == first
+    # a map trained on the same rows takes the kept fit, not a new one
+    assert SOM(8, 8, seed=0).fit(X, feature_names=list(PLANAR.names)).compensation_ is first
+    assert len(fitted) == 3

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from pdmap.acquisition.schema import PLANAR
 from pdmap.analysis.metrics import training_span
 from pdmap.analysis.tuning import Completer, Tuned, cross_validate, setting_key
+from pdmap.kept import Kept
 from pdmap.som import SOM, local_linear, memory
 from pdmap.som.prediction import PREVIOUS_RIDGE
 
@@ -104,7 +105,7 @@ def _rbf_for_validation(
     ε and shared by the grid's smoothings (:mod:`pdmap.analysis.rbf_validation`)."""
     from pdmap.analysis.rbf_validation import RbfSystem
 
-    system = _kept(("rbf", kernel, epsilon), (x, y), lambda: RbfSystem(x, y, kernel, epsilon))
+    system = _KEPT.get(("rbf", kernel, epsilon), (x, y), lambda: RbfSystem(x, y, kernel, epsilon))
     return system.predictor(smoothing), ""
 
 
@@ -120,7 +121,7 @@ def _polynomial(
     solver does): with Φ the monomials and both Φ and y centred on their means,
     w = (ΦᵀΦ + α I)⁻¹ Φᵀy, or w = Φᵀ(ΦΦᵀ + α I)⁻¹ y where there are more monomials than
     samples. The products are formed once per training set and degree (:func:`_design`,
-    :func:`_kept`): the grid's ridges share them."""
+    :data:`_KEPT`): the grid's ridges share them."""
     from scipy.linalg import LinAlgError, solve
 
     design = _design(x, y, degree)
@@ -173,31 +174,12 @@ def _design(x: NDArray, y: NDArray, degree: int) -> _Design:
         moment = centred.T @ y_centred if primal else y_centred
         return _Design(monomials, x_mean, y_mean, centred, y_centred, primal, gram, moment)
 
-    return _kept(("polynomial", degree), (x, y), make)
+    return _KEPT.get(("polynomial", degree), (x, y), make)
 
 
-#: What :func:`_kept` keeps: the products of the last few training sets (a grid's settings
-#: go through the folds one setting after another, then the whole set).
-_KEPT: dict[tuple, object] = {}
-_KEEP = 6
-
-
-def _kept(setting: tuple, arrays: tuple[NDArray, ...], make: Callable[[], object]) -> object:
-    """``make()``, computed once for ``setting`` and the bytes of ``arrays`` and kept for
-    the next settings of a grid that share it (the oldest of :data:`_KEEP` is dropped)."""
-    import hashlib
-
-    digest = hashlib.sha1()
-    for array in arrays:
-        contiguous = np.ascontiguousarray(array, dtype=float)
-        digest.update(str(contiguous.shape).encode())
-        digest.update(contiguous.tobytes())
-    key = (*setting, digest.hexdigest())
-    if key not in _KEPT:
-        while len(_KEPT) >= _KEEP:
-            _KEPT.pop(next(iter(_KEPT)))
-        _KEPT[key] = make()
-    return _KEPT[key]
+#: The products of the last few training sets (a grid's settings go through the folds one
+#: setting after another, then the whole set): five folds and the whole set.
+_KEPT = Kept(6)
 
 
 def _knn(x: NDArray, y: NDArray, seed: int, k: int, weights: str) -> tuple[Callable, str]:  # noqa: ARG001
@@ -221,7 +203,7 @@ def _knn_for_validation(
 ) -> tuple[Callable, str]:
     """:func:`_knn`'s prediction from the :data:`KNN_COUNTS`' largest neighbourhoods, searched
     once per training set and query and shared by every k and weighting of the grid."""
-    return _kept(("knn",), (x, y), lambda: _Neighbours(x, y)).predictor(k, weights), ""
+    return _KEPT.get(("knn",), (x, y), lambda: _Neighbours(x, y)).predictor(k, weights), ""
 
 
 class _Neighbours:

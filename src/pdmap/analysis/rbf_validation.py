@@ -91,31 +91,31 @@ class RbfSystem:
             if kernel not in SCALE_INVARIANT:
                 raise ValueError(f"the {kernel} kernel needs an epsilon")
             epsilon = 1.0
-        self.points = np.asarray(points, dtype=float)
-        self.values = np.asarray(values, dtype=float).reshape(len(self.points), -1)
-        finite = np.isfinite(self.points).all(axis=1) & np.isfinite(self.values).all(axis=1)
+        points = np.asarray(points, dtype=float)
+        values = np.asarray(values, dtype=float).reshape(len(points), -1)
+        finite = np.isfinite(points).all(axis=1) & np.isfinite(values).all(axis=1)
         if not finite.all():
             row = int(np.argmin(finite))
-            raise ValueError(f"RBF training row {row} is not finite: {self.points[row]}, {self.values[row]}")
-        low, high = self.points.min(axis=0), self.points.max(axis=0)
+            raise ValueError(f"RBF training row {row} is not finite: {points[row]}, {values[row]}")
+        low, high = points.min(axis=0), points.max(axis=0)
         self.rows = KernelRows(
-            self.points,
+            points,
             KERNELS[kernel],
             float(epsilon),
-            monomial_powers(self.points.shape[1], DEGREES[kernel]),
+            monomial_powers(points.shape[1], DEGREES[kernel]),
             (high + low) / 2,
             np.where(high > low, (high - low) / 2, 1.0),
         )
         m = len(self.rows.powers)
-        if m > len(self.points):
+        if m > len(points):
             raise ValueError(f"at least {m} points are needed for the {kernel} kernel's monomials")
-        scaled = self.points * self.rows.epsilon
+        scaled = points * self.rows.epsilon
         kernel_matrix = self.rows.phi(cdist(scaled, scaled))
-        factored, self.tau = qr(self.rows.monomials(self.points), mode="raw")[0]
+        factored, self.tau = qr(self.rows.monomials(points), mode="raw")[0]
         self.reflectors, self.r = factored, np.triu(factored[:m])
         reduced = self._apply_q(self._apply_q(kernel_matrix, "L", "T"), "R", "N")
         self.s22, self.s12 = reduced[m:, m:], reduced[:m, m:]
-        self.c = self._apply_q(self.values, "L", "T")
+        self.c = self._apply_q(values, "L", "T")
         self._query: tuple[bytes, NDArray] | None = None
 
     def _apply_q(self, c: NDArray, side: str, trans: str) -> NDArray:

@@ -29,13 +29,12 @@ held-out runs (or halves of one run) show hysteresis or creep
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap import prandtl_ishlinskii
 from pdmap.acquisition.schema import Schema
+from pdmap.kept import Kept
 from pdmap.som.smoothing import node_counts
 
 #: The sample interval the creep's time constant is counted in when ``fit`` is not told
@@ -64,32 +63,22 @@ def fit(
     (always for fewer rows than :data:`pdmap.prandtl_ishlinskii.MIN_ROWS`: too few to tell
     hysteresis from noise).
 
-    The last few fits are kept (:data:`KEPT_FITS`), keyed by the bytes of everything
+    The last few fits are kept (:data:`_FITTED`), keyed by the bytes of everything
     they depend on: maps of several lattices trained on the same babbling (notebooks 05
     and 08) fit their memory once.
     """
-    data = np.ascontiguousarray(data, dtype=float)
-    key = _fit_key(data, inputs, series, sample_interval_s)
-    if key not in _FITTED:
-        while len(_FITTED) >= KEPT_FITS:
-            _FITTED.pop(next(iter(_FITTED)))
-        _FITTED[key] = _fit(data, inputs, series, sample_interval_s)
-    compensation, offsets = _FITTED[key]
+    data = np.asarray(data, dtype=float)
+    series_bytes = () if series is None else (np.asarray(series),)
+    compensation, offsets = _FITTED.get(
+        (tuple(inputs), float(sample_interval_s), series is None),
+        (data, *series_bytes),
+        lambda: _fit(data, inputs, series, sample_interval_s),
+    )
     return compensation, None if offsets is None else offsets.copy()
 
 
-#: How many fits :func:`fit` keeps (each is a small set of weights and one array of offsets).
-KEPT_FITS = 4
-_FITTED: dict[str, tuple] = {}
-
-
-def _fit_key(data: NDArray, inputs: tuple[int, ...], series, sample_interval_s: float) -> str:
-    digest = hashlib.sha1(data.tobytes())
-    digest.update(repr((data.shape, tuple(inputs), float(sample_interval_s))).encode())
-    if series is not None:
-        series = np.ascontiguousarray(series)
-        digest.update(f"{series.dtype}{series.shape}".encode() + series.tobytes())
-    return digest.hexdigest()
+#: The fits :func:`fit` keeps (each a small set of weights and one array of offsets).
+_FITTED = Kept(4)
 
 
 def _fit(

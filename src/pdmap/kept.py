@@ -1,0 +1,46 @@
+"""The last few results of a computation, kept in memory and keyed by its inputs' bytes.
+
+For pure computations asked again with the same inputs within one process: the
+tuned baselines' cross-validation (a grid's settings share one fold's products)
+and the read-out's memory (maps of several lattices on one babbling). A result is
+returned as stored, so it must not be changed by the caller.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+T = TypeVar("T")
+
+
+class Kept:
+    """At most ``size`` results; the oldest is dropped to keep a new one."""
+
+    def __init__(self, size: int) -> None:
+        if size < 1:
+            raise ValueError(f"size must be at least 1, got {size}")
+        self.size = size
+        self._results: dict[tuple, object] = {}
+
+    def get(self, setting: tuple, arrays: tuple[ArrayLike, ...], make: Callable[[], T]) -> T:
+        """``make()``, computed once for ``setting`` (hashable) and the bytes, types and
+        shapes of ``arrays``, and returned as kept the next time they are asked."""
+        digest = hashlib.sha1()
+        for array in arrays:
+            contiguous = np.ascontiguousarray(array)
+            digest.update(f"{contiguous.dtype}{contiguous.shape}".encode())
+            digest.update(contiguous.tobytes())
+        key = (*setting, digest.hexdigest())
+        if key not in self._results:
+            while len(self._results) >= self.size:
+                self._results.pop(next(iter(self._results)))
+            self._results[key] = make()
+        return self._results[key]
+
+    def clear(self) -> None:
+        self._results.clear()
