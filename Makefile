@@ -52,7 +52,8 @@ docs: $(STAMP)
 	@echo "the site: build/docs/html/index.html"
 
 lab: $(STAMP)
-	env -u MPLBACKEND $(BIN)/jupyter lab --notebook-dir=notebooks  # figures inline, not Agg
+	# figures inline, not Agg; the arithmetic of make reproduce (pdmap/_repo/arithmetic.py)
+	env -u MPLBACKEND $$($(BIN)/python -m pdmap._repo.arithmetic) $(BIN)/jupyter lab --notebook-dir=notebooks
 
 clean-venv:
 	rm -rf $(VENV)

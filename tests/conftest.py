@@ -1,8 +1,10 @@
 """Shared test settings (a headless matplotlib backend), the order and grouping of tests
 for ``make test`` (pytest-xdist), and fixtures."""
 
+import importlib.util
 import os
 import shutil
+from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # One BLAS thread in each worker and in each notebook kernel it starts (before numpy loads
@@ -10,6 +12,15 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # spin against each other (pdmap._repo.notebooks.blas_threads).
 for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
+# The arithmetic make reproduce's kernels compute in, here too (pdmap._repo.arithmetic: loaded
+# by its path, since importing pdmap would load numpy before the pins are set).
+_spec = importlib.util.spec_from_file_location(
+    "_arithmetic", Path(__file__).parents[1] / "src" / "pdmap" / "_repo" / "arithmetic.py"
+)
+_arithmetic = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_arithmetic)
+for _name, _value in _arithmetic.pins().items():
+    os.environ.setdefault(_name, _value)
 
 import pytest
 

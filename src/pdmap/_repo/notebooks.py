@@ -5,7 +5,8 @@ its parameters (defaults unless given), its executed copy goes to
 ``results/notebooks/``, and one line per notebook says how long it took.
 Notebooks that do not depend on each other run at the same time
 (:data:`STAGES`), as many as there are cores, and the cores are shared out among
-their kernels' BLAS threads (:data:`BLAS_THREAD_VARIABLES`). The kernel talks to papermill
+their kernels' BLAS threads (:data:`BLAS_THREAD_VARIABLES`). Every kernel computes in the
+same bits on any CPU with AVX2 (:mod:`pdmap._repo.arithmetic`). The kernel talks to papermill
 over IPC sockets rather than TCP: nothing crosses the network, and the kernel
 has no transport warning to print.
 """
@@ -23,7 +24,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from pdmap._repo import paths
+from pdmap._repo import arithmetic, paths
 
 NOTEBOOK_DIR = paths.ROOT / "notebooks"
 #: What may run at the same time, by number: 02 writes the dataset 03 trains on, and 03
@@ -76,10 +77,14 @@ def blas_threads(jobs: int, cores: int | None = None) -> int:
 @contextlib.contextmanager
 def kernel_environment(threads: int | None):
     """Within the block, kernels started from this process use ``threads`` BLAS threads
-    (None: as the environment says); the environment is restored after it."""
+    (None: as the environment says) and the pinned arithmetic of
+    :func:`pdmap._repo.arithmetic.pins` (where the environment sets none of its own); the
+    environment is restored after it."""
     if threads is not None and threads < 1:
         raise ValueError(f"a kernel needs at least 1 BLAS thread, got {threads}")
-    saved = {name: os.environ.get(name) for name in BLAS_THREAD_VARIABLES}
+    pinned = arithmetic.pins()
+    saved = {name: os.environ.get(name) for name in (*BLAS_THREAD_VARIABLES, *pinned)}
+    os.environ.update({name: value for name, value in pinned.items() if name not in os.environ})
     if threads is not None:
         os.environ.update({name: str(threads) for name in BLAS_THREAD_VARIABLES})
     try:
@@ -139,9 +144,7 @@ def stages(chosen: list[Path]) -> list[list[Path]]:
         number = nb.name[:2]
         return LONGEST_FIRST.index(number) if number in LONGEST_FIRST else len(LONGEST_FIRST)
 
-    grouped = [
-        sorted((nb for nb in chosen if nb.name[:2] in stage), key=first) for stage in STAGES
-    ]
+    grouped = [sorted((nb for nb in chosen if nb.name[:2] in stage), key=first) for stage in STAGES]
     staged = {nb for group in grouped for nb in group}
     return [group for group in grouped if group] + [[nb] for nb in chosen if nb not in staged]
 

@@ -1,0 +1,68 @@
+"""The same floating-point arithmetic on every x86-64 CPU with AVX2, for ``make reproduce``.
+
+NumPy picks its SIMD loops (exp, log, sums of products) by what the CPU offers,
+OpenBLAS its kernels, numba the instructions it compiles for: on a CPU with
+AVX-512 each takes another order of operations than on one with AVX2. The
+results then differ in their last bits, and some computations amplify them:
+the principal components a map starts from (notebooks 03-09) and the memory's
+fit (an L-BFGS-B search over least squares), whose few-ulp differences the
+map's training turns into other cluster borders (notebook 04) and other
+unseen-robot rows (05, 08, 09). The committed figures and tables were then the
+bits of one machine, and ``make reproduce`` on another left ``git status`` dirty.
+
+:func:`pins` are the switches each library reads at start-up to compute as on an
+AVX2 CPU (x86-64-v3, about every x86 server and laptop since 2015): NumPy's
+AVX-512 loops off, OpenBLAS's Haswell kernels, numba compiling for Haswell.
+Where the CPU lacks AVX2 or FMA, or is not x86, nothing is pinned (forcing
+kernels a CPU cannot run would crash it): such machines compute in their own
+bits. The library versions of ``environment.txt`` matter as much as the CPU.
+
+Standard library only: ``tests/conftest.py`` sets these before NumPy loads.
+"""
+
+from __future__ import annotations
+
+import platform
+from pathlib import Path
+
+#: Each library's switch and its value on a CPU with AVX2 and FMA.
+PINS = {
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
+    "OPENBLAS_CORETYPE": "Haswell",
+    "NUMBA_CPU_NAME": "haswell",
+}
+#: What the pinned code needs of the CPU (``/proc/cpuinfo`` flags).
+NEEDED_FLAGS = frozenset({"avx", "avx2", "fma"})
+
+
+def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
+    """The CPU's feature flags (empty where ``cpuinfo`` cannot be read)."""
+    try:
+        text = Path(cpuinfo).read_text()
+    except OSError:
+        return frozenset()
+    for line in text.splitlines():
+        name, _, value = line.partition(":")
+        if name.strip() == "flags":
+            return frozenset(value.split())
+    return frozenset()
+
+
+def pins(machine: str | None = None, flags: frozenset[str] | None = None) -> dict[str, str]:
+    """The environment that makes this machine (``machine``: ``platform.machine()``,
+    ``flags``: :func:`cpu_flags`) compute as an AVX2 CPU: :data:`PINS` on an x86-64 CPU
+    with :data:`NEEDED_FLAGS`, else nothing."""
+    machine = platform.machine() if machine is None else machine
+    flags = cpu_flags() if flags is None else flags
+    if machine.lower() not in ("x86_64", "amd64") or not flags >= NEEDED_FLAGS:
+        return {}
+    return dict(PINS)
+
+
+def main() -> None:
+    """Print :func:`pins` as ``NAME=value`` words, for ``env`` (``make lab``)."""
+    print(" ".join(f"{name}={value}" for name, value in pins().items()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,66 @@
+"""The arithmetic make reproduce pins (pdmap._repo.arithmetic): on which CPUs, and that a
+notebook kernel computes in it."""
+
+import json
+import os
+import subprocess
+import sys
+
+import nbformat
+
+from pdmap._repo import arithmetic, notebooks
+
+AVX2 = frozenset({"fpu", "sse2", "avx", "avx2", "fma", "bmi2"})
+
+
+def test_an_x86_cpu_with_avx2_and_fma_is_pinned_and_any_other_is_not():
+    assert arithmetic.pins("x86_64", AVX2) == arithmetic.PINS
+    assert arithmetic.pins("AMD64", AVX2 | {"avx512f"}) == arithmetic.PINS  # AVX-512 as AVX2
+    assert arithmetic.pins("x86_64", AVX2 - {"fma"}) == {}  # kernels it cannot run
+    assert arithmetic.pins("x86_64", frozenset()) == {}
+    assert arithmetic.pins("aarch64", AVX2) == {}
+
+
+def test_the_cpu_flags_are_read_from_cpuinfo(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nmodel name\t: Some CPU\nflags\t\t: fpu avx avx2 fma\n\n")
+    assert arithmetic.cpu_flags(cpuinfo) == {"fpu", "avx", "avx2", "fma"}
+    assert arithmetic.cpu_flags(tmp_path / "missing") == frozenset()
+    (tmp_path / "no_flags").write_text("processor\t: 0\n")
+    assert arithmetic.cpu_flags(tmp_path / "no_flags") == frozenset()
+
+
+def test_the_command_prints_words_env_can_take():
+    printed = subprocess.run(
+        [sys.executable, "-m", "pdmap._repo.arithmetic"], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert dict(word.split("=", 1) for word in printed) == arithmetic.pins()
+
+
+def test_a_kernel_started_by_the_runner_computes_in_the_pinned_arithmetic(tmp_path, monkeypatch):
+    pinned = arithmetic.pins()
+    for name in pinned:  # not inherited from the tests' own settings (conftest)
+        monkeypatch.delenv(name, raising=False)
+    notebook = nbformat.v4.new_notebook()
+    notebook.cells = [
+        nbformat.v4.new_code_cell(
+            "import json, os\nimport numpy\n"
+            "from numpy._core._multiarray_umath import __cpu_features__\n"
+            "from threadpoolctl import threadpool_info\n"
+            f"print(json.dumps({{'env': {{k: os.environ.get(k) for k in {list(arithmetic.PINS)}}}, "
+            "'avx512': __cpu_features__['X86_V4'], "
+            "'blas': sorted({i.get('architecture') for i in threadpool_info() if i['user_api'] == 'blas'})}))"
+        )
+    ]
+    nbformat.write(notebook, tmp_path / "pins.ipynb")
+    notebooks.run(tmp_path / "pins.ipynb", tmp_path / "executed.ipynb", timeout_s=60)
+    seen = json.loads(
+        nbformat.read(tmp_path / "executed.ipynb", as_version=4).cells[0].outputs[0]["text"]
+    )
+    assert {k: v for k, v in seen["env"].items() if v is not None} == pinned
+    if pinned:  # NumPy runs no AVX-512 loop, OpenBLAS its Haswell kernels
+        assert seen["avx512"] is False
+        assert seen["blas"] == ["Haswell"]
+    assert all(
+        name not in os.environ for name in pinned
+    )  # the runner's own environment is restored
