@@ -13,6 +13,30 @@ def test_play_operator_by_hand():
     np.testing.assert_allclose(out[:, 1], [0, 0, 1, 2, 2, 2, 1])
 
 
+def _clip_play(x, r, initial):
+    """The play operator as NumPy defines it, one np.clip per sample."""
+    state, out = np.array(initial, dtype=float), np.empty((len(x), len(r)))
+    for t, value in enumerate(x):
+        state = np.clip(state, value - r, value + r)
+        out[t] = state
+    return out
+
+
+@pytest.mark.parametrize("trial", range(40))
+def test_the_compiled_play_has_np_clips_bits_signed_zeros_too(trial):
+    rng = np.random.default_rng(trial)
+    n, m = int(rng.integers(1, 200)), int(rng.integers(1, 12))
+    x = np.round(rng.normal(0, 20, n), int(rng.integers(0, 3)))
+    x[rng.random(n) < 0.3] = 0.0
+    x = -x if trial % 2 else x  # negative zeros among the inputs half the time
+    r = np.abs(np.round(rng.normal(0, 5, m), 1))
+    r[0] = 0.0
+    initial = np.round(rng.normal(0, 10, m)) * (-0.0 if trial % 3 == 0 else 1.0)
+    compiled = pi.play(x, r, initial)
+    assert compiled.tobytes() == _clip_play(x, r, initial).tobytes()
+    assert pi.play(x, r).tobytes() == _clip_play(x, r, np.full(m, x[0])).tobytes()
+
+
 def test_a_single_play_is_a_backlash_with_branches_2r_apart():
     model = pi.PrandtlIshlinskii((0.0, 5.0), (0.0 + 1e-9, 1.0 - 1e-9))
     up = np.linspace(0, 50, 51)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 from threadpoolctl import ThreadpoolController
@@ -62,10 +63,23 @@ def play(
         else _states(initial, len(r), "initial")
     )
     out = np.empty((len(x), len(r)))
-    for t, value in enumerate(x):
-        state = np.clip(state, value - r, value + r)
-        out[t] = state
+    _play_into(x, r, np.array(state, dtype=float), out)
     return out
+
+
+@njit(cache=True)
+def _play_into(x: NDArray, r: NDArray, state: NDArray, out: NDArray) -> None:
+    """out[t] = state = clip(state, x[t] - r, x[t] + r) down ``x``, compiled, with the
+    comparisons of ``np.clip`` (``a > low ? a : low``, then ``a < high ? a : high``, which
+    also decide the sign of a zero): its bits, without a NumPy call per sample."""
+    for t in range(x.shape[0]):
+        value = x[t]
+        for i in range(r.shape[0]):
+            low, high, s = value - r[i], value + r[i], state[i]
+            s = s if s > low else low  # noqa: FURB136 (the comparison decides a zero's sign)
+            s = s if s < high else high  # noqa: FURB136
+            state[i] = s
+            out[t, i] = s
 
 
 @dataclass(frozen=True)
