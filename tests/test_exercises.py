@@ -11,6 +11,7 @@ runs on the foreign arm of ``conftest.foreign_arm_dataset``: a lab's dataset, im
 """
 
 import json
+import os
 import shlex
 from pathlib import Path
 
@@ -92,24 +93,37 @@ def test_every_exercise_writes_to_its_own_folder():
 YOUR_DATASET = "path/to/your_dataset.csv"
 
 
-def run_exercise(notebook: Path, command: str, folder: Path, dataset: Path) -> None:
+def run_exercise(notebook: Path, command: str, folder: Path, dataset: Path, cases: Path) -> None:
     """Run one exercise as written, with the test sizes for what it does not set, its
-    folders moved under ``folder`` (the test leaves /tmp as it was) and ``dataset`` for
-    :data:`YOUR_DATASET`."""
+    folders moved under ``folder`` (the test leaves /tmp as it was), ``dataset`` for
+    :data:`YOUR_DATASET` and ``cases`` for the scored cases the exercises share (as a
+    student's share the repository's ``results/models/05_cases``)."""
     folder.mkdir(parents=True)
     _, _, parameters = parse(command)
     known = pm.inspect_notebook(str(notebook))
     moved = {k: str(folder / Path(v).name) for k, v in parameters.items() if k.endswith("_dir")}
     own = {k: str(dataset) for k, v in parameters.items() if v == YOUR_DATASET}
     small = {k: v for k, v in SMALL[notebook.stem].items() if k in known}
-    notebooks.run(notebook, folder / "executed.ipynb", {**small, **parameters, **moved, **own}, 900)
+    shared = {"cases_dir": str(cases)} if "cases_dir" in known else {}
+    run = {**small, **shared, **parameters, **moved, **own}
+    notebooks.run(notebook, folder / "executed.ipynb", run, 900)
     if not list((folder / Path(parameters["results_dir"]).name / "figures").glob("*.png")):
         raise AssertionError("the exercise wrote no figure")
 
 
+@pytest.fixture(scope="session")
+def exercise_cases(tmp_path_factory) -> Path:
+    """One folder of scored cases for every exercise of the run, on every xdist worker (their
+    temporary folders share a parent): cases are keyed by all they depend on, so an exercise
+    scores only what the others have not (the notebook tests score theirs anew)."""
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "exercise_cases"
+
+
 @pytest.mark.parametrize(("notebook", "command"), COMMANDS, ids=IDS)
-def test_every_exercise_runs(notebook: Path, command: str, tmp_path: Path, request):
+def test_every_exercise_runs(notebook: Path, command: str, tmp_path: Path, request, exercise_cases):
     """Each one as written; a failure names the exercise (the test's id) and papermill the
     cell and its error. The lab's dataset is only built for an exercise that asks for it."""
     dataset = request.getfixturevalue("foreign_arm_dataset") if YOUR_DATASET in command else Path()
-    run_exercise(notebook, command, tmp_path / Path(parse(command)[1]).stem, dataset)
+    folder = tmp_path / Path(parse(command)[1]).stem
+    run_exercise(notebook, command, folder, dataset, exercise_cases)

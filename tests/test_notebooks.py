@@ -97,7 +97,11 @@ def redirected(notebook: Path, tmp_path: Path, **parameters) -> tuple[Path, Path
     """The notebook, where its executed copy goes and its parameters, with its writes
     redirected into tmp_path."""
     known = pm.inspect_notebook(str(notebook))
-    redirect = {"results_dir": tmp_path / "results", "dataset_dir": tmp_path / "processed"}
+    redirect = {
+        "results_dir": tmp_path / "results",
+        "dataset_dir": tmp_path / "processed",
+        "cases_dir": tmp_path / "cases",  # scored anew: a run reuses nothing another one scored
+    }
     parameters = {**{k: str(v) for k, v in redirect.items() if k in known}, **parameters}
     return notebook, tmp_path / notebook.name, parameters
 
@@ -140,6 +144,8 @@ def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
                     f"{first.name} differs between two runs"
                 )
     prefix = notebook.stem[:2]
+    if "cases_dir" in pm.inspect_notebook(str(notebook)):  # its scored cases went where it was told
+        assert list((tmp_path / "cases").rglob("*.json")), "no scored case kept in cases_dir"
     pattern = "fig2*.png" if prefix == "04" else f"{prefix}_*.png"
     written = sorted(p.name for p in (tmp_path / "results" / "figures").glob(pattern))
     committed = sorted(p.name for p in (paths.RESULTS / "figures").glob(pattern))
