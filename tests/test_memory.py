@@ -244,3 +244,26 @@ def test_a_hold_of_half_a_sample_rounds_up_in_the_ramp_and_in_the_history_it_mak
         move.history(past, np.zeros((1, 1)), np.array([[8.0]]), [1, 2, 3]),
         pdmap.with_history(sequence, [1, 2, 3], [0])[-1:, 1:],
     )
+
+
+def test_every_map_of_notebook_09s_experiments_has_the_side_it_is_given(monkeypatch):
+    """map_side reaches each pdmap map evaluate, the lag sweep and the drift check train
+    (the static SOM, the play map's and the lag map's), and none of the baselines."""
+    sides = []
+    real_fit = pdmap.SOM.fit
+
+    def recording_fit(self, *args, **kwargs):
+        sides.append(self.lattice.shape)
+        return real_fit(self, *args, **kwargs)
+
+    monkeypatch.setattr(pdmap.SOM, "fit", recording_fit)
+    robot = me.hysteretic_robot()
+    me.evaluate(robot, n_runs=1, n_samples=200, n_targets=2, map_side=7)
+    assert sides == [(7, 7)] * 3  # static, play and lag maps; the two polynomials train none
+    clean, X, series = me.babbling_runs(robot, 2, 200, seed=0)
+    sides.clear()
+    me.lag_sweep(X[series == 0], series[series == 0], clean[series == 1], (2,), (1, 2), map_side=5)
+    assert sides == [(5, 5)] * 2
+    sides.clear()
+    me.drift_with_memory(robot, n_runs=1, n_unchanged=1, n_samples=200, map_side=6)
+    assert sides == [(6, 6)] * 2

@@ -76,6 +76,7 @@ SMALL = {
         "control_targets": 2,
         "lag_spacings": [4],
         "lag_counts": [1, 2],
+        "map_side": 20,
         "workers": 1,
     },
 }

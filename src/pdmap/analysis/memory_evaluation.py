@@ -200,16 +200,20 @@ class Method:
         if self.memory not in ("static", "play", "lags"):
             raise ValueError(f"memory must be 'static', 'play' or 'lags', got {self.memory!r}")
 
-    def fit(self, X: NDArray, series: NDArray, seed: int) -> tuple[Callable, Callable]:
+    def fit(
+        self, X: NDArray, series: NDArray, seed: int, map_side: int = 60
+    ) -> tuple[Callable, Callable]:
         """Train on the runs; returns ``inverse(targets) -> pressures (m, 2)`` and
-        ``forward(pressures (n, 2), series) -> shapes (n, 2)``."""
+        ``forward(pressures (n, 2), series) -> shapes (n, 2)``. pdmap's maps are
+        ``map_side`` x ``map_side``."""
         predictor = None if self.predictor is None else predictor_for(self.predictor)
         if self.memory == "static":
             complete = (
                 predictor(X, seed)
                 if predictor
                 else partial(
-                    SOM(60, 60, seed=seed, memory=None).fit(X).complete, on_outside="ignore"
+                    SOM(map_side, map_side, seed=seed, memory=None).fit(X).complete,
+                    on_outside="ignore",
                 )
             )
 
@@ -224,7 +228,7 @@ class Method:
 
             return inverse, forward
         kind = PlayMap if self.memory == "play" else MemoryMap
-        memory = kind(predictor=predictor).fit(X, series, seed)
+        memory = kind(predictor=predictor, shape=(map_side, map_side)).fit(X, series, seed)
 
         def inverse_with_memory(targets: Targets) -> NDArray:
             return memory.inverse(targets.shapes, targets.past_kpa).pressures_kpa
@@ -250,9 +254,11 @@ def evaluate(
     n_targets: int = 100,
     move: Move | None = None,
     seed: int = 0,
+    map_side: int = 60,
 ) -> list[dict]:
     """Every method on ``robot``: trained on ``n_runs`` babbling runs, scored on a held-out
-    run (forward) and on ``n_targets`` targets per approach (inverse, reached shape).
+    run (forward) and on ``n_targets`` targets per approach (inverse, reached shape);
+    pdmap's maps are ``map_side`` x ``map_side``.
 
     One row per method and approach (``"all"`` pools the approaches; on a robot with
     play, :data:`FAR_BEYOND` is the far targets moved further than 2h in every chamber,
@@ -270,7 +276,7 @@ def evaluate(
     targets = [approach_targets(robot, a, n_targets, move, seed) for a in APPROACHES]
     rows = []
     for method in methods:
-        inverse, forward = method.fit(X, series, seed)
+        inverse, forward = method.fit(X, series, seed, map_side)
         shapes = forward(held_clean[:, P], np.zeros(len(held_clean), dtype=int))
         forward_error = 100 * np.abs(shapes - held_clean[:, Q]) / q_span
         pooled_p, pooled_q = [], []
@@ -367,6 +373,7 @@ def drift_with_memory(
     n_samples: int = 734,
     window: int = 25,
     seed: int = 0,
+    map_side: int = 60,
 ) -> list[dict]:
     """The drift alarm of notebook 06 (:class:`~pdmap.analysis.drift.DriftDetector`) on a
     robot with hysteresis, for a static map of [p, q] and for the play map's [y, q].
@@ -377,14 +384,14 @@ def drift_with_memory(
     ``n_unchanged`` further re-runs of the unchanged robot (false alarms: samples with
     the alarm on) and a re-run after each change of
     :data:`pdmap.analysis.changes.CHANGES` (the sample of the first alarm). One row
-    per map and run.
+    per map and run; both maps ``map_side`` x ``map_side``.
     """
     from pdmap.analysis.changes import CHANGES, changed_segment
     from pdmap.analysis.drift import DriftDetector
 
     _, X, series = babbling_runs(robot, n_runs, n_samples, seed=seed)
-    play_map = PlayMap().fit(X, series, seed)
-    static = SOM(60, 60, seed=seed, memory=None).fit(X)
+    play_map = PlayMap(shape=(map_side, map_side)).fit(X, series, seed)
+    static = SOM(map_side, map_side, seed=seed, memory=None).fit(X)
 
     def rerun(of: UnseenRobot, k: int, noise: int) -> NDArray:
         """Run k's schedule again on the robot ``of``, with fresh noise."""
@@ -431,17 +438,19 @@ def lag_sweep(
     spacings: tuple[int, ...] = (2, 4, 8),
     counts: tuple[int, ...] = (1, 2, 3),
     seed: int = 0,
+    map_side: int = 60,
 ) -> list[dict]:
     """Forward error of :class:`~pdmap.analysis.memory.MemoryMap` along the held-out run
     ``held`` (clean rows [p, q]) for lags l, 2l, ..., kl (every spacing l and count k):
     the RMS and maximum (worse coordinate, % of the training range) and the width of
-    the training vector, the cost of each lag in dimensions."""
+    the training vector, the cost of each lag in dimensions (maps ``map_side`` x
+    ``map_side``)."""
     q_span = training_span(X)[Q]
     rows = []
     for spacing in spacings:
         for count in counts:
             lags = tuple(spacing * (j + 1) for j in range(count))
-            memory = MemoryMap(lags=lags).fit(X, series, seed)
+            memory = MemoryMap(lags=lags, shape=(map_side, map_side)).fit(X, series, seed)
             error = 100 * np.abs(memory.forward(held[:, P]) - held[:, Q]) / q_span
             rows.append(
                 {
