@@ -7,7 +7,6 @@ import warnings
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import qmc
 
 from pdmap import checks
 from pdmap.errors import UnitsWarning
@@ -357,6 +356,8 @@ def spatial_babbling(
             f"n_samples = {n_samples} is shorter than the schedule's fixed part ({fixed} "
             f"samples at {sample_rate_hz:g} Hz and {rate_kpa_per_s:g} kPa/s): ask for more"
         )
+    from scipy.stats import qmc  # here: importing scipy.stats costs every kernel 0.4 s
+
     halton = qmc.Halton(3, rng=np.random.default_rng(seed))
     total = fixed
     while total < n_samples:
