@@ -38,14 +38,14 @@ ONE_BY_ONE = ("test_notebooks.py", "test_exercises.py")
 #: does not end on one long unit while the other cores wait. Only an order: a unit missing
 #: here runs all the same (as 1 s), in the collection's order among its equals.
 SECONDS = (
-    ("test_exercises.py::test_every_exercise_runs[05", 35),
-    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[09", 35),
-    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[05", 35),
+    ("test_docs.py", 60),
+    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[05", 45),
     ("test_faults.py", 35),
-    ("test_docs.py", 33),
-    ("test_exercises.py::test_every_exercise_runs[09", 30),
-    ("test_exercises.py::test_every_exercise_runs[08", 19),
-    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[08", 17),
+    ("test_exercises.py::test_every_exercise_runs[05", 30),
+    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[09", 25),
+    ("test_exercises.py::test_every_exercise_runs[08", 20),
+    ("test_notebooks.py::test_notebook_runs_and_writes_its_figures[08", 19),
+    ("test_exercises.py::test_every_exercise_runs[09", 15),
     ("test_notebooks.py::test_", 12),
     ("test_memory.py", 12),
     ("test_signal_storm.py", 11),
