@@ -62,6 +62,16 @@ def _unit(item: pytest.Item) -> str:
     return item.nodeid.removeprefix("tests/") if module in ONE_BY_ONE else module
 
 
+def pytest_configure(config):
+    """Before the workers start (in xdist's controller), compile pdmap's numba kernels once
+    (pdmap._repo.warm): workers, kernels and pool processes started together would each
+    compile them in a fresh checkout."""
+    if getattr(config.option, "numprocesses", None) and not os.environ.get("PYTEST_XDIST_WORKER"):
+        from pdmap._repo.warm import warm
+
+        warm()
+
+
 @pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks
 def pytest_collection_modifyitems(items):
     """One xdist_group per module but :data:`ONE_BY_ONE`; the units ordered longest first
