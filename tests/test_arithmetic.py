@@ -10,13 +10,14 @@ import nbformat
 
 from pdmap._repo import arithmetic, notebooks
 
-AVX2 = frozenset({"fpu", "sse2", "avx", "avx2", "fma", "bmi2"})
+AVX2 = frozenset({"fpu", "sse2", *arithmetic.NEEDED_FLAGS})
 
 
 def test_an_x86_cpu_with_avx2_and_fma_is_pinned_and_any_other_is_not():
     assert arithmetic.pins("x86_64", AVX2) == arithmetic.PINS
     assert arithmetic.pins("AMD64", AVX2 | {"avx512f"}) == arithmetic.PINS  # AVX-512 as AVX2
-    assert arithmetic.pins("x86_64", AVX2 - {"fma"}) == {}  # kernels it cannot run
+    for flag in arithmetic.NEEDED_FLAGS:  # kernels it could not run
+        assert arithmetic.pins("x86_64", AVX2 - {flag}) == {}, flag
     assert arithmetic.pins("x86_64", frozenset()) == {}
     assert arithmetic.pins("aarch64", AVX2) == {}
 

@@ -13,7 +13,7 @@ bits of one machine, and ``make reproduce`` on another left ``git status`` dirty
 :func:`pins` are the switches each library reads at start-up to compute as on an
 AVX2 CPU (x86-64-v3, about every x86 server and laptop since 2015): NumPy's
 AVX-512 loops off, OpenBLAS's Haswell kernels, numba compiling for Haswell.
-Where the CPU lacks AVX2 or FMA, or is not x86, nothing is pinned (forcing
+Where the CPU lacks one of :data:`NEEDED_FLAGS`, or is not x86, nothing is pinned (forcing
 kernels a CPU cannot run would crash it): such machines compute in their own
 bits. The library versions of ``environment.txt`` matter as much as the CPU.
 
@@ -31,8 +31,9 @@ PINS = {
     "OPENBLAS_CORETYPE": "Haswell",
     "NUMBA_CPU_NAME": "haswell",
 }
-#: What the pinned code needs of the CPU (``/proc/cpuinfo`` flags).
-NEEDED_FLAGS = frozenset({"avx", "avx2", "fma"})
+#: What the pinned code needs of the CPU (``/proc/cpuinfo`` flags): x86-64-v3, the level of
+#: Haswell, which numba compiles for (``abm`` is LZCNT).
+NEEDED_FLAGS = frozenset({"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"})
 
 
 def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
