@@ -29,6 +29,10 @@ def test_the_cpu_flags_are_read_from_cpuinfo(tmp_path):
     assert arithmetic.cpu_flags(tmp_path / "missing") == frozenset()
     (tmp_path / "no_flags").write_text("processor\t: 0\n")
     assert arithmetic.cpu_flags(tmp_path / "no_flags") == frozenset()
+    (tmp_path / "garbage").write_bytes(b"\xff\xfe flags : avx2\n\x00")  # not text: no flags line
+    assert arithmetic.cpu_flags(tmp_path / "garbage") == frozenset()
+    assert arithmetic.cpu_flags(tmp_path) == frozenset()  # a folder
+    assert arithmetic.pins("x86_64", list(AVX2)) == arithmetic.PINS  # any iterable of flags
 
 
 def test_the_command_prints_words_env_can_take():

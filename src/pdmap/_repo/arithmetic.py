@@ -23,6 +23,7 @@ Standard library only: ``tests/conftest.py`` sets these before NumPy loads.
 from __future__ import annotations
 
 import platform
+from collections.abc import Iterable
 from pathlib import Path
 
 #: Each library's switch and its value on a CPU with AVX2 and FMA.
@@ -39,7 +40,7 @@ NEEDED_FLAGS = frozenset({"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "
 def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
     """The CPU's feature flags (empty where ``cpuinfo`` cannot be read)."""
     try:
-        text = Path(cpuinfo).read_text()
+        text = Path(cpuinfo).read_text(errors="replace")
     except OSError:
         return frozenset()
     for line in text.splitlines():
@@ -49,12 +50,12 @@ def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
     return frozenset()
 
 
-def pins(machine: str | None = None, flags: frozenset[str] | None = None) -> dict[str, str]:
+def pins(machine: str | None = None, flags: Iterable[str] | None = None) -> dict[str, str]:
     """The environment that makes this machine (``machine``: ``platform.machine()``,
     ``flags``: :func:`cpu_flags`) compute as an AVX2 CPU: :data:`PINS` on an x86-64 CPU
     with :data:`NEEDED_FLAGS`, else nothing."""
     machine = platform.machine() if machine is None else machine
-    flags = cpu_flags() if flags is None else flags
+    flags = cpu_flags() if flags is None else frozenset(flags)
     if machine.lower() not in ("x86_64", "amd64") or not flags >= NEEDED_FLAGS:
         return {}
     return dict(PINS)
