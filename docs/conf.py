@@ -78,6 +78,7 @@ html_show_sphinx = False
 html_theme_options = {
     "home_page_in_toc": True,
     "show_navbar_depth": 1,
+    "collapse_navbar": True,  # each page's sidebar lists the other branches closed: a third of the build
     "show_toc_level": 2,
     "use_download_button": True,  # each page's source: the notebook a page shows, .md, .rst
     "use_fullscreen_button": False,

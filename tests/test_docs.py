@@ -90,12 +90,15 @@ def site(tmp_path_factory):
 
 
 def test_the_home_page_lists_every_page(site):
+    """Every notebook and top page from the home page; the package's reference from the API
+    page (the sidebar lists only the open page's branch: conf.py's collapse_navbar)."""
     repo, out, _ = site
     home = (out / "index.html").read_text()
     for notebook in sorted((repo / "notebooks").glob("[0-9][0-9]_*.ipynb")):
         assert f'href="notebooks/{notebook.stem}.html"' in home, notebook.name
-    for page in ("README.html", "api.html", "api/pdmap.html"):
+    for page in ("README.html", "lab.html", "reliability.html", "package.html", "api.html"):
         assert f'href="{page}"' in home, page
+    assert 'href="api/pdmap.html"' in (out / "api.html").read_text()
 
 
 def test_every_notebook_has_a_page_with_its_first_heading(site):
