@@ -67,9 +67,9 @@ def pytest_configure(config):
     (pdmap._repo.warm): workers, kernels and pool processes started together would each
     compile them in a fresh checkout."""
     if getattr(config.option, "numprocesses", None) and not os.environ.get("PYTEST_XDIST_WORKER"):
-        from pdmap._repo.warm import warm
+        from pdmap._repo.warm import warm_quietly
 
-        warm()
+        warm_quietly()
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks

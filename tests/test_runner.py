@@ -113,3 +113,15 @@ def test_a_kernel_runs_on_the_blas_threads_it_is_given(tmp_path):
     # the tests' own default is one (conftest); OpenBLAS uses no more threads than cores
     assert executed.cells[0].outputs[0]["text"] == f"2 {min(2, os.cpu_count())}\n"
     assert {name: os.environ.get(name) for name in notebooks.BLAS_THREAD_VARIABLES} == before
+
+
+def test_a_failed_warm_up_costs_only_its_time(monkeypatch):
+    from pdmap._repo import warm
+
+    def broken(workers=None):  # noqa: ARG001 (warm's signature)
+        raise OSError("no temporary folder")
+
+    monkeypatch.setattr(warm, "warm", broken)
+    warm.warm_quietly(workers=1)  # says nothing, raises nothing: the notebooks compile instead
+    with pytest.raises(OSError, match="no temporary folder"):
+        warm.warm(workers=1)

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pdmap._repo import arithmetic, paths
-from pdmap._repo.warm import warm
+from pdmap._repo.warm import warm_quietly
 
 NOTEBOOK_DIR = paths.ROOT / "notebooks"
 #: What may run at the same time, by number: 02 writes the dataset 03 trains on, and 03
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     executed.mkdir(parents=True, exist_ok=True)
     before = _snapshot(paths.RESULTS)
     start = time.perf_counter()
-    warm(args.jobs)  # each numba kernel compiled once, not in every kernel started at once
+    warm_quietly(args.jobs)  # each numba kernel compiled once, not by every kernel at once
     failed = []
     threads = blas_threads(args.jobs)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:

@@ -10,11 +10,12 @@ paths that call them, on every core at once (one process per group), compile eac
 kernel once; where the cache is already there they take a second or two.
 
 ``python -m pdmap._repo.warm``; the notebook runner and ``tests/conftest.py`` call
-:func:`warm` first.
+:func:`warm_quietly` first.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import sys
@@ -104,6 +105,13 @@ def warm(workers: int | None = None) -> dict[str, float]:
     finally:
         for name in pinned:
             os.environ.pop(name, None)
+
+
+def warm_quietly(workers: int | None = None) -> None:
+    """:func:`warm`, where a failure costs only the time it would have saved: each process
+    then compiles what it calls, as without it (and reports any real error itself)."""
+    with contextlib.suppress(Exception):  # an optimisation: nothing depends on it
+        warm(workers)
 
 
 def main() -> None:
