@@ -145,6 +145,8 @@ def test_notebook_runs_and_writes_its_figures(notebook: Path, tmp_path: Path):
                     f"{first.name} differs between two runs"
                 )
     prefix = notebook.stem[:2]
+    if prefix == "04":
+        check_04_logs_the_best_matching_unit_of_every_sample(tmp_path)
     if "cases_dir" in pm.inspect_notebook(str(notebook)):  # its scored cases went where it was told
         assert list((tmp_path / "cases").rglob("*.json")), "no scored case kept in cases_dir"
     pattern = "fig2*.png" if prefix == "04" else f"{prefix}_*.png"
@@ -195,9 +197,10 @@ def test_notebook_02_simulate_mode_records_a_session_that_replays_to_every_sampl
     assert len(dataset.X) == 16
 
 
-def test_notebook_04_logs_the_best_matching_unit_of_every_sample(tmp_path):
+def check_04_logs_the_best_matching_unit_of_every_sample(tmp_path: Path) -> None:
+    """Notebook 04's run into tmp_path (at SMALL sizes) logged each sample's winner on its
+    main map, and wrote every panel of Figure 2 (checked on the notebook test's own run)."""
     parameters = SMALL["04_umatrix_and_clusters"]
-    run(paths.ROOT / "notebooks" / "04_umatrix_and_clusters.ipynb", tmp_path, **parameters)
     X = session.load_dataset(paths.PROCESSED / "babbling_planar.csv").X
     n = parameters["map_sizes"][-1]
     som = SOM(n, n, seed=0).fit(X, epochs=parameters["epochs"])  # the notebook's main map
