@@ -67,6 +67,36 @@ def test_an_unreadable_row_is_scored_again_and_older_code_is_removed(tmp_path, d
     assert not stale.exists()
 
 
+def test_a_folder_of_cases_shared_with_other_files_keeps_them(tmp_path):
+    """A user's cases_dir may hold other things: only this module's old rows go."""
+    notes = tmp_path / "my_thesis"
+    notes.mkdir()
+    (notes / "chapter1.tex").write_text("kept")
+    mine = tmp_path / "fedcba9876543210"  # a version's name, but not only rows in it
+    mine.mkdir()
+    (mine / "draft.txt").write_text("kept too")
+    (tmp_path / "results.csv").write_text("a,b\n")
+    stale = tmp_path / "0123456789abcdef"
+    stale.mkdir()
+    (stale / "old.json").write_text("{}")
+    case_cache.store(tmp_path, "k" * 64, {"method": "new"})
+    assert (notes / "chapter1.tex").read_text() == "kept"
+    assert (mine / "draft.txt").read_text() == "kept too"
+    assert (tmp_path / "results.csv").exists()
+    assert not stale.exists()
+    assert case_cache.load(tmp_path, "k" * 64) == {"method": "new"}
+
+
+def test_a_folder_that_cannot_keep_rows_warns_once_and_scores_all_the_same(tmp_path, data, counted):
+    blocked = tmp_path / "a_file"
+    blocked.write_text("not a folder")
+    with pytest.warns(UserWarning, match="cannot be kept") as caught:
+        rows = experiments.run_cases(CASES[:2], data, workers=1, cache=blocked)
+    assert len(caught) == 1
+    assert len(rows) == len(counted) == 2
+    assert blocked.read_text() == "not a folder"
+
+
 def test_keys_follow_every_input():
     a = np.arange(6.0).reshape(3, 2)
     assert case_cache.key(a) == case_cache.key(a.copy())

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import shutil
 from functools import lru_cache
 from importlib import metadata
@@ -92,11 +93,20 @@ def load(folder: str | Path, case_key: str) -> dict | None:
     return row if isinstance(row, dict) else None
 
 
+def _is_rows_of_a_version(folder: Path) -> bool:
+    """Whether ``folder`` is one this module wrote: a version's name (16 hex digits)
+    holding nothing but rows (``.json``) and atomic writes' leftovers."""
+    return bool(re.fullmatch(r"[0-9a-f]{16}", folder.name)) and all(
+        p.is_file() and (p.suffix == ".json" or p.name.startswith(".")) for p in folder.iterdir()
+    )
+
+
 def store(folder: str | Path, case_key: str, row: dict) -> None:
-    """Keep ``row`` under ``case_key``; rows of other code versions are removed."""
+    """Keep ``row`` under ``case_key``; rows of other code versions are removed (their
+    folders only: anything else in ``folder`` is left as it is, whatever a user keeps there)."""
     folder = Path(folder)
     if folder.is_dir():
         for other in folder.iterdir():
-            if other.is_dir() and other.name != code_version():
+            if other.is_dir() and other.name != code_version() and _is_rows_of_a_version(other):
                 shutil.rmtree(other, ignore_errors=True)
     atomic.write_text(folder / code_version() / f"{case_key}.json", json.dumps(row, allow_nan=True))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -118,9 +119,23 @@ def _keys(cases: list[Case], data: dict) -> list[str]:
 
 
 def _kept(cache: str | Path | None, key: str | None, row: dict) -> dict:
+    """``row``, stored in ``cache`` where it can be (a read-only or full disk only costs
+    scoring it again next time: said once per folder)."""
     if cache is not None and key is not None:
-        case_cache.store(cache, key, row)
+        try:
+            case_cache.store(cache, key, row)
+        except OSError as error:
+            if str(cache) not in _UNKEPT:
+                _UNKEPT.add(str(cache))
+                warnings.warn(
+                    f"{cache}: scored cases cannot be kept there ({error}); they will be "
+                    "scored again next time",
+                    stacklevel=3,
+                )
     return row
+
+
+_UNKEPT: set[str] = set()
 
 
 #: Rough cost of a case relative to a map's, to schedule the slowest first (MiniSom trains
