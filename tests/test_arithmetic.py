@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import nbformat
+import pytest
 
 from pdmap._repo import arithmetic, notebooks
 
@@ -33,13 +34,31 @@ def test_the_cpu_flags_are_read_from_cpuinfo(tmp_path):
     assert arithmetic.cpu_flags(tmp_path / "garbage") == frozenset()
     assert arithmetic.cpu_flags(tmp_path) == frozenset()  # a folder
     assert arithmetic.pins("x86_64", list(AVX2)) == arithmetic.PINS  # any iterable of flags
+    assert arithmetic.pins("x86_64", " ".join(AVX2)) == arithmetic.PINS  # or cpuinfo's text
 
 
-def test_the_command_prints_words_env_can_take():
-    printed = subprocess.run(
-        [sys.executable, "-m", "pdmap._repo.arithmetic"], capture_output=True, text=True, check=True
-    ).stdout.split()
-    assert dict(word.split("=", 1) for word in printed) == arithmetic.pins()
+def test_the_command_prints_words_env_can_take_but_what_the_user_set():
+    environment = {k: v for k, v in os.environ.items() if k not in arithmetic.PINS}
+
+    def printed(**extra):
+        run = [sys.executable, "-m", "pdmap._repo.arithmetic"]
+        out = subprocess.run(run, capture_output=True, text=True, check=True, env={**environment, **extra})
+        return dict(word.split("=", 1) for word in out.stdout.split())
+
+    assert printed() == arithmetic.pins()
+    own = printed(OPENBLAS_CORETYPE="SkylakeX")
+    assert "OPENBLAS_CORETYPE" not in own
+    assert own == {k: v for k, v in arithmetic.pins().items() if k != "OPENBLAS_CORETYPE"}
+
+
+def test_the_pinned_numba_target_is_haswell_with_no_feature_of_the_host():
+    """numba compiles for the CPU it is named with exactly the features it is given."""
+    if not arithmetic.pins():
+        pytest.skip("nothing is pinned on this CPU")
+    code = "from numba.core import config; print(config.CPU_NAME, config.CPU_FEATURES)"
+    environment = {**{k: v for k, v in os.environ.items() if k not in arithmetic.PINS}, **arithmetic.pins()}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=environment)
+    assert out.stdout.split() == ["haswell", "+avx2,+fma"]
 
 
 def test_a_kernel_started_by_the_runner_computes_in_the_pinned_arithmetic(tmp_path, monkeypatch):

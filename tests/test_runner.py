@@ -89,8 +89,11 @@ def test_the_cores_are_shared_out_among_the_kernels_blas_threads():
     assert notebooks.blas_threads(jobs=4, cores=2) == 1  # never none
     with pytest.raises(ValueError, match="jobs must be at least 1"):
         notebooks.blas_threads(jobs=0, cores=2)
-    with pytest.raises(ValueError, match="at least 1 BLAS thread"), notebooks.kernel_environment(0):
-        pass
+    with pytest.raises(ValueError, match="BLAS threads must be an integer of at least 1"):
+        notebooks.kernel_environment(0).__enter__()
+    for wrong in (1.5, True, "2", float("nan")):
+        with pytest.raises(TypeError, match="BLAS threads must be an integer"):
+            notebooks.kernel_environment(wrong).__enter__()
 
 
 def test_a_kernel_runs_on_the_blas_threads_it_is_given(tmp_path):
@@ -123,5 +126,8 @@ def test_a_failed_warm_up_costs_only_its_time(monkeypatch):
 
     monkeypatch.setattr(warm, "warm", broken)
     warm.warm_quietly(workers=1)  # says nothing, raises nothing: the notebooks compile instead
+    for wrong, error in ((0, ValueError), (-1, ValueError), (1.5, TypeError), ("2", TypeError)):
+        with pytest.raises(error, match="workers must be an integer"):  # the caller's mistake
+            warm.warm_quietly(wrong)
     with pytest.raises(OSError, match="no temporary folder"):
         warm.warm(workers=1)

@@ -17,11 +17,13 @@ Where the CPU lacks one of :data:`NEEDED_FLAGS`, or is not x86, nothing is pinne
 kernels a CPU cannot run would crash it): such machines compute in their own
 bits. The library versions of ``environment.txt`` matter as much as the CPU.
 
-Standard library only: ``tests/conftest.py`` sets these before NumPy loads.
+The module imports only the standard library, so that ``tests/conftest.py`` can load it by
+its path and set these before NumPy loads.
 """
 
 from __future__ import annotations
 
+import os
 import platform
 from collections.abc import Iterable
 from pathlib import Path
@@ -31,6 +33,9 @@ PINS = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4,AVX512_ICL,AVX512_SPR",
     "OPENBLAS_CORETYPE": "Haswell",
     "NUMBA_CPU_NAME": "haswell",
+    # without it numba adds the host's features (AVX-512 among them) to the CPU it is named;
+    # these two are Haswell's own, so the target is Haswell's and nothing else
+    "NUMBA_CPU_FEATURES": "+avx2,+fma",
 }
 #: What the pinned code needs of the CPU (``/proc/cpuinfo`` flags): x86-64-v3, the level of
 #: Haswell, which numba compiles for (``abm`` is LZCNT).
@@ -50,20 +55,23 @@ def cpu_flags(cpuinfo: str | Path = "/proc/cpuinfo") -> frozenset[str]:
     return frozenset()
 
 
-def pins(machine: str | None = None, flags: Iterable[str] | None = None) -> dict[str, str]:
+def pins(machine: str | None = None, flags: Iterable[str] | str | None = None) -> dict[str, str]:
     """The environment that makes this machine (``machine``: ``platform.machine()``,
-    ``flags``: :func:`cpu_flags`) compute as an AVX2 CPU: :data:`PINS` on an x86-64 CPU
-    with :data:`NEEDED_FLAGS`, else nothing."""
+    ``flags``: :func:`cpu_flags`, or a text of flags as cpuinfo writes them) compute as an
+    AVX2 CPU: :data:`PINS` on an x86-64 CPU with :data:`NEEDED_FLAGS`, else nothing."""
     machine = platform.machine() if machine is None else machine
-    flags = cpu_flags() if flags is None else frozenset(flags)
+    if flags is None:
+        flags = cpu_flags()
+    flags = frozenset(flags.split() if isinstance(flags, str) else flags)
     if machine.lower() not in ("x86_64", "amd64") or not flags >= NEEDED_FLAGS:
         return {}
     return dict(PINS)
 
 
 def main() -> None:
-    """Print :func:`pins` as ``NAME=value`` words, for ``env`` (``make lab``)."""
-    print(" ".join(f"{name}={value}" for name, value in pins().items()))
+    """Print :func:`pins` as ``NAME=value`` words, for ``env`` (``make lab``), but those the
+    environment already sets (a user's own choice stands)."""
+    print(" ".join(f"{k}={v}" for k, v in pins().items() if k not in os.environ))
 
 
 if __name__ == "__main__":

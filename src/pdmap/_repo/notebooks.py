@@ -24,6 +24,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from pdmap import checks
 from pdmap._repo import arithmetic, paths
 from pdmap._repo.warm import warm_quietly
 
@@ -81,8 +82,8 @@ def kernel_environment(threads: int | None):
     (None: as the environment says) and the pinned arithmetic of
     :func:`pdmap._repo.arithmetic.pins` (where the environment sets none of its own); the
     environment is restored after it."""
-    if threads is not None and threads < 1:
-        raise ValueError(f"a kernel needs at least 1 BLAS thread, got {threads}")
+    if threads is not None:
+        checks.integer("a kernel's BLAS threads", threads, 1)
     pinned = arithmetic.pins()
     saved = {name: os.environ.get(name) for name in (*BLAS_THREAD_VARIABLES, *pinned)}
     os.environ.update({name: value for name, value in pinned.items() if name not in os.environ})

@@ -6,8 +6,10 @@ But processes started together before that compile it each on their own: in a fr
 checkout, the notebook kernels of ``make reproduce``, and the test workers with the
 kernels and pool processes they start, compiled the map's and the simulator's kernels
 (about 10 s of a core each) several times over in their first minute. Small runs of the
-paths that call them, on every core at once (one process per group), compile each
-kernel once; where the cache is already there they take a second or two.
+paths that call them, one process per group at the same time, compile each
+kernel once; where the cache is already there they take a second or two. The processes
+are spawned: a script that calls :func:`warm` needs the ``if __name__ == "__main__":``
+guard, as for any spawned pool.
 
 ``python -m pdmap._repo.warm``; the notebook runner and ``tests/conftest.py`` call
 :func:`warm_quietly` first.
@@ -25,6 +27,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from pdmap import checks
 from pdmap._repo import arithmetic
 
 
@@ -92,10 +95,12 @@ def _run(name: str) -> float:
 
 
 def warm(workers: int | None = None) -> dict[str, float]:
-    """Run :data:`GROUPS` on ``workers`` processes (default: one per group), fresh
+    """Run :data:`GROUPS` on ``workers`` processes (at least 1; default one per group), fresh
     interpreters in the pinned arithmetic (:mod:`pdmap._repo.arithmetic`: numba keeps one
     machine code per CPU it compiles for, and the kernels that load it are pinned); the
     seconds each took."""
+    if workers is not None:
+        checks.integer("workers", workers, 1)
     pinned = {name: value for name, value in arithmetic.pins().items() if name not in os.environ}
     os.environ.update(pinned)
     try:
@@ -110,6 +115,8 @@ def warm(workers: int | None = None) -> dict[str, float]:
 def warm_quietly(workers: int | None = None) -> None:
     """:func:`warm`, where a failure costs only the time it would have saved: each process
     then compiles what it calls, as without it (and reports any real error itself)."""
+    if workers is not None:  # a wrong argument is the caller's error, said at once
+        checks.integer("workers", workers, 1)
     with contextlib.suppress(Exception):  # an optimisation: nothing depends on it
         warm(workers)
 

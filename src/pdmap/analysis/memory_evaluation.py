@@ -267,6 +267,7 @@ def evaluate(
     ``reached_rms``/``reached_max`` (worse shape coordinate) and, on the ``"all"`` row,
     ``forward_rms``/``forward_max``.
     """
+    checks.integer("map_side", map_side, 2)
     move = move or Move()
     clean, X, series = babbling_runs(robot, n_runs + 1, n_samples, move.sample_rate_hz, seed)
     train = series < n_runs
@@ -389,6 +390,7 @@ def drift_with_memory(
     from pdmap.analysis.changes import CHANGES, changed_segment
     from pdmap.analysis.drift import DriftDetector
 
+    checks.integer("map_side", map_side, 2)
     _, X, series = babbling_runs(robot, n_runs, n_samples, seed=seed)
     play_map = PlayMap(shape=(map_side, map_side)).fit(X, series, seed)
     static = SOM(map_side, map_side, seed=seed, memory=None).fit(X)
@@ -445,6 +447,7 @@ def lag_sweep(
     the RMS and maximum (worse coordinate, % of the training range) and the width of
     the training vector, the cost of each lag in dimensions (maps ``map_side`` x
     ``map_side``)."""
+    checks.integer("map_side", map_side, 2)
     q_span = training_span(X)[Q]
     rows = []
     for spacing in spacings:
