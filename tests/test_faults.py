@@ -897,6 +897,8 @@ for _notebook, _parameters, _match in (
         "map_sizes needs lattice sides of at least 2",
     ),
     ("01_kinematics.ipynb", {"dt_s": 0.0}, "dt_s > 0"),
+    ("05_prediction_error.ipynb", {"cases_dir": "README.md"}, "is a file; it must be a folder"),
+    ("09_hysteresis_and_memory.ipynb", {"map_side": 1}, "map_side must be a whole number of at least 2"),
 ):
     case(
         "7 arguments",
