@@ -23,9 +23,10 @@ its path and set these before NumPy loads.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 #: Each library's switch and its value on a CPU with AVX2 and FMA.
@@ -66,6 +67,24 @@ def pins(machine: str | None = None, flags: Iterable[str] | str | None = None) -
     if machine.lower() not in ("x86_64", "amd64") or not flags >= NEEDED_FLAGS:
         return {}
     return dict(PINS)
+
+
+@contextlib.contextmanager
+def pinned(**also: str) -> Iterator[None]:
+    """Within the block, the environment holds :func:`pins` where it sets none of its own, and
+    ``also`` (names to values) over it: what processes started from here compute in. The
+    environment is restored after it."""
+    values = {name: value for name, value in pins().items() if name not in os.environ} | also
+    saved = {name: os.environ.get(name) for name in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def main() -> None:

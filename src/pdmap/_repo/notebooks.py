@@ -76,27 +76,15 @@ def blas_threads(jobs: int, cores: int | None = None) -> int:
     return max(1, (cores or os.cpu_count() or 1) // jobs)
 
 
-@contextlib.contextmanager
-def kernel_environment(threads: int | None):
+def kernel_environment(threads: int | None) -> contextlib.AbstractContextManager[None]:
     """Within the block, kernels started from this process use ``threads`` BLAS threads
     (None: as the environment says) and the pinned arithmetic of
     :func:`pdmap._repo.arithmetic.pins` (where the environment sets none of its own); the
     environment is restored after it."""
-    if threads is not None:
-        checks.integer("a kernel's BLAS threads", threads, 1)
-    pinned = arithmetic.pins()
-    saved = {name: os.environ.get(name) for name in (*BLAS_THREAD_VARIABLES, *pinned)}
-    os.environ.update({name: value for name, value in pinned.items() if name not in os.environ})
-    if threads is not None:
-        os.environ.update({name: str(threads) for name in BLAS_THREAD_VARIABLES})
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
+    if threads is None:
+        return arithmetic.pinned()
+    checks.integer("a kernel's BLAS threads", threads, 1)
+    return arithmetic.pinned(**{name: str(threads) for name in BLAS_THREAD_VARIABLES})
 
 
 def notebooks() -> list[Path]:

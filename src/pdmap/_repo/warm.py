@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
-import os
 import sys
 import tempfile
 import time
@@ -101,15 +100,9 @@ def warm(workers: int | None = None) -> dict[str, float]:
     seconds each took."""
     if workers is not None:
         checks.integer("workers", workers, 1)
-    pinned = {name: value for name, value in arithmetic.pins().items() if name not in os.environ}
-    os.environ.update(pinned)
-    try:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers or len(GROUPS), mp_context=context) as pool:
-            return dict(zip(GROUPS, pool.map(_run, GROUPS), strict=True))
-    finally:
-        for name in pinned:
-            os.environ.pop(name, None)
+    context = multiprocessing.get_context("spawn")
+    with arithmetic.pinned(), ProcessPoolExecutor(workers or len(GROUPS), context) as pool:
+        return dict(zip(GROUPS, pool.map(_run, GROUPS), strict=True))
 
 
 def warm_quietly(workers: int | None = None) -> None:

@@ -30,6 +30,9 @@ from pdmap import atomic
 LIBRARIES = ("numpy", "scipy", "scikit-learn", "minisom", "numba")
 
 
+#: Hex digits of a code version, the name of the folder of its rows.
+VERSION_DIGITS = 16
+
 #: Parts of pdmap that never change a score: repository tooling and figures.
 NOT_SCORING = ("_repo", "drawing")
 
@@ -49,7 +52,7 @@ def code_version() -> str:
             digest.update(f"{library}=={metadata.version(library)}".encode())
         except metadata.PackageNotFoundError:
             digest.update(f"{library} absent".encode())
-    return digest.hexdigest()[:16]
+    return digest.hexdigest()[:VERSION_DIGITS]
 
 
 def canonical(value: object) -> object:
@@ -94,9 +97,9 @@ def load(folder: str | Path, case_key: str) -> dict | None:
 
 
 def _is_rows_of_a_version(folder: Path) -> bool:
-    """Whether ``folder`` is one this module wrote: a version's name (16 hex digits)
-    holding nothing but rows (``.json``) and atomic writes' leftovers."""
-    return bool(re.fullmatch(r"[0-9a-f]{16}", folder.name)) and all(
+    """Whether ``folder`` is one this module wrote: a version's name (VERSION_DIGITS hex
+    digits) holding nothing but rows (``.json``) and atomic writes' leftovers."""
+    return bool(re.fullmatch(f"[0-9a-f]{{{VERSION_DIGITS}}}", folder.name)) and all(
         p.is_file() and (p.suffix == ".json" or p.name.startswith(".")) for p in folder.iterdir()
     )
 
