@@ -1,6 +1,7 @@
 """Shared test settings (a headless matplotlib backend), the order and grouping of tests
 for ``make test`` (pytest-xdist), and fixtures."""
 
+import contextlib
 import importlib.util
 import os
 import shutil
@@ -65,11 +66,24 @@ def _unit(item: pytest.Item) -> str:
 def pytest_configure(config):
     """Before the workers start (in xdist's controller), compile pdmap's numba kernels once
     (pdmap._repo.warm): workers, kernels and pool processes started together would each
-    compile them in a fresh checkout."""
-    if getattr(config.option, "numprocesses", None) and not os.environ.get("PYTEST_XDIST_WORKER"):
+    compile them in a fresh checkout. Then start the server notebook kernels are forked from."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    if getattr(config.option, "numprocesses", None):
         from pdmap._repo.warm import warm_quietly
 
         warm_quietly()
+    # the notebooks' kernels: forks of one server that has loaded pdmap (pdmap._repo.prewarmed),
+    # for the workers too (they inherit its address)
+    from pdmap._repo import prewarmed
+
+    config._prewarmed = contextlib.ExitStack()
+    config._prewarmed.enter_context(prewarmed.serving())
+
+
+def pytest_unconfigure(config):
+    if hasattr(config, "_prewarmed"):
+        config._prewarmed.close()
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist reads the xdist_group marks

@@ -6,7 +6,8 @@ its parameters (defaults unless given), its executed copy goes to
 Notebooks that do not depend on each other run at the same time
 (:data:`STAGES`), as many as there are cores, and the cores are shared out among
 their kernels' BLAS threads (:data:`BLAS_THREAD_VARIABLES`). Every kernel computes in the
-same bits on any CPU with AVX2 (:mod:`pdmap._repo.arithmetic`). The kernel talks to papermill
+same bits on any CPU with AVX2 (:mod:`pdmap._repo.arithmetic`), and each is a fork of one
+that has already loaded pdmap (:mod:`pdmap._repo.prewarmed`). The kernel talks to papermill
 over IPC sockets rather than TCP: nothing crosses the network, and the kernel
 has no transport warning to print.
 """
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from pdmap import checks
-from pdmap._repo import arithmetic, paths
+from pdmap._repo import arithmetic, paths, prewarmed
 from pdmap._repo.warm import warm_quietly
 
 NOTEBOOK_DIR = paths.ROOT / "notebooks"
@@ -52,6 +53,10 @@ def ipc_kernel_manager():
             # sockets of their own: jupyter_client's default ("kernel-ipc" in the working
             # directory) lets kernels started side by side pick the same ones
             return str(Path(tempfile.gettempdir()) / f"pdmap-kernel-{uuid.uuid4().hex}-ipc")
+
+        def format_kernel_cmd(self, extra_arguments: list[str] | None = None) -> list[str]:
+            # a fork of the prewarmed server where one is serving (make reproduce, make test)
+            return prewarmed.kernel_command(super().format_kernel_cmd(extra_arguments))
 
         async def _async_interrupt_kernel(self) -> None:
             # jupyter_client sends SIGINT before every shutdown request, which the kernel
@@ -163,7 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     warm_quietly(args.jobs)  # each numba kernel compiled once, not by every kernel at once
     failed = []
     threads = blas_threads(args.jobs)
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    with (
+        kernel_environment(threads),
+        prewarmed.serving(),  # kernels forked from one that has loaded pdmap
+        ProcessPoolExecutor(max_workers=args.jobs) as pool,
+    ):
         for stage in stages(chosen):
             running = {
                 pool.submit(run, nb, executed / nb.name, None, args.timeout, threads): nb
