@@ -24,8 +24,10 @@ import numpy as np
 from pdmap import SOM
 X = np.random.default_rng(3).uniform(size=(200, 4))
 som = SOM(6, 6, seed=0).fit(X, epochs=3)
+import random
 print(json.dumps({"pid": os.getpid(), "ppid": os.getppid(), "loaded": loaded, "cwd": os.getcwd(),
                   "threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+                  "unseeded": [np.random.rand(), random.random()],
                   "bits": hashlib.sha256(som.weights_.tobytes()).hexdigest()}))"""
 
 
@@ -77,6 +79,13 @@ def test_a_forked_kernel_has_pdmap_loaded_and_computes_the_bits_of_an_ordinary_o
     assert plain["ppid"] == os.getpid()  # an ordinary kernel is papermill's child
     assert forked["ppid"] != os.getpid()  # a fork is the server's
     assert forked["bits"] == plain["bits"]
+    # what is not seeded is not the server's: each fork draws its own numbers, as a fresh
+    # interpreter does (NumPy's global generator and Python's random)
+    (tmp_path / "again").mkdir()
+    again = run_probe(tmp_path / "again")
+    assert again["loaded"]
+    assert again["unseeded"][0] != forked["unseeded"][0]
+    assert again["unseeded"][1] != forked["unseeded"][1]
     assert forked["cwd"] == plain["cwd"] == str(notebooks.NOTEBOOK_DIR)
 
 

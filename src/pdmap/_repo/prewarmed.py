@@ -165,7 +165,8 @@ def _preload() -> None:
             importlib.import_module(name)
     importlib.import_module("ipykernel.kernelapp")
     for group in warm.GROUPS.values():
-        group()
+        with contextlib.suppress(Exception):  # a checkout without its data: the imports still count
+            group()
 
 
 def _become_kernel(request: dict, streams: list[int], inherited: list[socket.socket]) -> None:
@@ -187,6 +188,10 @@ def _become_kernel(request: dict, streams: list[int], inherited: list[socket.soc
         os.environ.update(request["env"])
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        # NumPy's global generator, seeded from the OS as a fresh interpreter's is (Python's
+        # random reseeds itself in a fork); else every fork would draw the server's numbers
+        if "numpy" in sys.modules:
+            sys.modules["numpy"].random.seed()
         from ipykernel import kernelapp
 
         # ipykernel read JPY_PARENT_PID when the server imported it; given as an argument,
