@@ -74,11 +74,21 @@ def pytest_configure(config):
 
         warm_quietly()
     # the notebooks' kernels: forks of one server that has loaded pdmap (pdmap._repo.prewarmed),
-    # for the workers too (they inherit its address)
-    from pdmap._repo import prewarmed
+    # for the workers too (they inherit its address); not for a run of modules that start none
+    if _runs_notebooks(config.args):
+        from pdmap._repo import prewarmed
 
-    config._prewarmed = contextlib.ExitStack()
-    config._prewarmed.enter_context(prewarmed.serving())
+        config._prewarmed = contextlib.ExitStack()
+        config._prewarmed.enter_context(prewarmed.serving())
+
+
+def _runs_notebooks(args: list[str]) -> bool:
+    """Whether the tests named by pytest's ``args`` may start notebook kernels: a folder or
+    nothing named, or a module that calls the runner."""
+    files = [Path(arg.split("::")[0]) for arg in args]
+    return not files or any(
+        not f.is_file() or "notebooks.run" in f.read_text(encoding="utf-8") for f in files
+    )
 
 
 def pytest_unconfigure(config):

@@ -53,10 +53,11 @@ def server():
     """A server of this module's own (the suite's may be serving too), ready: its address."""
     outer = os.environ.pop(prewarmed.ADDRESS_VARIABLE, None)
     try:
-        with prewarmed.serving():
+        with prewarmed.serving() as process:
             address = os.environ[prewarmed.ADDRESS_VARIABLE]
             deadline = time.monotonic() + 120
             while not os.path.exists(address):
+                assert process.poll() is None, f"the server ended (exit status {process.returncode})"
                 assert time.monotonic() < deadline, "the server did not start listening"
                 time.sleep(0.1)
             yield address
@@ -214,7 +215,7 @@ def test_the_server_refuses_a_stranger_and_stays_up(server, tmp_path):
         connection.connect(server)
         socket.send_fds(connection, [b"k"], [0, 1, 2])
         connection.sendall(request)
-        assert json.loads(prewarmed._read_line(connection)) == {"refused": True}
+        assert json.loads(prewarmed.Lines(connection).next()) == {"refused": True}
         connection.close()
     (tmp_path / "after").mkdir()
     assert run_probe(tmp_path / "after")["loaded"]
@@ -238,20 +239,22 @@ def test_notebook_modules_reads_each_form_of_import(tmp_path):
     ]
 
 
-def test_search_paths_compare_by_their_folders_and_other_variables_are_ignored():
-    once = {"PYTHONPATH": "/a:/b", "OPENBLAS_NUM_THREADS": "1", "HOME": "/root", "KMP_X": "1"}
-    twice = {"PYTHONPATH": "/a:/a:/b:", "OPENBLAS_NUM_THREADS": "1", "JPY_PARENT_PID": "7"}
-    assert prewarmed.import_time(once) == prewarmed.import_time(twice) == {
+def test_search_paths_compare_by_their_folders_and_what_no_library_reads_as_it_loads_is_ignored():
+    once = {"PYTHONPATH": "/a:/b", "OPENBLAS_NUM_THREADS": "1", "JPY_PARENT_PID": "3", "LINES": "24"}
+    twice = {"PYTHONPATH": "/a:/a:/b:", "OPENBLAS_NUM_THREADS": "1", "PYTEST_XDIST_WORKER": "gw1",
+             prewarmed.ADDRESS_VARIABLE: "/tmp/x"}  # fmt: skip
+    assert prewarmed.comparable(once) == prewarmed.comparable(twice) == {
         "PYTHONPATH": "/a:/b", "OPENBLAS_NUM_THREADS": "1",
     }
-    assert prewarmed.import_time({"PYTHONPATH": "/b:/a"}) != prewarmed.import_time(once)
+    assert prewarmed.comparable({"PYTHONPATH": "/b:/a"}) != prewarmed.comparable(once)
 
 
-def test_a_variable_the_libraries_set_as_they_load_may_be_set_or_not():
-    own = {"OPENBLAS_NUM_THREADS": "1"}
-    loaded = {"MPL_SET_BY_A_LIBRARY": "yes"}
-    assert prewarmed._same_libraries(own, own, loaded)
-    assert prewarmed._same_libraries({**own, **loaded}, own, loaded)
-    assert not prewarmed._same_libraries({**own, "MPL_SET_BY_A_LIBRARY": "no"}, own, loaded)
-    assert not prewarmed._same_libraries({"OPENBLAS_NUM_THREADS": "2"}, own, loaded)
-    assert not prewarmed._same_libraries({}, own, loaded)
+def test_a_fork_needs_the_servers_environment_but_what_its_libraries_set_as_they_load():
+    started = {"OPENBLAS_NUM_THREADS": "1", "HOME": "/root", "TZ": "UTC"}
+    loaded = {"MPLCONFIGDIR": "/set/as/it/loads"}
+    assert prewarmed.same_environment(started, started, loaded)
+    assert prewarmed.same_environment({**started, **loaded, "JPY_PARENT_PID": "9"}, started, loaded)
+    for changed in ({"MPLCONFIGDIR": "/other"}, {"OPENBLAS_NUM_THREADS": "2"}, {"HOME": "/tmp"},
+                    {"TZ": "EST"}, {"PDMAP_HOME": "/elsewhere"}, {"PYTHONPATH": "src"}):  # fmt: skip
+        assert not prewarmed.same_environment({**started, **changed}, started, loaded), changed
+    assert not prewarmed.same_environment({}, started, loaded)
