@@ -34,7 +34,7 @@ NOTEBOOK_DIR = paths.ROOT / "notebooks"
 #: saves the maps 04-07 load; the notebooks of one stage only read what earlier stages wrote.
 STAGES = (("00", "01", "02"), ("03",), ("04", "05", "06", "07", "08", "09"))
 #: Within a stage the longest notebooks start first (at their defaults on two cores: 05 about
-#: 250 s, 09 110 s, 08 95 s, 06 35 s, the others 15 s or less), so that no long one starts
+#: 170 s, 09 115 s, 08 95 s, 06 35 s, the others 10 s or less), so that no long one starts
 #: last and runs alone while the other cores wait.
 LONGEST_FIRST = ("05", "09", "08", "06")
 
