@@ -74,14 +74,12 @@ def pytest_configure(config):
 
         warm_quietly()
     # the notebooks' kernels: forks of one server that has loaded pdmap (pdmap._repo.prewarmed),
-    # for the workers too (they inherit its address); not for a run of modules that start none.
-    # The workers start once it listens (about 4 s): the longest tests come first, notebook
-    # 05's among them, whose pool processes would each load numba's code in an ordinary kernel
+    # for the workers too (they inherit its address); not for a run of modules that start none
     if _runs_notebooks(config.args):
         from pdmap._repo import prewarmed
 
         config._prewarmed = contextlib.ExitStack()
-        config._prewarmed.enter_context(prewarmed.serving(wait_s=60.0))
+        config._prewarmed.enter_context(prewarmed.serving())
 
 
 def _runs_notebooks(args: list[str]) -> bool:

@@ -53,10 +53,13 @@ def server():
     """A server of this module's own (the suite's may be serving too), ready: its address."""
     outer = os.environ.pop(prewarmed.ADDRESS_VARIABLE, None)
     try:
-        with prewarmed.serving(wait_s=120.0) as process:
+        with prewarmed.serving() as process:
             address = os.environ[prewarmed.ADDRESS_VARIABLE]
-            assert process.poll() is None, f"the server ended (exit status {process.returncode})"
-            assert os.path.exists(address), "the server did not start listening"
+            deadline = time.monotonic() + 120
+            while not os.path.exists(address):
+                assert process.poll() is None, f"the server ended (exit status {process.returncode})"
+                assert time.monotonic() < deadline, "the server did not start listening"
+                time.sleep(0.1)
             yield address
     finally:
         if outer is not None:

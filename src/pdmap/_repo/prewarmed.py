@@ -391,14 +391,11 @@ def _reap(forks: dict[int, socket.socket], abandoned: set[int]) -> None:
 
 
 @contextlib.contextmanager
-def serving(wait_s: float = 0.0) -> Iterator[subprocess.Popen | None]:
+def serving() -> Iterator[subprocess.Popen | None]:
     """Within the block, kernels started from this process (and from processes it starts)
     are forks of a server started now, in this process's environment (the block yields its
-    process). The block starts at once, or once the server listens if that is within
-    ``wait_s``: kernels started before it has preloaded (about 4 s) are ordinary ones, and
-    so are the pool processes they start, which load numba's code each (notebook 05 at the
-    test sizes: 18 s in an ordinary kernel, 5 s in a fork). Does nothing (yields None) off
-    Linux, where a server is already named,
+    process): kernels the block starts before the server has preloaded (a few seconds) are
+    ordinary ones. Does nothing (yields None) off Linux, where a server is already named,
     or where ``MPLBACKEND`` is not set (ipykernel picks its inline backend before
     matplotlib loads, which a server that loaded it first could not follow). A server that
     ended before the block is said so on stderr: its kernels were ordinary ones."""
@@ -414,9 +411,6 @@ def serving(wait_s: float = 0.0) -> Iterator[subprocess.Popen | None]:
     )
     os.environ[ADDRESS_VARIABLE] = address
     try:
-        deadline = time.monotonic() + wait_s
-        while not os.path.exists(address) and server.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
         yield server
     finally:
         os.environ.pop(ADDRESS_VARIABLE, None)
