@@ -201,6 +201,10 @@ def test_kernel_command_forks_only_ipykernel_and_only_where_a_server_listens(ser
     assert prewarmed.kernel_command(ipykernel)[3:5] == ["launch", server]
     other = ["/usr/bin/julia", "-i", "kernel.jl", "c.json"]
     assert prewarmed.kernel_command(other) == other
+    # the interpreter a venv's python links to has other packages: not this server's
+    base = [os.path.realpath(sys.executable), *ipykernel[1:]]
+    if base[0] != sys.executable:
+        assert prewarmed.kernel_command(base) == base
     monkeypatch.setenv(prewarmed.ADDRESS_VARIABLE, str(tmp_path / "nobody"))
     assert prewarmed.kernel_command(ipykernel) == ipykernel
     monkeypatch.delenv(prewarmed.ADDRESS_VARIABLE)

@@ -108,10 +108,12 @@ def kernel_command(command: list[str]) -> list[str]:
     :data:`ADDRESS_VARIABLE`, or ``command`` itself where no server is named or listens,
     or where it is not ipykernel's on this interpreter."""
     address = os.environ.get(ADDRESS_VARIABLE, "")
+    # the interpreters' paths, not what they link to: a venv's python links to its base
+    # interpreter, which has other packages
     if (
         not address
         or command[1:3] != IPYKERNEL
-        or os.path.realpath(command[0]) != os.path.realpath(sys.executable)
+        or os.path.abspath(command[0]) != os.path.abspath(sys.executable)
         or not os.path.exists(address)
     ):
         return command
@@ -153,7 +155,7 @@ def launch(address: str, command: list[str]) -> None:
         connection.connect(address)
         socket.send_fds(connection, [b"k"], [0, 1, 2])
         request = {"argv": command[3:], "cwd": os.getcwd(), "env": dict(os.environ),
-                   "executable": os.path.realpath(command[0])}  # fmt: skip
+                   "executable": os.path.abspath(command[0])}  # fmt: skip
         connection.sendall(json.dumps(request).encode() + b"\n")
         reply = json.loads(lines.next(time.monotonic() + REPLY_S) or b"{}")
     except (OSError, ValueError):
@@ -291,7 +293,7 @@ def _fork(
         connection.settimeout(None)
         if (
             len(streams) != 3
-            or request["executable"] != os.path.realpath(sys.executable)
+            or request["executable"] != os.path.abspath(sys.executable)
             or not same_environment(request["env"], started, loaded)
             or time.monotonic() > deadline
         ):
