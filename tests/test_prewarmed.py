@@ -168,6 +168,23 @@ def test_killing_the_stand_in_kills_its_fork(tmp_path):
     assert _gone(asyncio.run(killed()))
 
 
+@pytest.mark.usefixtures("server")
+def test_a_fork_killed_is_a_kernel_killed_for_jupyter_client(tmp_path):
+    async def stand_in_status() -> int:
+        manager = kernel_manager()
+        client = await _started(manager)
+        pid = await _kernel_pid(client, tmp_path)
+        client.stop_channels()
+        stand_in = manager.provisioner.process
+        assert pid != stand_in.pid
+        os.kill(pid, signal.SIGKILL)  # as the out-of-memory killer would
+        status = await asyncio.to_thread(stand_in.wait, 20)
+        await manager.cleanup_resources()
+        return status
+
+    assert asyncio.run(stand_in_status()) == -signal.SIGKILL
+
+
 def test_the_server_and_its_forks_end_with_the_process_that_started_it(tmp_path):
     script = tmp_path / "owner.py"
     script.write_text(

@@ -184,7 +184,8 @@ def launch(address: str, command: list[str]) -> None:
         line = b""
     code = json.loads(line)["exit"] if line else 1
     if code < 0:  # the fork died of a signal: so does its stand-in
-        signal.signal(-code, signal.SIG_DFL)
+        with contextlib.suppress(OSError, ValueError):  # SIGKILL's action is fixed already
+            signal.signal(-code, signal.SIG_DFL)
         os.kill(os.getpid(), -code)
     sys.exit(code)
 
