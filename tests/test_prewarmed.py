@@ -151,38 +151,35 @@ def _gone(pid: int, within_s: float = 20.0) -> bool:
     return False
 
 
-@pytest.mark.usefixtures("server")
-def test_killing_the_stand_in_kills_its_fork(tmp_path):
-    async def killed() -> int:
+def _kill(tmp_path: Path, victim: str) -> tuple[int, int]:
+    """Start a kernel, SIGKILL its ``victim`` ("stand-in" or "fork"); (the fork's pid, the
+    stand-in's exit status)."""
+
+    async def killed() -> tuple[int, int]:
         manager = kernel_manager()
         client = await _started(manager)
         pid = await _kernel_pid(client, tmp_path)
         client.stop_channels()
         stand_in = manager.provisioner.process
         assert pid != stand_in.pid  # the fork, not its stand-in
-        os.kill(stand_in.pid, signal.SIGKILL)  # as jupyter_client kills a kernel that hangs
-        stand_in.wait()
+        os.kill(stand_in.pid if victim == "stand-in" else pid, signal.SIGKILL)
+        status = await asyncio.to_thread(stand_in.wait, 20)
         await manager.cleanup_resources()
-        return pid
+        return pid, status
 
-    assert _gone(asyncio.run(killed()))
+    return asyncio.run(killed())
+
+
+@pytest.mark.usefixtures("server")
+def test_killing_the_stand_in_kills_its_fork(tmp_path):
+    fork, _ = _kill(tmp_path, "stand-in")  # as jupyter_client kills a kernel that hangs
+    assert _gone(fork)
 
 
 @pytest.mark.usefixtures("server")
 def test_a_fork_killed_is_a_kernel_killed_for_jupyter_client(tmp_path):
-    async def stand_in_status() -> int:
-        manager = kernel_manager()
-        client = await _started(manager)
-        pid = await _kernel_pid(client, tmp_path)
-        client.stop_channels()
-        stand_in = manager.provisioner.process
-        assert pid != stand_in.pid
-        os.kill(pid, signal.SIGKILL)  # as the out-of-memory killer would
-        status = await asyncio.to_thread(stand_in.wait, 20)
-        await manager.cleanup_resources()
-        return status
-
-    assert asyncio.run(stand_in_status()) == -signal.SIGKILL
+    _, status = _kill(tmp_path, "fork")  # as the out-of-memory killer would
+    assert status == -signal.SIGKILL
 
 
 def test_the_server_and_its_forks_end_with_the_process_that_started_it(tmp_path):

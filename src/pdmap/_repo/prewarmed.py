@@ -1,8 +1,9 @@
 """Notebook kernels forked from a process that has already imported and warmed pdmap.
 
 A fresh kernel spends about 3 s of a core before a notebook's first line of work:
-0.7 s to start ipykernel, 1.3 s to import NumPy, SciPy, matplotlib and pdmap, and
-1.6 s for numba to load the map's and the simulator's machine code from its cache.
+0.7 s for papermill to start ipykernel and run an empty cell, 1.3-2.1 s to import NumPy,
+SciPy, matplotlib and pdmap (by notebook), and 1.6 s for numba to load the map's and the
+simulator's machine code from its cache.
 ``make test`` starts dozens of kernels, ``make reproduce`` ten. Here one server does
 that work once (:func:`serve`: it imports what the notebooks import and runs
 :data:`pdmap._repo.warm.GROUPS`), and each kernel is a fork of it, a copy made in
