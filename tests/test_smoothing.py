@@ -97,6 +97,32 @@ def test_cross_validation_smooths_noisy_data_more():
     assert chosen[0] < chosen[1]
 
 
+def test_a_choice_made_before_is_recalled_and_anything_it_reads_makes_a_new_one(monkeypatch):
+    X, _, _ = ramps_and_gaps(0.05)
+    som = SOM(12, 12, seed=0, smoothing=None).fit(X, epochs=10)
+    weights, scaled = som.weights_.reshape(-1, 4), som.to_scaled(X)
+    smoothing._CHOSEN.clear()
+    level, errors = smoothing.choose_smoothing(weights, scaled, (12, 12))
+    assert errors  # a search was made
+    searches = []
+    real = smoothing._cross_validate
+    monkeypatch.setattr(smoothing, "_cross_validate", lambda *a: searches.append(a) or real(*a))
+    expected = dict(errors)
+    errors[level] = -1.0  # the caller's copy: the kept errors stay as they were
+    assert smoothing.choose_smoothing(weights, scaled, (12, 12)) == (level, expected)
+    assert searches == []
+    shifted = scaled.copy()
+    shifted[0, 2] += 1e-9
+    for args, options in (
+        ((weights, shifted, (12, 12)), {}),
+        ((weights, scaled, (12, 12)), {"ridge": 1e-3}),
+        ((weights, scaled, (12, 12)), {"n_folds": 4}),
+        ((weights, scaled, (12, 12)), {"read_as": scaled + 1e-3}),
+    ):
+        smoothing.choose_smoothing(*args, **options)
+    assert len(searches) == 4
+
+
 def test_hits_count_every_sample_fitted_and_adapted_to():
     X, _, _ = ramps_and_gaps(0.01)
     som = SOM(8, 8, seed=0).fit(X, epochs=5)

@@ -96,12 +96,53 @@ def test_online_mode_matches_minisom_update_for_update():
 
 
 def test_training_is_deterministic_bit_for_bit():
+    from pdmap.som import estimator
+
     X = planar_dataset(200)
     a = SOM(8, 9, seed=4).fit(X, epochs=5).weights_
+    estimator._TRAINED.clear()  # trained again, not recalled (test below)
     b = SOM(8, 9, seed=4).fit(X, epochs=5).weights_
     c = SOM(8, 9, seed=5).fit(X, epochs=5).weights_
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_a_training_done_before_is_recalled_with_all_it_left(monkeypatch):
+    """Maps that differ only in their read-out train once in a process: the second fit
+    has the weights, σ, γ, update count and generator state of a fit that trained."""
+    from pdmap.som import estimator
+
+    X = planar_dataset(200)
+    estimator._TRAINED.clear()
+    trained = SOM(8, 9, seed=4, smoothing=None).fit(X, epochs=5)
+    calls = []
+    real = SOM._train
+    monkeypatch.setattr(SOM, "_train", lambda self, *a: calls.append(a) or real(self, *a))
+    recalled = SOM(8, 9, seed=4, smoothing=1e3, memory=None, ridge=1e-2).fit(X, epochs=5)
+    assert calls == []
+    for name in ("weights_", "offset_", "scale_", "sigma_", "gamma_", "n_updates_", "hits_"):
+        np.testing.assert_array_equal(getattr(recalled, name), getattr(trained, name))
+    assert recalled.rng_.bit_generator.state == trained.rng_.bit_generator.state
+    assert recalled.smoothing_ == 1e3
+    assert trained.smoothing_ == 0.0
+    recalled.weights_[0, 0, 0] += 1.0  # a copy: changing it changes no later recall
+    again = SOM(8, 9, seed=4, smoothing=None).fit(X, epochs=5)
+    np.testing.assert_array_equal(again.weights_, trained.weights_)
+    # whatever training reads is part of the key: each of these trains
+    for changed in (
+        SOM(8, 9, seed=5, smoothing=None).fit(X, epochs=5),
+        SOM(8, 9, seed=4, gamma=0.2, smoothing=None).fit(X, epochs=5),
+        SOM(8, 9, seed=4, smoothing=None).fit(X, epochs=6),
+        SOM(8, 9, seed=4, smoothing=None).fit(X, epochs=5, shuffle=False),
+        SOM(8, 9, seed=4, smoothing=None).fit(X[::-1], epochs=5),
+        SOM(9, 8, seed=4, smoothing=None).fit(X, epochs=5),
+    ):
+        assert not np.array_equal(changed.weights_, trained.weights_)
+    assert len(calls) == 6
+    seen = []  # a fit that reports its epochs trains, so that it can report them
+    SOM(8, 9, seed=4, smoothing=None).fit(X, epochs=5, on_epoch=lambda e, _: seen.append(e))
+    assert seen == [1, 2, 3, 4, 5]
+    assert len(calls) == 7
 
 
 # -- initialisation ------------------------------------------------------------------------
@@ -502,7 +543,7 @@ def test_a_long_fit_shows_its_progress_and_a_short_one_does_not(monkeypatch, cap
     SOM(4, 4, smoothing=None).fit(X, epochs=3)
     assert "SOM online" not in capsys.readouterr().err  # 1,920 node updates: no bar
     monkeypatch.setattr(estimator, "PROGRESS_AFTER_NODE_UPDATES", 1000)
-    SOM(4, 4, smoothing=None).fit(X, epochs=3)
+    SOM(4, 4, seed=1, smoothing=None).fit(X, epochs=3)  # (a seed of its own: not recalled)
     assert "SOM online" in capsys.readouterr().err
-    SOM(4, 4, smoothing=None).fit(X, epochs=3, progress=False)
+    SOM(4, 4, seed=2, smoothing=None).fit(X, epochs=3, progress=False)
     assert "SOM online" not in capsys.readouterr().err

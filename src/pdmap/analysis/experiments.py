@@ -66,10 +66,11 @@ def run_cases(
 ) -> list[dict]:
     """Score every case on ``workers`` processes (default: every core); results in case order.
 
-    Cases that score the same computation (:func:`scored_as`) are scored once. ``cache``
-    (optional): a folder of scored cases (:mod:`pdmap.analysis.case_cache`); a case whose
-    key (what it scores, its robot's data, pdmap's code) is there is not scored again,
-    and every case scored here is stored there.
+    Cases that score the same computation (:func:`scored_as`) are scored once, and pdmap's
+    maps of one training set, seed and lattice in one process, one after another
+    (:func:`batches`). ``cache`` (optional): a folder of scored cases
+    (:mod:`pdmap.analysis.case_cache`); a case whose key (what it scores, its robot's data,
+    pdmap's code) is there is not scored again, and every case scored here is stored there.
     """
     from concurrent.futures import ProcessPoolExecutor
 
@@ -77,23 +78,60 @@ def run_cases(
     first = {key: k for k, key in reversed(list(enumerate(keys)))}  # one case per key
     unique = sorted(first.values())
     rows = {k: case_cache.load(cache, keys[k]) for k in unique} if cache else {}
-    todo = [k for k in unique if rows.get(k) is None]
-    # the slowest cases first, so that no long one starts last and runs alone
-    todo.sort(key=lambda k: -_EXPECTED_COST.get(cases[k].method, 1))
+    todo = batches([k for k in unique if rows.get(k) is None], cases)
     if workers == 1:
-        for k in todo:
-            rows[k] = _kept(cache, keys[k], run_case(cases[k], data))
+        for batch in todo:
+            for k in batch:
+                rows[k] = _kept(cache, keys[k], run_case(cases[k], data))
     elif todo:  # scored in the pool even when one is left: one BLAS thread, as the others were
         with ProcessPoolExecutor(max_workers=workers, initializer=one_blas_thread) as pool:
-            running = {k: pool.submit(run_case, cases[k], data) for k in todo}
-            for k in todo:
-                rows[k] = _kept(cache, keys[k], running[k].result())
+            running = [
+                pool.submit(run_batch, [cases[k] for k in batch], _data_of(batch, cases, data))
+                for batch in todo
+            ]
+            for batch, future in zip(todo, running, strict=True):
+                for k, row in zip(batch, future.result(), strict=True):
+                    rows[k] = _kept(cache, keys[k], row)
     # a row stands for each case that scores it, under that case's own lattice
-    return [{**rows[first[key]], "lattice": case.lattice} for case, key in zip(cases, keys, strict=True)]
+    return [
+        {**rows[first[key]], "lattice": case.lattice} for case, key in zip(cases, keys, strict=True)
+    ]
 
 
+def run_batch(cases: list[Case], data: dict) -> list[dict[str, float | str | int]]:
+    """:func:`run_case` of each case, in order, in this process."""
+    return [run_case(case, data) for case in cases]
+
+
+def batches(todo: list[int], cases: list[Case]) -> list[list[int]]:
+    """The cases ``todo`` (indices into ``cases``) in batches for one process each: pdmap's
+    maps (:data:`MAP_METHODS`) of one robot, seed, training set and lattice together, as
+    they train the same codebook once (:meth:`pdmap.SOM.fit` keeps the last few trainings),
+    every other case alone; the costliest batches first, so that no long one starts last
+    and runs alone."""
+    grouped: dict[tuple, list[int]] = {}
+    for k in todo:
+        case = cases[k]
+        if case.method in MAP_METHODS:
+            key: tuple = ("maps", case.robot, case.seed, case.n_samples, case.lattice)
+        else:
+            key = ("alone", k)
+        grouped.setdefault(key, []).append(k)
+    return sorted(
+        grouped.values(),
+        key=lambda batch: -sum(_EXPECTED_COST.get(cases[k].method, 1) for k in batch),
+    )
+
+
+def _data_of(batch: list[int], cases: list[Case], data: dict) -> dict:
+    """The entries of ``data`` the cases of ``batch`` read: what a pool's task is sent."""
+    return {cases[k].robot: data[cases[k].robot] for k in batch}
+
+
+#: pdmap's maps: they differ in their read-outs only, and train the same codebook.
+MAP_METHODS = METHOD_NAMES[:4]
 #: The methods whose score depends on a case's lattice: pdmap's maps and MiniSom's.
-LATTICE_METHODS = (*METHOD_NAMES[:4], MINISOM_NAME)
+LATTICE_METHODS = (*MAP_METHODS, MINISOM_NAME)
 
 
 def scored_as(case: Case, n_rows: int) -> Case:
@@ -113,9 +151,7 @@ def _keys(cases: list[Case], data: dict) -> list[str]:
     robot's data hashed once."""
     robots = {name: case_cache.canonical(data[name]) for name in {c.robot for c in cases}}
     rows = {name: len(data[name]["X" if "X" in data[name] else "clean"]) for name in robots}
-    return [
-        case_cache.key(scored_as(case, rows[case.robot]), robots[case.robot]) for case in cases
-    ]
+    return [case_cache.key(scored_as(case, rows[case.robot]), robots[case.robot]) for case in cases]
 
 
 def _kept(cache: str | Path | None, key: str | None, row: dict) -> dict:

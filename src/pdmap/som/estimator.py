@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from pdmap import checks
 from pdmap.acquisition.schema import Schema
 from pdmap.errors import UnitsWarning
+from pdmap.kept import Kept
 from pdmap.som import (
     dimension,
     files,
@@ -64,6 +65,9 @@ PARAMETERS = (
     "memory",
     "ridge",
 )
+#: The parameters training depends on: the others (smoothing, memory, ridge) shape only the
+#: read-out, fitted after training.
+TRAINING_PARAMETERS = PARAMETERS[:10]
 #: Fitted attributes: the map's state, saved with it (pdmap.som.files) and replaced as a whole.
 FITTED = (
     "weights_",
@@ -147,7 +151,10 @@ class SOM:
         The smoothing's cross-validation reads the map out with it too.
     seed
         Seeds the sample order of every epoch and the random initialisation;
-        it is resolved in ``fit``, so fitting twice gives the same map.
+        it is resolved in ``fit``, so fitting twice gives the same map. (The last few
+        trainings of a process are kept: a second fit of the same data with the same
+        training parameters, whatever its read-out's, recalls the weights instead of
+        training again.)
 
     As in scikit-learn, the constructor stores the parameters (and checks them,
     so a mistake shows at once; ``fit`` checks them again after
@@ -404,7 +411,10 @@ class SOM:
         scaled = new._start(data)
         new.feature_names = list(feature_names) if feature_names is not None else None
         new.sigma_, new.gamma_, new.n_updates_ = self.initial_sigma(), float(self.gamma), 0
-        new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
+        if on_epoch is None:
+            new._train_kept(data, scaled, mode, int(epochs), shuffle, progress)
+        else:
+            new._train(scaled, mode, int(epochs), shuffle, progress, self.eta, on_epoch)
         winners = kernels.nearest_nodes(new._flat(), scaled)[1]  # once, for all three
         new.support_ = new._residuals(scaled, winners)
         new.hits_ = new._hits(scaled, winners=winners)
@@ -642,6 +652,32 @@ class SOM:
             after_epoch,
             progress,
         )
+
+    def _train_kept(self, data, scaled, mode, epochs, shuffle, progress) -> None:
+        """:meth:`_train` from the start ``fit`` set, or the state it ended in the last time
+        this process trained on the same ``data`` with the same :data:`TRAINING_PARAMETERS`,
+        mode, epochs and shuffling (:data:`_TRAINED`): training is deterministic, so the
+        weights, σ, γ, the update count and the generator's state are the same bits."""
+
+        def train() -> tuple:
+            self._train(scaled, mode, epochs, shuffle, progress, self.eta)
+            state = copy.deepcopy(self.rng_.bit_generator.state)
+            return self.weights_.copy(), self.sigma_, self.gamma_, self.n_updates_, state
+
+        given = () if isinstance(self.init, str) else (self.init,)
+        setting = (
+            type(self),
+            mode,
+            epochs,
+            shuffle,
+            *(repr(getattr(self, name)) for name in TRAINING_PARAMETERS if name != "init"),
+            self.init if isinstance(self.init, str) else "array",
+        )
+        weights, self.sigma_, self.gamma_, self.n_updates_, state = _TRAINED.get(
+            setting, (data, *given), train
+        )
+        self.weights_ = weights.copy()
+        self.rng_.bit_generator.state = copy.deepcopy(state)
 
     # -- using the map --------------------------------------------------------------------
     @property
@@ -962,6 +998,9 @@ MIN_DEFAULT_UPDATES = 200_000
 #: A fit (or partial fit) shows a progress bar by default when its epochs x samples x nodes
 #: exceed this: about five seconds of the online rule on one core.
 PROGRESS_AFTER_NODE_UPDATES = 2e9
+#: The last few trainings of this process (:meth:`SOM._train_kept`): maps that differ only in
+#: their read-out (notebook 05 compares four on each babbling and seed) train once.
+_TRAINED = Kept(4)
 
 
 def default_epochs(n_samples: int) -> int:

@@ -59,6 +59,7 @@ from scipy.linalg import solveh_banded
 from threadpoolctl import ThreadpoolController
 
 from pdmap.acquisition.folds import contiguous_folds
+from pdmap.kept import Kept
 from pdmap.som.kernels import nearest_nodes
 from pdmap.som.local_linear import DEFAULT_RIDGE, local_linear
 
@@ -236,9 +237,35 @@ def choose_smoothing(
     Returns λ and the RMS error (scaled units) of every λ tried: :data:`COARSE`, then
     a decade on each side of the best, then half a decade on each side of the new best. With fewer
     than two samples per fold there is nothing to validate on: λ = 0 (no smoothing).
+    The last few choices are kept (:data:`_CHOSEN`): the same inputs are searched once
+    per process.
     """
     if len(samples) < 2 * n_folds:
         return 0.0, {}
+    given = (weights, samples) if read_as is None else (weights, samples, read_as)
+    chosen, errors = _CHOSEN.get(
+        (tuple(shape), n_folds, float(ridge), read_as is None),
+        given,
+        lambda: _cross_validate(weights, samples, shape, n_folds, read_as, ridge),
+    )
+    return chosen, dict(errors)
+
+
+#: The last few choices of :func:`choose_smoothing` in this process, keyed by all it reads:
+#: maps that differ only in what the choice does not see (notebook 05's default and its
+#: read-out without memory, on a babbling where the memory finds nothing) choose once.
+_CHOSEN = Kept(4)
+
+
+def _cross_validate(
+    weights: NDArray,
+    samples: NDArray,
+    shape: tuple[int, ...],
+    n_folds: int,
+    read_as: NDArray | None,
+    ridge: float,
+) -> tuple[float, dict[float, float]]:
+    """:func:`choose_smoothing`'s search, computed."""
     winners = nearest_nodes(weights, samples)[1]
     target = samples if read_as is None else read_as
     folds = [
