@@ -171,6 +171,14 @@ def test_fit_finds_a_known_creep_and_a_move_reaches_the_wanted_pressures():
     command = fitted.command(past, wanted, move)
     reached = truth_model.effective(np.vstack([past, move(past[-1], command)]))[-1]
     np.testing.assert_allclose(reached, wanted, atol=0.5)
+    # a move that returns no run of samples is refused, not read as one
+    for bad, message in (
+        (lambda a, b: np.full((3, 2), np.nan), "not finite"),
+        (lambda a, b: np.zeros(4), "must be a run"),
+        (lambda a, b: np.zeros((3, 3)), "must be a run"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            fitted.command(past, wanted, bad)
 
 
 @pytest.mark.parametrize("creep", [True, False])

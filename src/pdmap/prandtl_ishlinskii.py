@@ -82,6 +82,14 @@ def _play_into(x: NDArray, r: NDArray, state: NDArray, out: NDArray) -> None:
             out[t, i] = s
 
 
+def _played(x: NDArray, r: NDArray, initial: NDArray) -> NDArray[np.float64]:
+    """:func:`play` of inputs it has checked already: x ``(n,)`` and ``initial`` ``(m,)``
+    finite floats, r ``(m,)`` the thresholds."""
+    out = np.empty((len(x), len(r)))
+    _play_into(x, r, np.array(initial, dtype=float), out)
+    return out
+
+
 @dataclass(frozen=True)
 class PrandtlIshlinskii:
     """y = Σ_i w_i F_{r_i}[x] for one channel: thresholds ``r`` (ascending, r_0 = 0) and weights ``w``."""
@@ -239,12 +247,20 @@ class PressureCompensation:
             )
         y_past, states = self._plays(p)
         _, slow = self.creep.apply(y_past, self.dt_s)
-        inverse_states = [m.inverse_states(z) for m, z in zip(self.models, states, strict=True)]
         inverses = [m.inverse() for m in self.models]
+        # (the loop below runs the plays of PrandtlIshlinskii.__call__ on checked inputs)
+        inverse_plays = [
+            (np.asarray(inv.thresholds), np.asarray(inv.weights), m.inverse_states(z))
+            for inv, m, z in zip(inverses, self.models, states, strict=True)
+        ]
+        plays = [(np.asarray(m.thresholds), np.asarray(m.weights)) for m in self.models]
 
         def through_plays(y_goal: NDArray) -> NDArray:
             return np.array(
-                [inv([y_goal[c]], initial=inverse_states[c])[0] for c, inv in enumerate(inverses)]
+                [
+                    (_played(y_goal[c : c + 1], r, z) @ w)[0]
+                    for c, (r, w, z) in enumerate(inverse_plays)
+                ]
             )
 
         goal = wanted.copy()
@@ -252,7 +268,10 @@ class PressureCompensation:
         if self.creep.fraction == 0 or move is None:
             return command
         for _ in range(CREEP_ITERATIONS):
-            y_move, _ = self._plays(np.asarray(move(p[-1], command), dtype=float), list(states))
+            run = _run(move(p[-1], command), len(self.models))
+            y_move = np.column_stack(
+                [_played(run[:, c], r, states[c]) @ w for c, (r, w) in enumerate(plays)]
+            )
             reached = self.creep.apply(y_move, self.dt_s, slow)[0][-1]
             goal = goal + (wanted - reached)
             command = through_plays(goal)
