@@ -82,3 +82,52 @@ def test_negative_commands_are_treated_as_vented(segment):
     p_valve, _, q = sim.step([-20.0, 0.0, 0.0], 0.1)
     np.testing.assert_allclose(p_valve, 0.0)
     np.testing.assert_allclose(q, segment.equilibrium(np.zeros(3)))
+
+
+def _stepped_as_numpy(segment, dynamics, commands, dt_s):
+    """SegmentSimulation.run as it was written in NumPy, one step at a time: the reference
+    its compiled loops must equal bit for bit."""
+    valve_out, play_out = np.zeros(3), np.zeros(3)
+    q_static0 = segment.equilibrium(np.zeros(3))
+    slow = q_static0.copy()
+    commands = np.clip(commands, 0.0, None)
+    p_valve, p_eff = np.empty_like(commands), np.empty_like(commands)
+    for i, command in enumerate(commands):
+        if dynamics.valve_lag:
+            lagged = command + (valve_out - command) * np.exp(
+                -dt_s / dynamics.valve_time_constant_s
+            )
+            limit = dynamics.valve_slew_kpa_per_s * dt_s
+            valve_out = valve_out + np.clip(lagged - valve_out, -limit, limit)
+        p_valve[i] = valve_out if dynamics.valve_lag else command
+        if dynamics.hysteresis:
+            h = dynamics.hysteresis_half_width_kpa
+            play_out = np.clip(play_out, p_valve[i] - h, p_valve[i] + h)
+        p_eff[i] = play_out if dynamics.hysteresis else p_valve[i]
+    q_static = segment.equilibrium(p_eff, start=q_static0)
+    q = q_static.copy()
+    decay, beta = np.exp(-dt_s / dynamics.creep_time_constant_s), dynamics.creep_fraction
+    for i, target in enumerate(q_static if dynamics.creep else []):
+        slow = target + (slow - target) * decay
+        q[i] = (1 - beta) * target + beta * slow
+    return p_valve, p_eff, q
+
+
+@pytest.mark.parametrize(
+    "dynamics",
+    [Dynamics(), Dynamics(valve_slew_kpa_per_s=30.0, hysteresis_half_width_kpa=7), Dynamics.off()],
+)
+def test_the_compiled_steps_are_numpys_bit_for_bit(segment, dynamics):
+    rng = np.random.default_rng(3)
+    commands = np.vstack([rng.uniform(-5, 100, (60, 3)), np.zeros((5, 3)), np.full((5, 3), 40.0)])
+    expected = _stepped_as_numpy(segment, dynamics, commands, 0.25)
+    ran = SegmentSimulation(segment, dynamics).run(commands, 0.25)
+    for key, want in zip(("p_valve_kpa", "p_effective_kpa", "q"), expected, strict=True):
+        np.testing.assert_array_equal(ran[key], want)
+        assert np.array_equal(np.signbit(ran[key]), np.signbit(want))
+    # a NaN stays NaN in the valve and the play (np.clip's rule), and the states keep it
+    valve, play = Valve(0.1, 400.0, 2), PlayOperator(3.0, 2)
+    assert np.isnan(valve.run([[np.nan, 1.0], [5.0, 5.0]], 0.1)[:, 0]).all()
+    assert np.isnan(play.run([[np.nan, 1.0], [5.0, 5.0]])[:, 0]).all()
+    with pytest.raises(ValueError, match="3 chamber pressures"):
+        SegmentSimulation(segment, dynamics).run(np.zeros((4, 2)), 0.25)

@@ -23,9 +23,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from pdmap.physics.robot import SimulatedSegment
+
+#: Pressure chambers of the simulated segment: a command is one pressure for each.
+CHAMBERS = 3
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,60 @@ class Dynamics:
         return cls(valve_lag=False, hysteresis=False, creep=False)
 
 
+@njit(cache=True)
+def _clip(a: float, low: float, high: float) -> float:
+    """``np.clip`` of one float, bit for bit: NaN stays NaN, else ``a > low ? a : low``, then
+    ``a < high ? a : high`` (which also decide a zero's sign)."""
+    if a == a:  # noqa: PLR0124 (not NaN)
+        a = a if a > low else low  # noqa: FURB136 (the comparison decides a zero's sign)
+    if a == a:  # noqa: PLR0124
+        a = a if a < high else high  # noqa: FURB136
+    return a
+
+
+@njit(cache=True)
+def _lag_and_slew(commands, output, lag, limit, out):
+    """out[t] = output ← output + clip(c + (output − c) e^(−Δt/τ) − output, ±limit) for each
+    row c of ``commands`` (:meth:`Valve.run`), compiled; ``lag`` = e^(−Δt/τ)."""
+    for t in range(commands.shape[0]):
+        for c in range(commands.shape[1]):
+            x, y = commands[t, c], output[c]
+            y = y + _clip((x + (y - x) * lag) - y, -limit, limit)
+            output[c] = y
+            out[t, c] = y
+
+
+@njit(cache=True)
+def _play_rows(x, output, half_width, out):
+    """out[t] = output ← clip(output, x_t − h, x_t + h) for each row x_t of ``x``
+    (:meth:`PlayOperator.run`), compiled."""
+    for t in range(x.shape[0]):
+        for c in range(x.shape[1]):
+            y = _clip(output[c], x[t, c] - half_width, x[t, c] + half_width)
+            output[c] = y
+            out[t, c] = y
+
+
+@njit(cache=True)
+def _creep(q_static, slow, decay, beta, one_minus_beta, q):
+    """z ← q* + (z − q*) e^(−Δt/τ_c), q = (1 − β) q* + β z down the rows of ``q_static``,
+    compiled; the slow state ``slow`` is updated in place."""
+    for i in range(q_static.shape[0]):
+        for c in range(q_static.shape[1]):
+            target = q_static[i, c]
+            z = target + (slow[c] - target) * decay
+            slow[c] = z
+            q[i, c] = one_minus_beta * target + beta * z
+
+
+def _schedule(values: ArrayLike, n_chambers: int) -> NDArray[np.float64]:
+    """Rows ``(n, n_chambers)`` of pressures, one per step, as floats."""
+    rows = np.asarray(values, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != n_chambers:
+        raise ValueError(f"expected rows of {n_chambers} chamber pressures, got shape {rows.shape}")
+    return rows
+
+
 class Valve:
     """First-order lag with a slew limit, per chamber: the valve's output pressure [kPa]."""
 
@@ -55,12 +113,18 @@ class Valve:
         self.slew_kpa_per_s = slew_kpa_per_s
         self.output_kpa = np.zeros(n_chambers)
 
+    def run(self, commands_kpa: ArrayLike, dt_s: float) -> NDArray[np.float64]:
+        """The outputs ``(n, c)`` after each of the commands ``(n, c)``, one per ``dt_s``:
+        p ← p + clip(c + (p − c) e^(−Δt/τ) − p, ±slew Δt)."""
+        commands = _schedule(commands_kpa, len(self.output_kpa))
+        out = np.empty_like(commands)
+        lag = float(np.exp(-dt_s / self.time_constant_s))
+        _lag_and_slew(commands, self.output_kpa, lag, self.slew_kpa_per_s * dt_s, out)
+        return out
+
     def step(self, command_kpa: ArrayLike, dt_s: float) -> NDArray[np.float64]:
-        target = np.asarray(command_kpa, dtype=float)
-        lagged = target + (self.output_kpa - target) * np.exp(-dt_s / self.time_constant_s)
-        limit = self.slew_kpa_per_s * dt_s
-        self.output_kpa = self.output_kpa + np.clip(lagged - self.output_kpa, -limit, limit)
-        return self.output_kpa.copy()
+        """The output after one command ``(c,)``."""
+        return self.run(np.reshape(command_kpa, (1, -1)), dt_s)[0]
 
 
 class PlayOperator:
@@ -70,10 +134,16 @@ class PlayOperator:
         self.half_width = half_width
         self.output = np.zeros(n_chambers)
 
+    def run(self, x: ArrayLike) -> NDArray[np.float64]:
+        """The outputs ``(n, c)`` along the inputs ``(n, c)``."""
+        rows = _schedule(x, len(self.output))
+        out = np.empty_like(rows)
+        _play_rows(rows, self.output, float(self.half_width), out)
+        return out
+
     def step(self, x: ArrayLike) -> NDArray[np.float64]:
-        x = np.asarray(x, dtype=float)
-        self.output = np.clip(self.output, x - self.half_width, x + self.half_width)
-        return self.output.copy()
+        """The output after one input ``(c,)``."""
+        return self.run(np.reshape(x, (1, -1)))[0]
 
 
 class SegmentSimulation:
@@ -88,7 +158,7 @@ class SegmentSimulation:
         d = self.dynamics
         self.valve = Valve(d.valve_time_constant_s, d.valve_slew_kpa_per_s) if d.valve_lag else None
         self.play = PlayOperator(d.hysteresis_half_width_kpa) if d.hysteresis else None
-        self._q_static = segment.equilibrium(np.zeros(3))
+        self._q_static = segment.equilibrium(np.zeros(CHAMBERS))
         self._q_slow = self._q_static.copy()
 
     def step(self, command_kpa: ArrayLike, dt_s: float) -> tuple[NDArray, NDArray, NDArray]:
@@ -105,19 +175,16 @@ class SegmentSimulation:
         started from the state before the schedule, and creep filters them in order.
         """
         commands = np.clip(np.atleast_2d(np.asarray(commands_kpa, dtype=float)), 0.0, None)
-        p_valve, p_eff = np.empty_like(commands), np.empty_like(commands)
-        for i, command in enumerate(commands):
-            p_valve[i] = self.valve.step(command, dt_s) if self.valve else command
-            p_eff[i] = self.play.step(p_valve[i]) if self.play else p_valve[i]
+        commands = _schedule(commands, CHAMBERS)
+        p_valve = self.valve.run(commands, dt_s) if self.valve else commands
+        p_eff = self.play.run(p_valve) if self.play else p_valve.copy()
         q_static = self.segment.equilibrium(p_eff, start=self._q_static)
         self._q_static = q_static[-1].copy()
         q = q_static.copy()
         if self.dynamics.creep:
-            decay = np.exp(-dt_s / self.dynamics.creep_time_constant_s)
+            decay = float(np.exp(-dt_s / self.dynamics.creep_time_constant_s))
             beta = self.dynamics.creep_fraction
-            for i, target in enumerate(q_static):
-                self._q_slow = target + (self._q_slow - target) * decay
-                q[i] = (1 - beta) * target + beta * self._q_slow
+            _creep(q_static, self._q_slow, decay, beta, 1 - beta, q)
         return {
             "time_s": dt_s * np.arange(1, len(commands) + 1),
             "p_valve_kpa": p_valve,
