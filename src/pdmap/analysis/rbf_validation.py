@@ -128,7 +128,9 @@ class RbfSystem:
         return out
 
     def _reduced(self, smoothing: float) -> NDArray:
-        system = self.s22.copy()
+        """S₂₂ + s I, in Fortran order: LAPACK factorises it in place (a C-ordered copy is
+        copied once more on the way in)."""
+        system = self.s22.copy(order="F")
         system.flat[:: len(system) + 1] += smoothing
         return system
 
