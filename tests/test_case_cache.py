@@ -141,30 +141,31 @@ def test_cases_that_score_the_same_computation_are_scored_once(tmp_path, data, c
 
 def test_maps_of_one_training_set_seed_and_lattice_are_scored_in_one_batch(data):
     from pdmap.analysis.evaluation import MINISOM_NAME
-    from pdmap.som import estimator, smoothing
+    from pdmap.som import estimator, memory, smoothing
 
-    maps = experiments.MAP_METHODS
+    sharing = experiments.SHARING_METHODS  # the four maps and the polynomial behind the memory
     cases = [
-        *(Case("r", method, seed, lattice=5) for seed in (0, 1) for method in maps),
+        *(Case("r", method, seed, lattice=5) for seed in (0, 1) for method in sharing),
         Case("r", METHOD_NAMES[6], 0, lattice=5),  # a baseline: alone
-        Case("r", maps[0], 0, lattice=6),  # another lattice
-        Case("q", maps[1], 0, lattice=5),  # another robot
+        Case("r", sharing[0], 0, lattice=6),  # another lattice
+        Case("q", sharing[1], 0, lattice=5),  # another robot
         Case("r", MINISOM_NAME, 0, lattice=5),  # the costliest: first
     ]
     assert experiments.batches(list(range(len(cases))), cases) == [
-        [11],
-        [0, 1, 2, 3],
-        [4, 5, 6, 7],
-        [8],
-        [9],
+        [13],
+        [0, 1, 2, 3, 4],
+        [5, 6, 7, 8, 9],
         [10],
+        [11],
+        [12],
     ]
-    # a batch scores each of its maps as a case of its own, trained afresh, would
+    # a batch scores each of its cases as a case of its own, fitted afresh, would
     alone = []
-    for case in cases[:4]:
+    for case in cases[:5]:
         estimator._TRAINED.clear()
         smoothing._CHOSEN.clear()
+        memory._FITTED.clear()
         alone += experiments.run_cases([case], data, workers=1)
-    pooled = experiments.run_cases(cases[:4], data, workers=2)
+    pooled = experiments.run_cases(cases[:5], data, workers=2)
     np.testing.assert_equal(pooled, alone)
-    assert len({row["heldout_p_rms_p1"] for row in alone}) > 1  # four read-outs, four scores
+    assert len({row["heldout_p_rms_p1"] for row in alone}) > 1  # five predictors, five scores

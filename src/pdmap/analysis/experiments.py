@@ -10,7 +10,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pdmap.analysis import case_cache
-from pdmap.analysis.baselines import METHOD_NAMES, MINISOM_NAME, RBF, predictor_for
+from pdmap.analysis.baselines import (
+    MEMORY_POLYNOMIAL_NAME,
+    METHOD_NAMES,
+    MINISOM_NAME,
+    RBF,
+    predictor_for,
+)
 from pdmap.analysis.metrics import score
 from pdmap.analysis.robots import measured
 
@@ -104,15 +110,16 @@ def run_batch(cases: list[Case], data: dict) -> list[dict[str, float | str | int
 
 
 def batches(todo: list[int], cases: list[Case]) -> list[list[int]]:
-    """The cases ``todo`` (indices into ``cases``) in batches for one process each: pdmap's
-    maps (:data:`MAP_METHODS`) of one robot, seed, training set and lattice together, as
-    they train the same codebook once (:meth:`pdmap.SOM.fit` keeps the last few trainings),
-    every other case alone; the costliest batches first, so that no long one starts last
-    and runs alone."""
+    """The cases ``todo`` (indices into ``cases``) in batches for one process each: those of
+    :data:`SHARING_METHODS` of one robot, seed, training set and lattice together, as
+    they train the same codebook once (:meth:`pdmap.SOM.fit` keeps the last few trainings)
+    and fit the same memory once (:func:`pdmap.som.memory.fit` keeps its last few), every
+    other case alone; the costliest batches first, so that no long one starts last and
+    runs alone."""
     grouped: dict[tuple, list[int]] = {}
     for k in todo:
         case = cases[k]
-        if case.method in MAP_METHODS:
+        if case.method in SHARING_METHODS:
             key: tuple = ("maps", case.robot, case.seed, case.n_samples, case.lattice)
         else:
             key = ("alone", k)
@@ -130,6 +137,9 @@ def _data_of(batch: list[int], cases: list[Case], data: dict) -> dict:
 
 #: pdmap's maps: they differ in their read-outs only, and train the same codebook.
 MAP_METHODS = METHOD_NAMES[:4]
+#: The methods scored in one batch per robot, seed and training set (:func:`batches`): the
+#: maps, and the polynomial behind the memory the default map fits.
+SHARING_METHODS = (*MAP_METHODS, MEMORY_POLYNOMIAL_NAME)
 #: The methods whose score depends on a case's lattice: pdmap's maps and MiniSom's.
 LATTICE_METHODS = (*MAP_METHODS, MINISOM_NAME)
 
