@@ -173,9 +173,9 @@ def test_fit_finds_a_known_creep_and_a_move_reaches_the_wanted_pressures():
     np.testing.assert_allclose(reached, wanted, atol=0.5)
     # a move that returns no run of samples is refused, not read as one
     for bad, message in (
-        (lambda a, b: np.full((3, 2), np.nan), "not finite"),
-        (lambda a, b: np.zeros(4), "must be a run"),
-        (lambda a, b: np.zeros((3, 3)), "must be a run"),
+        (lambda _a, _b: np.full((3, 2), np.nan), "not finite"),
+        (lambda _a, _b: np.zeros(4), "must be a run"),
+        (lambda _a, _b: np.zeros((3, 3)), "must be a run"),
     ):
         with pytest.raises(ValueError, match=message):
             fitted.command(past, wanted, bad)
@@ -205,3 +205,33 @@ def test_the_fit_objectives_gradient_is_exact(creep):
         for e in np.eye(len(theta)) * step
     ]
     np.testing.assert_allclose(gradient, numeric, rtol=0, atol=1e-6 * np.abs(numeric).max())
+
+
+def test_a_fit_made_before_is_recalled_and_anything_it_reads_makes_a_new_one(monkeypatch):
+    """Two predictors fitted to one babbling (notebook 09's play map and its polynomial)
+    share one fit; each input of the fit is part of its key."""
+    from pdmap.acquisition import babbling
+
+    p = babbling.waypoint_babbling(300, seed=4)[1]
+    truth = pi.PressureCompensation((pi.PrandtlIshlinskii((0.0, 6.0), (0.3, 0.7)),) * 2)
+    u = truth.effective(p)
+    shapes = np.column_stack([u[:, 0] + 0.5 * u[:, 1], u[:, 0] - u[:, 1]])
+    monkeypatch.setattr(pi, "_FITS", pi.Kept(4))
+    fitted = []
+    real = pi._fit
+    monkeypatch.setattr(pi, "_fit", lambda *a: fitted.append(a) or real(*a))
+    first = pi.fit(p, shapes, creep=False)
+    assert pi.fit(p, shapes, creep=False) is first
+    assert len(fitted) == 1
+    nudged = shapes.copy()
+    nudged[0, 0] += 1e-9
+    for again in (
+        pi.fit(p, nudged, creep=False),
+        pi.fit(p, shapes),
+        pi.fit(p, shapes, creep=False, dt_s=0.5),
+        pi.fit(p, shapes, creep=False, degree=3),
+        pi.fit(p, shapes, np.repeat([0, 1], 150), creep=False),
+        pi.fit(p, shapes, thresholds_kpa=(0.0, 3.0, 6.0), creep=False),
+    ):
+        assert again is not first
+    assert len(fitted) == 7

@@ -36,6 +36,7 @@ from threadpoolctl import ThreadpoolController
 
 from pdmap import checks
 from pdmap.acquisition.history import series_starts
+from pdmap.kept import Kept
 
 #: Play thresholds of a fitted model [kPa]: zero (the direct path) to 20 kPa in steps of 2,
 #: past the largest play half-width the robots of notebooks 05 and 09 are drawn with.
@@ -351,6 +352,25 @@ def fit(
     if ids.shape != (len(p),):
         raise ValueError(f"series has {ids.shape} ids for {len(p)} rows")
     series_starts(ids)  # a run id that comes back after another is refused
+    if ids.dtype.hasobject:  # no bytes to key them by
+        return _fit(p, q, ids, r, degree, creep, dt_s)
+    return _FITS.get(
+        (tuple(r), degree, bool(creep), float(dt_s)),
+        (p, q, ids),
+        lambda: _fit(p, q, ids, r, degree, creep, dt_s),
+    )
+
+
+#: The last few fits of this process, keyed by everything :func:`fit` reads: a PI model
+#: fitted to the same babbling for two predictors (notebook 09's play map and its
+#: polynomial) is fitted once. A compensation is immutable, so it is shared as it is.
+_FITS = Kept(4)
+
+
+def _fit(
+    p: NDArray, q: NDArray, ids: NDArray, r: NDArray, degree: int, creep: bool, dt_s: float
+) -> PressureCompensation:
+    """:func:`fit` on checked inputs."""
     runs = np.flatnonzero(np.concatenate([[True], ids[1:] != ids[:-1], [True]]))
     n_channels, m = p.shape[1], len(r)
     features = np.empty((n_channels, len(p), m))  # play states per channel, run by run from rest
