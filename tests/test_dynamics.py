@@ -131,3 +131,16 @@ def test_the_compiled_steps_are_numpys_bit_for_bit(segment, dynamics):
     assert np.isnan(play.run([[np.nan, 1.0], [5.0, 5.0]])[:, 0]).all()
     with pytest.raises(ValueError, match="3 chamber pressures"):
         SegmentSimulation(segment, dynamics).run(np.zeros((4, 2)), 0.25)
+
+
+def test_a_state_set_as_whole_numbers_is_stepped_as_floats():
+    """A valve or play whose state a user set to integers steps as if it were floats (the
+    compiled loops would otherwise write into an integer array)."""
+    valve, reference = Valve(0.1, 400.0, 2), Valve(0.1, 400.0, 2)
+    valve.output_kpa, reference.output_kpa = np.array([10, 20]), np.array([10.0, 20.0])
+    np.testing.assert_array_equal(
+        valve.run([[15.5, 0.5]], 0.05), reference.run([[15.5, 0.5]], 0.05)
+    )
+    play = PlayOperator(2.0, 1)
+    play.output = [3]
+    assert play.step([10.25])[0] == 8.25

@@ -117,6 +117,7 @@ class Valve:
         """The outputs ``(n, c)`` after each of the commands ``(n, c)``, one per ``dt_s``:
         p ← p + clip(c + (p − c) e^(−Δt/τ) − p, ±slew Δt)."""
         commands = _schedule(commands_kpa, len(self.output_kpa))
+        self.output_kpa = np.array(self.output_kpa, dtype=float)  # a state of floats, however set
         out = np.empty_like(commands)
         lag = float(np.exp(-dt_s / self.time_constant_s))
         _lag_and_slew(commands, self.output_kpa, lag, self.slew_kpa_per_s * dt_s, out)
@@ -137,6 +138,7 @@ class PlayOperator:
     def run(self, x: ArrayLike) -> NDArray[np.float64]:
         """The outputs ``(n, c)`` along the inputs ``(n, c)``."""
         rows = _schedule(x, len(self.output))
+        self.output = np.array(self.output, dtype=float)  # a state of floats, however set
         out = np.empty_like(rows)
         _play_rows(rows, self.output, float(self.half_width), out)
         return out
