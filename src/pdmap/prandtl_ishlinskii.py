@@ -63,9 +63,7 @@ def play(
         if initial is None
         else _states(initial, len(r), "initial")
     )
-    out = np.empty((len(x), len(r)))
-    _play_into(x, r, np.array(state, dtype=float), out)
-    return out
+    return _played(x, r, state)
 
 
 @njit(cache=True)
@@ -188,10 +186,12 @@ class PressureCompensation:
         checks.positive("dt_s", self.dt_s)
 
     def _plays(self, p: NDArray, states: list | None = None) -> tuple[NDArray, list]:
-        """y ``(n, c)`` of the plays along p from their ``states`` (default at rest), and
-        the states after the last row."""
+        """y ``(n, c)`` of the plays along p (a checked run, :func:`_run`) from their
+        ``states`` (default at rest), and the states after the last row."""
         states = states or [np.zeros(len(m.thresholds)) for m in self.models]
-        ran = [m.states(p[:, c], states[c]) for c, m in enumerate(self.models)]
+        ran = [
+            _played(p[:, c], np.asarray(m.thresholds), states[c]) for c, m in enumerate(self.models)
+        ]
         y = np.column_stack(
             [r @ np.asarray(m.weights) for r, m in zip(ran, self.models, strict=True)]
         )
@@ -249,12 +249,11 @@ class PressureCompensation:
         y_past, states = self._plays(p)
         _, slow = self.creep.apply(y_past, self.dt_s)
         inverses = [m.inverse() for m in self.models]
-        # (the loop below runs the plays of PrandtlIshlinskii.__call__ on checked inputs)
+        # (PrandtlIshlinskii.__call__ of each inverse, on inputs checked here)
         inverse_plays = [
             (np.asarray(inv.thresholds), np.asarray(inv.weights), m.inverse_states(z))
             for inv, m, z in zip(inverses, self.models, states, strict=True)
         ]
-        plays = [(np.asarray(m.thresholds), np.asarray(m.weights)) for m in self.models]
 
         def through_plays(y_goal: NDArray) -> NDArray:
             return np.array(
@@ -269,10 +268,7 @@ class PressureCompensation:
         if self.creep.fraction == 0 or move is None:
             return command
         for _ in range(CREEP_ITERATIONS):
-            run = _run(move(p[-1], command), len(self.models))
-            y_move = np.column_stack(
-                [_played(run[:, c], r, states[c]) @ w for c, (r, w) in enumerate(plays)]
-            )
+            y_move, _ = self._plays(_run(move(p[-1], command), len(self.models)), list(states))
             reached = self.creep.apply(y_move, self.dt_s, slow)[0][-1]
             goal = goal + (wanted - reached)
             command = through_plays(goal)

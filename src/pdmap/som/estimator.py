@@ -65,9 +65,10 @@ PARAMETERS = (
     "memory",
     "ridge",
 )
-#: The parameters training depends on: the others (smoothing, memory, ridge) shape only the
-#: read-out, fitted after training.
-TRAINING_PARAMETERS = PARAMETERS[:10]
+#: The parameters that shape only the read-out, fitted after training.
+READOUT_PARAMETERS = ("smoothing", "memory", "ridge")
+#: The parameters training depends on: all the others.
+TRAINING_PARAMETERS = tuple(name for name in PARAMETERS if name not in READOUT_PARAMETERS)
 #: Fitted attributes: the map's state, saved with it (pdmap.som.files) and replaced as a whole.
 FITTED = (
     "weights_",
