@@ -35,3 +35,11 @@ def test_the_oldest_is_dropped_beyond_its_size():
 def test_a_store_holds_at_least_one_result():
     with pytest.raises(ValueError, match="size must be at least 1"):
         Kept(0)
+
+
+def test_arrays_of_objects_are_never_keyed_by_their_addresses():
+    kept, made = Kept(3), []
+    ids = np.array(["run a", 1, 2.5], dtype=object)
+    for _ in range(2):
+        kept.get(("x",), (np.zeros(2), ids), lambda: made.append(1))
+    assert made == [1, 1]  # computed each time: an object array's bytes are pointers

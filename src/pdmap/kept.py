@@ -29,10 +29,14 @@ class Kept:
 
     def get(self, setting: tuple, arrays: tuple[ArrayLike, ...], make: Callable[[], T]) -> T:
         """``make()``, computed once for ``setting`` (hashable) and the bytes, types and
-        shapes of ``arrays``, and returned as kept the next time they are asked."""
+        shapes of ``arrays``, and returned as kept the next time they are asked. Arrays of
+        Python objects have no bytes of their values (only of their addresses): with one of
+        them, ``make()`` is computed every time and nothing is kept."""
+        contiguous_arrays = [np.ascontiguousarray(array) for array in arrays]
+        if any(array.dtype.hasobject for array in contiguous_arrays):
+            return make()
         digest = hashlib.sha1()
-        for array in arrays:
-            contiguous = np.ascontiguousarray(array)
+        for contiguous in contiguous_arrays:
             digest.update(f"{contiguous.dtype}{contiguous.shape}".encode())
             digest.update(contiguous.tobytes())
         key = (*setting, digest.hexdigest())

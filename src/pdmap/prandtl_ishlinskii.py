@@ -348,8 +348,6 @@ def fit(
     if ids.shape != (len(p),):
         raise ValueError(f"series has {ids.shape} ids for {len(p)} rows")
     series_starts(ids)  # a run id that comes back after another is refused
-    if ids.dtype.hasobject:  # no bytes to key them by
-        return _fit(p, q, ids, r, degree, creep, dt_s)
     return _FITS.get(
         (tuple(r), degree, bool(creep), float(dt_s)),
         (p, q, ids),

@@ -86,7 +86,7 @@ def _play_rows(x, output, half_width, out):
 
 
 @njit(cache=True)
-def _creep(q_static, slow, decay, beta, one_minus_beta, q):
+def _creep(q_static, slow, decay, beta, q):
     """z ← q* + (z − q*) e^(−Δt/τ_c), q = (1 − β) q* + β z down the rows of ``q_static``,
     compiled; the slow state ``slow`` is updated in place."""
     for i in range(q_static.shape[0]):
@@ -94,7 +94,7 @@ def _creep(q_static, slow, decay, beta, one_minus_beta, q):
             target = q_static[i, c]
             z = target + (slow[c] - target) * decay
             slow[c] = z
-            q[i, c] = one_minus_beta * target + beta * z
+            q[i, c] = (1.0 - beta) * target + beta * z
 
 
 def _schedule(values: ArrayLike, n_chambers: int) -> NDArray[np.float64]:
@@ -186,7 +186,7 @@ class SegmentSimulation:
         if self.dynamics.creep:
             decay = float(np.exp(-dt_s / self.dynamics.creep_time_constant_s))
             beta = self.dynamics.creep_fraction
-            _creep(q_static, self._q_slow, decay, beta, 1 - beta, q)
+            _creep(q_static, self._q_slow, decay, beta, q)
         return {
             "time_s": dt_s * np.arange(1, len(commands) + 1),
             "p_valve_kpa": p_valve,

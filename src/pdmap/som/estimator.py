@@ -662,7 +662,7 @@ class SOM:
 
         def train() -> tuple:
             self._train(scaled, mode, epochs, shuffle, progress, self.eta)
-            state = copy.deepcopy(self.rng_.bit_generator.state)
+            state = self.rng_.bit_generator.state  # (a new dict at every read)
             return self.weights_.copy(), self.sigma_, self.gamma_, self.n_updates_, state
 
         given = () if isinstance(self.init, str) else (self.init,)
@@ -678,7 +678,7 @@ class SOM:
             setting, (data, *given), train
         )
         self.weights_ = weights.copy()
-        self.rng_.bit_generator.state = copy.deepcopy(state)
+        self.rng_.bit_generator.state = state  # (the setter copies the values)
 
     # -- using the map --------------------------------------------------------------------
     @property
