@@ -1,7 +1,8 @@
-"""The notebook runner behind ``make reproduce``: stages, and a kernel shut down without an interrupt."""
+"""The notebook runner behind ``make reproduce``: the order notebooks start in, and a kernel shut down without an interrupt."""
 
 import asyncio
 import signal
+import threading
 from pathlib import Path
 
 import pytest
@@ -9,19 +10,63 @@ import pytest
 from pdmap._repo import notebooks
 
 
-def test_stages_keep_dependencies_in_order_and_run_the_rest_together():
+def _run_all(chosen, jobs=2, failing=()):
+    """notebooks.run_all with a stand-in for papermill: the events in order, what it returned."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    events, lock = [], threading.Lock()
+
+    def execute(nb):
+        with lock:
+            events.append(("start", nb.name[:2]))
+        if nb.name[:2] in failing:
+            raise RuntimeError(f"{nb.name} failed")
+        return 1.0
+
+    def report(nb, outcome):
+        kind = "done" if isinstance(outcome, float) else "failed" if outcome else "not run"
+        with lock:
+            events.append((kind, nb.name[:2]))
+
+    with ThreadPoolExecutor(max_workers=8) as pool:  # more threads than jobs: run_all limits
+        unrun = notebooks.run_all(chosen, jobs, lambda nb: pool.submit(execute, nb), report)
+    return events, [nb.name[:2] for nb in unrun]
+
+
+def test_a_notebook_starts_after_those_it_needs_and_at_most_jobs_run_at_once():
     every = notebooks.notebooks()
-    grouped = notebooks.stages(every)
-    order = [nb.name[:2] for stage in grouped for nb in stage]
-    assert sorted(order) == sorted(nb.name[:2] for nb in every)  # each once
-    position = {
-        number: k for k, stage in enumerate(grouped) for number in (nb.name[:2] for nb in stage)
-    }
-    assert position["02"] < position["03"] < position["04"] == position["05"] == position["07"]
-    just_two = notebooks.stages([nb for nb in every if nb.name[:2] in ("05", "03")])
-    assert [[nb.name[:2] for nb in stage] for stage in just_two] == [["03"], ["05"]]
-    # the longest of a stage start first, the rest in their order
-    assert [nb.name[:2] for nb in grouped[-1]] == ["05", "09", "08", "06", "04", "07"]
+    for jobs in (1, 2, 3):
+        events, unrun = _run_all(every, jobs)
+        assert unrun == []
+        assert sorted(n for kind, n in events if kind == "start") == sorted(
+            nb.name[:2] for nb in every
+        )
+        at = {(kind, n): k for k, (kind, n) in enumerate(events)}
+        for number, needed in notebooks.NEEDS.items():
+            for need in needed:
+                assert at[("done", need)] < at[("start", number)], (number, need)
+        in_flight = 0
+        for kind, _ in events:
+            in_flight += 1 if kind == "start" else -1
+            assert 0 <= in_flight <= jobs
+    # those free at once start longest first, then 02, which 03 and 08 wait for
+    events, _ = _run_all(every, 2)
+    assert [n for kind, n in events if kind == "start"][:2] == ["09", "02"]
+    order = ["05", "09", "08", "06", "02", "03", "00", "01", "04", "07"]
+    assert [nb.name[:2] for nb in notebooks.in_order(every)] == order
+
+
+def test_a_failed_notebook_stops_only_those_that_need_it():
+    every = notebooks.notebooks()
+    events, unrun = _run_all(every, 2, failing=("02",))
+    assert sorted(unrun) == ["02", "03", "04", "05", "06", "07", "08"]
+    assert {n for kind, n in events if kind == "done"} == {"00", "01", "09"}
+    assert {n for kind, n in events if kind == "not run"} == {"03", "04", "05", "06", "07", "08"}
+    assert not {n for kind, n in events if kind == "start"} & {"03", "04", "05", "06", "07", "08"}
+    # a notebook whose needs were not chosen runs at once (05 reads 03's map if it is there)
+    events, unrun = _run_all([nb for nb in every if nb.name[:2] in ("05", "08")], 1)
+    assert unrun == []
+    assert [n for kind, n in events if kind == "start"] == ["05", "08"]
 
 
 def test_runner_refuses_no_jobs(capsys):

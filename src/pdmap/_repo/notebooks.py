@@ -3,8 +3,8 @@
 What ``make reproduce`` runs. Each notebook executes in ``notebooks/`` with
 its parameters (defaults unless given), its executed copy goes to
 ``results/notebooks/``, and one line per notebook says how long it took.
-Notebooks that do not depend on each other run at the same time
-(:data:`STAGES`), as many as there are cores, and the cores are shared out among
+A notebook starts as soon as the notebooks whose outputs it reads have finished
+(:data:`NEEDS`), as many at once as there are cores, and the cores are shared out among
 their kernels' BLAS threads (:data:`BLAS_THREAD_VARIABLES`). Every kernel computes in the
 same bits on any CPU with AVX2 (:mod:`pdmap._repo.arithmetic`), and each is a fork of one
 that has already loaded pdmap (:mod:`pdmap._repo.prewarmed`). The kernel talks to papermill
@@ -21,7 +21,8 @@ import sys
 import tempfile
 import time
 import uuid
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +31,14 @@ from pdmap._repo import arithmetic, paths, prewarmed
 from pdmap._repo.warm import warm_quietly
 
 NOTEBOOK_DIR = paths.ROOT / "notebooks"
-#: What may run at the same time, by number: 02 writes the dataset 03 trains on, and 03
-#: saves the maps 04-07 load; the notebooks of one stage only read what earlier stages wrote.
-STAGES = (("00", "01", "02"), ("03",), ("04", "05", "06", "07", "08", "09"))
-#: Within a stage the longest notebooks start first (at their defaults on two cores: 05 about
-#: 170 s, 09 115 s, 08 95 s, 06 35 s, the others 10 s or less), so that no long one starts
-#: last and runs alone while the other cores wait.
-LONGEST_FIRST = ("05", "09", "08", "06")
+#: The notebooks whose outputs each notebook reads, by number: 02 writes the dataset 03 trains
+#: on and 08 reads, and 03 saves the maps 04-07 load. Every other pair may run side by side.
+NEEDS = {"03": ("02",), "04": ("03",), "05": ("03",), "06": ("03",), "07": ("03",), "08": ("02",)}
+#: Of the notebooks free to start, the longest start first (at their defaults on two cores,
+#: beside another: 05 about 130 s, 09 90 s, 08 80 s, 06 30 s, the others 10 s or less), so
+#: that no long one starts last and runs alone while the other cores wait; then 02 and 03,
+#: which others wait for; the rest by number.
+LONGEST_FIRST = ("05", "09", "08", "06", "02", "03")
 
 
 def ipc_kernel_manager():
@@ -131,17 +133,62 @@ def run(
     return time.perf_counter() - start
 
 
-def stages(chosen: list[Path]) -> list[list[Path]]:
-    """``chosen`` notebooks grouped by :data:`STAGES`, in order, each stage's
-    :data:`LONGEST_FIRST` first; a number no stage names runs alone, after the rest."""
+def in_order(chosen: list[Path]) -> list[Path]:
+    """``chosen`` in the order they may start: :data:`LONGEST_FIRST`, then by number."""
 
-    def first(nb: Path) -> int:
+    def rank(nb: Path) -> tuple[int, str]:
         number = nb.name[:2]
-        return LONGEST_FIRST.index(number) if number in LONGEST_FIRST else len(LONGEST_FIRST)
+        first = LONGEST_FIRST.index(number) if number in LONGEST_FIRST else len(LONGEST_FIRST)
+        return first, nb.name
 
-    grouped = [sorted((nb for nb in chosen if nb.name[:2] in stage), key=first) for stage in STAGES]
-    staged = {nb for group in grouped for nb in group}
-    return [group for group in grouped if group] + [[nb] for nb in chosen if nb not in staged]
+    return sorted(chosen, key=rank)
+
+
+def run_all(
+    chosen: list[Path],
+    jobs: int,
+    submit: Callable[[Path], Future],
+    report: Callable[[Path, float | BaseException | None], None],
+) -> list[Path]:
+    """Run ``chosen``, at most ``jobs`` at once, each started by ``submit`` once the chosen
+    notebooks it :data:`NEEDS` have finished, the free ones :func:`in_order`. ``report``
+    hears of each: its seconds, its error, or None where a notebook it needs failed (it is
+    not run; the others are). Returns the notebooks that failed or were not run."""
+    waiting = in_order(chosen)
+    numbers = {nb.name[:2] for nb in chosen}
+    finished: set[str] = set()
+    unrun: list[Path] = []
+    running: dict[Future, Path] = {}
+    while waiting or running:
+        lost = {nb.name[:2] for nb in unrun}
+        while blocked := [nb for nb in waiting if lost & _needs(nb)]:  # and what needs those
+            for nb in blocked:
+                waiting.remove(nb)
+                unrun.append(nb)
+                report(nb, None)
+                lost.add(nb.name[:2])
+        for nb in list(waiting):
+            if len(running) < jobs and numbers & _needs(nb) <= finished:
+                waiting.remove(nb)
+                running[submit(nb)] = nb
+        if not running:
+            break
+        done, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in sorted(done, key=lambda f: running[f].name):
+            nb = running.pop(future)
+            try:
+                seconds = future.result()
+            except Exception as error:  # noqa: BLE001 (papermill names the failing cell; the rest run)
+                unrun.append(nb)
+                report(nb, error)
+            else:
+                finished.add(nb.name[:2])
+                report(nb, seconds)
+    return unrun
+
+
+def _needs(nb: Path) -> set[str]:
+    return set(NEEDS.get(nb.name[:2], ()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -166,32 +213,32 @@ def main(argv: list[str] | None = None) -> int:
     before = _snapshot(paths.RESULTS)
     start = time.perf_counter()
     warm_quietly(args.jobs)  # each numba kernel compiled once, not by every kernel at once
-    failed = []
     threads = blas_threads(args.jobs)
+
+    def report(nb: Path, outcome: float | BaseException | None) -> None:
+        if outcome is None:
+            print(f"{nb.stem:28s} not run: a notebook it needs failed", flush=True)
+        elif isinstance(outcome, BaseException):
+            print(f"{nb.stem:28s} FAILED: {str(outcome).strip()}", flush=True)
+        else:
+            print(f"{nb.stem:28s} {outcome:6.1f} s", flush=True)
+            for warning in warnings_in(executed / nb.name):
+                print(f"{'':28s} warning: {warning}", flush=True)
+
     with (
         kernel_environment(threads),
         prewarmed.serving(),  # kernels forked from one that has loaded pdmap
         ProcessPoolExecutor(max_workers=args.jobs) as pool,
     ):
-        for stage in stages(chosen):
-            running = {
-                pool.submit(run, nb, executed / nb.name, None, args.timeout, threads): nb
-                for nb in stage
-            }
-            for done in as_completed(running):
-                nb = running[done]
-                try:
-                    seconds = done.result()
-                except Exception as error:  # noqa: BLE001 (papermill names the failing cell; the rest of the stage finishes)
-                    print(f"{nb.stem:28s} FAILED: {str(error).strip()}", flush=True)
-                    failed.append(nb.stem)
-                    continue
-                print(f"{nb.stem:28s} {seconds:6.1f} s", flush=True)
-                for warning in warnings_in(executed / nb.name):
-                    print(f"{'':28s} warning: {warning}", flush=True)
-            if failed:
-                print(f"stopped: {', '.join(failed)} failed; later notebooks need their results")
-                return 1
+        unrun = run_all(
+            chosen,
+            args.jobs,
+            lambda nb: pool.submit(run, nb, executed / nb.name, None, args.timeout, threads),
+            report,
+        )
+    if unrun:
+        print(f"stopped: {', '.join(nb.stem for nb in unrun)} did not run to the end")
+        return 1
     after = _snapshot(paths.RESULTS)
     written = [p for p, t in after.items() if before.get(p) != t]
     kinds: dict[str, int] = {}
