@@ -37,3 +37,52 @@ def test_nearest_nodes_of_a_collapsed_codebook_and_beyond_its_size():
     dist, idx = nearest_nodes(codebook[:2], data, 3)
     assert np.isinf(dist[:, 2]).all()
     assert (idx[:, 2] == 2).all()
+
+
+def numpy_grid(projected, points, nodes_per_cell=2.0):
+    """The search grid as NumPy built it before it was compiled (kernels._grid's reference)."""
+    low = projected.min(axis=0)
+    extent = projected.max(axis=0) - low
+    cells = len(projected) / nodes_per_cell
+    if extent[1] > 0:
+        width = np.sqrt(extent[0] * extent[1] / cells)
+    else:
+        width = extent[0] / cells if extent[0] > 0 else 1.0
+    shape = np.minimum(np.floor(extent / width).astype(np.int64) + 1, 4 * int(cells) + 1)
+    cell = np.minimum(np.floor((projected - low) / width).astype(np.int64), shape - 1)
+    flat = cell[:, 0] * shape[1] + cell[:, 1]
+    order = np.argsort(flat, kind="stable")
+    counts = np.bincount(flat, minlength=shape[0] * shape[1])
+    table = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
+    table[1:, 1:] = counts.reshape(shape).cumsum(axis=0).cumsum(axis=1)
+    starts = np.concatenate([[0], counts.cumsum()])
+    return points[order], order, starts, table, low, width, shape
+
+
+@pytest.mark.parametrize("case", ["spread", "a line", "one point", "duplicates"])
+def test_the_compiled_search_grid_is_numpys(case):
+    from pdmap.som.kernels import NODES_PER_CELL, _grid
+
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(900, 3)) * [3.0, 1.0, 0.2]
+    if case == "a line":
+        points[:, 1:] = 0.0
+    elif case == "one point":
+        points = points[:1]
+    elif case == "duplicates":
+        points[::3] = points[0]
+    centred = points - points.mean(axis=0)
+    axes = np.linalg.svd(centred, full_matrices=False)[2][:2]
+    axes = np.vstack([axes, np.zeros((2 - len(axes), 3))])
+    projected = centred @ axes.T
+    for got, want in zip(
+        _grid(projected, points), numpy_grid(projected, points, NODES_PER_CELL), strict=True
+    ):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_a_codebook_that_is_not_finite_is_refused():
+    codebook = np.random.default_rng(0).random((40, 2))
+    codebook[7, 1] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        nearest_nodes(codebook, np.zeros((3, 2)), 2)

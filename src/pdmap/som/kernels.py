@@ -439,6 +439,55 @@ def _grid_query(
             idx[q, j] = cand_i[j]
 
 
+@njit(cache=True)
+def _grid(projected: NDArray, points: NDArray) -> tuple:
+    """The grid :func:`_grid_query` searches, over ``points`` projected to ``projected``
+    (n, 2): the points sorted by cell (row-major, in their order within a cell), their
+    indices, each cell's offset into them (CSR, from 0), the cells' summed-area counts
+    ``(rows + 1, cols + 1)``, the grid's lower corner, its cells' width and its shape.
+    Square cells of about NODES_PER_CELL points each over the projection's bounding box,
+    at most 4 n / NODES_PER_CELL + 1 along an axis."""
+    n = projected.shape[0]
+    low = np.empty(2)
+    extent = np.empty(2)
+    for a in range(2):
+        lo = hi = projected[0, a]
+        for p in range(1, n):
+            lo = min(lo, projected[p, a])
+            hi = max(hi, projected[p, a])
+        low[a], extent[a] = lo, hi - lo
+    cells = n / NODES_PER_CELL
+    if extent[1] > 0:
+        width = math.sqrt(extent[0] * extent[1] / cells)
+    else:
+        width = extent[0] / cells if extent[0] > 0 else 1.0
+    shape = np.empty(2, dtype=np.int64)
+    for a in range(2):
+        shape[a] = min(math.floor(extent[a] / width) + 1, 4 * int(cells) + 1)
+    flat = np.empty(n, dtype=np.int64)
+    counts = np.zeros(shape[0] * shape[1], dtype=np.int64)
+    for p in range(n):
+        c0 = min(math.floor((projected[p, 0] - low[0]) / width), shape[0] - 1)
+        c1 = min(math.floor((projected[p, 1] - low[1]) / width), shape[1] - 1)
+        flat[p] = c0 * shape[1] + c1
+        counts[flat[p]] += 1
+    starts = np.zeros(counts.size + 1, dtype=np.int64)
+    for c in range(counts.size):
+        starts[c + 1] = starts[c] + counts[c]
+    order = np.empty(n, dtype=np.int64)
+    filled = starts[:-1].copy()
+    for p in range(n):  # a counting sort: stable
+        order[filled[flat[p]]] = p
+        filled[flat[p]] += 1
+    table = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            table[i + 1, j + 1] = (
+                counts[i * shape[1] + j] + table[i, j + 1] + table[i + 1, j] - table[i, j]
+            )
+    return points[order], order, starts, table, low, width, shape
+
+
 def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray, NDArray]:
     """Exact k nearest codebook rows of each data row, by Euclidean distance.
 
@@ -458,42 +507,15 @@ def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray
     dist = np.full((len(data), k), np.inf)
     idx = np.full((len(data), k), n_nodes, dtype=np.int64)
     if len(data) and found:
+        if not np.isfinite(codebook).all():
+            raise ValueError("nearest_nodes: the codebook holds values that are not finite")
         centre = codebook.mean(axis=0)
         axes = np.zeros((2, dim))
         principal = np.linalg.svd(codebook - centre, full_matrices=False)[2][:2]
         axes[: len(principal)] = principal
-        projected = (codebook - centre) @ axes.T
-        low = projected.min(axis=0)
-        extent = projected.max(axis=0) - low
-        cells = n_nodes / NODES_PER_CELL
-        if extent[1] > 0:
-            width = math.sqrt(extent[0] * extent[1] / cells)
-        else:
-            width = extent[0] / cells if extent[0] > 0 else 1.0
-        shape = np.minimum(np.floor(extent / width).astype(np.int64) + 1, 4 * int(cells) + 1)
-        cell = np.minimum(np.floor((projected - low) / width).astype(np.int64), shape - 1)
-        flat = cell[:, 0] * shape[1] + cell[:, 1]
-        order = np.argsort(flat, kind="stable")
-        counts = np.bincount(flat, minlength=shape[0] * shape[1])
-        table = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
-        table[1:, 1:] = counts.reshape(shape).cumsum(axis=0).cumsum(axis=1)
-        starts = np.concatenate([[0], counts.cumsum()])
+        grid = _grid((codebook - centre) @ axes.T, codebook)
         found_d, found_i = dist[:, :found], idx[:, :found]
-        _grid_query(
-            codebook[order],
-            order,
-            starts,
-            table,
-            centre,
-            axes,
-            low,
-            width,
-            shape,
-            data,
-            found,
-            found_d,
-            found_i,
-        )
+        _grid_query(*grid[:4], centre, axes, *grid[4:], data, found, found_d, found_i)
         left = np.flatnonzero(found_i[:, 0] < 0)
         if len(left):  # by the k-d tree, with a few more candidates to order exact ties
             probe = min(n_nodes, found + TIE_PROBE)
