@@ -35,7 +35,7 @@ NOTEBOOK_DIR = paths.ROOT / "notebooks"
 #: on and 08 reads, and 03 saves the maps 04-07 load. Every other pair may run side by side.
 NEEDS = {"03": ("02",), "04": ("03",), "05": ("03",), "06": ("03",), "07": ("03",), "08": ("02",)}
 #: Of the notebooks free to start, the longest start first (at their defaults on two cores,
-#: beside another: 05 about 130 s, 09 90 s, 08 80 s, 06 30 s, the others 10 s or less), so
+#: beside another: 05 about 90 s, 09 75 s, 08 67 s, 06 30 s, the others 15 s or less), so
 #: that no long one starts last and runs alone while the other cores wait; then 02 and 03,
 #: which others wait for; the rest by number.
 LONGEST_FIRST = ("05", "09", "08", "06", "02", "03")
