@@ -168,7 +168,7 @@ def run_all(
                 report(nb, None)
                 lost.add(nb.name[:2])
         for nb in list(waiting):
-            if len(running) < jobs and numbers & _needs(nb) <= finished:
+            if len(running) < jobs and (numbers & _needs(nb)) <= finished:
                 waiting.remove(nb)
                 running[submit(nb)] = nb
         if not running:

@@ -74,9 +74,10 @@ def run_cases(
 
     Cases that score the same computation (:func:`scored_as`) are scored once, and those
     that share a fit (pdmap's maps and the polynomial behind the memory, of one training
-    set, seed and lattice) in one process, one after another (:func:`batches`). ``cache`` (optional): a folder of scored cases
-    (:mod:`pdmap.analysis.case_cache`); a case whose key (what it scores, its robot's data,
-    pdmap's code) is there is not scored again, and every case scored here is stored there.
+    set, seed and lattice) in one process, one after another (:func:`batches`). ``cache``
+    (optional): a folder of scored cases (:mod:`pdmap.analysis.case_cache`); a case whose
+    key (what it scores, its robot's data, pdmap's code) is there is not scored again, and
+    every case scored here is stored there.
     """
     from concurrent.futures import ProcessPoolExecutor
 
