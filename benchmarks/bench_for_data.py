@@ -17,11 +17,10 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
-import time
 
 import numpy as np
 from threadpoolctl import threadpool_limits
+from timing import timed
 
 from pdmap import SOM, SPATIAL
 from pdmap.acquisition import babbling
@@ -40,17 +39,6 @@ def spatial_babbling(n: int, seed: int = 0) -> np.ndarray:
     return X
 
 
-def timed(fn, repeats: int) -> tuple[float, float]:
-    """The median wall-clock and CPU seconds of ``repeats`` calls of ``fn``."""
-    wall, cpu = [], []
-    for _ in range(repeats):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return statistics.median(wall), statistics.median(cpu)
-
-
 def solve_times(shape: tuple[int, ...], repeats: int) -> tuple[float, float]:
     """One smoothing solve (λ = 1000, 6 columns, seeded hits) on ``shape``: in the
     lattice's own node order and as :func:`pdmap.som.smoothing.smooth` orders it."""
@@ -58,9 +46,9 @@ def solve_times(shape: tuple[int, ...], repeats: int) -> tuple[float, float]:
     n = int(np.prod(shape))
     weights, hits = rng.uniform(size=(n, 6)), rng.integers(0, 3, n).astype(float)
     diagonal = hits + smoothing.DEFINITE * hits.mean()
-    own = timed(lambda: smoothing._banded_solve(shape, diagonal, 1e3, weights), repeats)[1]
-    ordered = timed(lambda: smoothing.smooth(weights, hits, shape, 1e3), repeats)[1]
-    return own, ordered
+    own = timed(lambda: smoothing._banded_solve(shape, diagonal, 1e3, weights), repeats)
+    ordered = timed(lambda: smoothing.smooth(weights, hits, shape, 1e3), repeats)
+    return own.median_cpu, ordered.median_cpu
 
 
 def main() -> None:
@@ -80,12 +68,13 @@ def main() -> None:
     print("| 2,400 x 6 spatial samples | lattice | wall s | CPU s | CPU / SOM(60, 60) |")
     print("|---|---|---|---|---|")
     shape = "x".join(map(str, chosen.lattice.shape))
-    for name, lattice, (wall, cpu) in (
+    for name, lattice, timing in (
         ("SOM.for_data(X), choosing only", shape, t_choose),
         ("SOM.for_data(X).fit(X)", shape, t_chosen),
         ("SOM(60, 60).fit(X)", "60x60", t_paper),
     ):
-        print(f"| {name} | {lattice} | {wall:.2f} | {cpu:.2f} | {cpu / t_paper[1]:.2f} |")
+        wall, cpu = timing.median, timing.median_cpu
+        print(f"| {name} | {lattice} | {wall:.2f} | {cpu:.2f} | {cpu / t_paper.median_cpu:.2f} |")
     print("\n| one smoothing solve, λ = 1000 | own order CPU s | longest first CPU s | speed-up |")
     print("|---|---|---|---|")
     for solved, own, ordered in solves:

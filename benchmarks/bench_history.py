@@ -18,21 +18,15 @@ Times are the best of three; ratios are pdmap / peer.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+from timing import timed
 
 import pdmap
 from pdmap.acquisition import babbling
 
 
 def best_of(fn, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+    return timed(fn, repeats).best
 
 
 def plain_shift(X: np.ndarray, lags: list[int], columns: list[int]) -> np.ndarray:

@@ -11,24 +11,13 @@ are method time / pdmap default time.
 
 from __future__ import annotations
 
-import statistics
-import time
-
 import numpy as np
+from timing import timed
 
 from pdmap import PLANAR
 from pdmap._repo import paths
 from pdmap.acquisition.session import load_dataset
 from pdmap.analysis import evaluation
-
-
-def timed(call, runs=3):
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -40,11 +29,16 @@ def main() -> None:
     rows = []
     for method in evaluation.METHOD_NAMES:
         predictor = evaluation.predictor_for(method)
-        start = time.perf_counter()
-        complete = predictor(X, 0)
-        complete(queries[:1])  # the baselines choose their settings for the pattern here
-        fit = time.perf_counter() - start
-        rows.append((method, fit, timed(lambda c=complete: c(queries))))
+
+        def fit(p=predictor):
+            complete = p(X, 0)
+            complete(queries[:1])  # the baselines choose their settings for the pattern here
+            return complete
+
+        predictor(X[::4], 0)(queries[:1])  # load what the method compiles, on other data
+        fitted = timed(fit, 1)  # nothing recalled from an earlier method's fit of the same map
+        query = timed(lambda c=fitted.result: c(queries))
+        rows.append((method, fitted.median, query.median))
     _, default_fit, default_query = rows[0]
     print(f"{len(X)} training samples ({', '.join(PLANAR.names)}), 10,000 inverse queries\n")
     print("| method | fit s | fit / default | 10,000 queries s | queries / default |")

@@ -17,22 +17,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from timing import timed
 
 from pdmap import vision
 from pdmap.acquisition import babbling
 from pdmap.hardware import render
 from pdmap.hardware.rig import SimulatedRig
 from pdmap.physics.robot import SimulatedSegment
-
-
-def seconds(fn, repeats: int = 3) -> float:
-    """Median wall time of ``fn()`` over ``repeats`` runs."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def steady_states() -> None:
@@ -42,9 +33,9 @@ def steady_states() -> None:
     print("| steady states | points | at once s | one by one s | speed-up |")
     print("|---|---|---|---|---|")
     for name, points in (("planar babbling", planar), ("3-D, random", spatial)):
-        batched = seconds(lambda p=points: segment.equilibrium(p))
+        batched = timed(lambda p=points: segment.equilibrium(p)).median
         sample = points[:: max(1, len(points) // 200)]  # the per-point loop on a subset, scaled
-        single = seconds(lambda s=sample: [segment.equilibrium(p) for p in s], repeats=1)
+        single = timed(lambda s=sample: [segment.equilibrium(p) for p in s]).median
         single *= len(points) / len(sample)
         print(
             f"| {name} | {len(points)} | {batched:.3f} | {single:.2f} | {single / batched:.0f}x |"
@@ -78,7 +69,9 @@ def rig_sample(n_samples: int = 200) -> None:
     totals = np.sum(list(parts.values()), axis=0)
     print(f"first sample, with the noise banks drawn once a run: {1e3 * totals[0]:.1f} ms")
     print()
-    print("| one babbling sample of the simulated rig, 640x480 (samples 2-200) | mean ms | median ms |")
+    print(
+        "| one babbling sample of the simulated rig, 640x480 (samples 2-200) | mean ms | median ms |"
+    )
     print("|---|---|---|")
     for key, spent in (*parts.items(), ("**in all**", totals)):
         print(f"| {key} | {1e3 * np.mean(spent[1:]):.2f} | {1e3 * np.median(spent[1:]):.2f} |")

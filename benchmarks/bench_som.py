@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import subprocess
 import sys
-import time
 from importlib.metadata import version
 
 import numpy as np
+from timing import timed
 
 from pdmap import SOM
 from pdmap.som import schedule, time_constant_for
@@ -66,15 +65,6 @@ def errors(weights: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     return som.quantization_error(x), som.topographic_error(x)
 
 
-def timed(fn, repeats: int) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
-
-
 def initial_codebook(x: np.ndarray, rows: int, cols: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return x[rng.choice(len(x), rows * cols)].reshape(rows, cols, x.shape[1]).copy()
@@ -110,8 +100,8 @@ def bench_online(x, epochs, repeats):
         return ref._weights
 
     run_pdmap()  # compile the kernel
-    t_ours, w_ours = timed(run_pdmap, repeats)
-    t_peer, w_peer = timed(run_minisom, 1)
+    ours, peer = timed(run_pdmap, repeats), timed(run_minisom, 1)
+    t_ours, w_ours, t_peer, w_peer = ours.median, ours.result, peer.median, peer.result
     return t_ours, errors(w_ours, x), t_peer, errors(w_peer, x)
 
 
@@ -146,8 +136,8 @@ def bench_batch(x, epochs, repeats, peer_repeats):
         peer.train(x, epochs)
         return np.asarray(peer._weights)
 
-    t_ours, w_ours = timed(run_pdmap, repeats)
-    t_peer, w_peer = timed(run_xpysom, peer_repeats)
+    ours, peer = timed(run_pdmap, repeats), timed(run_xpysom, peer_repeats)
+    t_ours, w_ours, t_peer, w_peer = ours.median, ours.result, peer.median, peer.result
     return t_ours, errors(w_ours, x), t_peer, errors(w_peer, x)
 
 

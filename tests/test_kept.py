@@ -43,3 +43,20 @@ def test_arrays_of_objects_are_never_keyed_by_their_addresses():
     for _ in range(2):
         kept.get(("x",), (np.zeros(2), ids), lambda: made.append(1))
     assert made == [1, 1]  # computed each time: an object array's bytes are pointers
+
+
+def test_forget_all_empties_every_store_of_the_process():
+    from pdmap import SOM
+    from pdmap import kept as kept_module
+    from pdmap.som import estimator
+
+    first, second, x = Kept(2), Kept(3), np.zeros(3)
+    first.get(("a",), (x,), lambda: 1)
+    second.get(("b",), (x,), lambda: 2)
+    data = np.random.default_rng(0).uniform(size=(20, 3))
+    SOM(3, 3, seed=0, smoothing=0.0).fit(data, epochs=2, progress=False)  # the package's own
+    assert len(estimator._TRAINED._results) >= 1
+    kept_module.forget_all()
+    assert first.get(("a",), (x,), lambda: "computed") == "computed"
+    assert second.get(("b",), (x,), lambda: "computed") == "computed"
+    assert not estimator._TRAINED._results

@@ -3,12 +3,14 @@
 For pure computations asked again with the same inputs within one process: the
 tuned baselines' cross-validation (a grid's settings share one fold's products)
 and the read-out's memory (maps of several lattices on one babbling). A result is
-returned as stored, so it must not be changed by the caller.
+returned as stored, so it must not be changed by the caller. :func:`forget_all` empties
+every store of the process (a benchmark times what is computed, not what is recalled).
 """
 
 from __future__ import annotations
 
 import hashlib
+import weakref
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -16,6 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 T = TypeVar("T")
+#: Every store of the process (weakly: a store that goes is dropped), for :func:`forget_all`.
+_EVERY: weakref.WeakSet[Kept] = weakref.WeakSet()
 
 
 class Kept:
@@ -26,6 +30,7 @@ class Kept:
             raise ValueError(f"size must be at least 1, got {size}")
         self.size = size
         self._results: dict[tuple, object] = {}
+        _EVERY.add(self)
 
     def get(self, setting: tuple, arrays: tuple[ArrayLike, ...], make: Callable[[], T]) -> T:
         """``make()``, computed once for ``setting`` (hashable) and the bytes, types and
@@ -48,3 +53,10 @@ class Kept:
 
     def clear(self) -> None:
         self._results.clear()
+
+
+def forget_all() -> None:
+    """Empty every store of this process: the next call of each computation computes it.
+    For timing a computation (``benchmarks/``), whose repeats would otherwise be recalled."""
+    for kept in list(_EVERY):
+        kept.clear()
