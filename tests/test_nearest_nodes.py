@@ -86,3 +86,40 @@ def test_a_codebook_that_is_not_finite_is_refused():
     codebook[7, 1] = np.nan
     with pytest.raises(ValueError, match="not finite"):
         nearest_nodes(codebook, np.zeros((3, 2)), 2)
+
+
+def _left_by_the_grid(codebook, data, k):
+    """The rows of ``data`` the grid search leaves (to the tiles or the k-d tree)."""
+    from pdmap.som import kernels
+
+    centre = codebook.mean(axis=0)
+    axes = np.zeros((2, codebook.shape[1]))
+    principal = np.linalg.svd(codebook - centre, full_matrices=False)[2][:2]
+    axes[: len(principal)] = principal
+    grid = kernels._grid((codebook - centre) @ axes.T, codebook)
+    dist, idx = np.full((len(data), k), np.inf), np.zeros((len(data), k), dtype=np.int64)
+    kernels._grid_query(*grid[:4], centre, axes, *grid[4:], data, k, dist, idx)
+    return np.flatnonzero(idx[:, 0] < 0)
+
+
+@pytest.mark.parametrize("k", [1, 2, 5, 49])
+@pytest.mark.parametrize("dim", [3, 4, 7])
+def test_queries_far_from_a_small_codebook_are_searched_tile_by_tile_exactly(dim, k):
+    """A codebook drawn together (a batch map's after its first wide epoch) and queries
+    all round it: the grid leaves nearly all of them; below TREE_SUMS columns the tiles
+    find them, to the bits of a brute-force sum in feature order and ties to the lowest
+    index (on a lattice of values, where ties are many: the k-d tree ordered only
+    TIE_PROBE of them)."""
+    rng = np.random.default_rng(dim * 100 + k)
+    plane = rng.normal(size=(2, dim))
+    codebook = 0.5 + 0.01 * rng.random((900, 2)) @ plane + 1e-4 * rng.normal(size=(900, dim))
+    data = rng.random((300, dim))
+    assert len(_left_by_the_grid(codebook, data, k)) > 0.9 * len(data)
+    for book, queries in (
+        (codebook, data),
+        (np.round(codebook * 400) / 400, np.round(data * 8) / 8),
+    ):
+        dist, idx = nearest_nodes(book, queries, k)
+        ref_d, ref_i = brute_force(book, queries, k)
+        np.testing.assert_array_equal(np.reshape(idx, ref_i.shape), ref_i)
+        np.testing.assert_array_equal(np.reshape(dist, ref_d.shape), ref_d)

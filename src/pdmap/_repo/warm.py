@@ -31,19 +31,22 @@ from pdmap._repo import arithmetic
 
 
 def _maps() -> None:
-    """The planar map with its memory and smoothing, both read-outs, batch training, a
-    3-D lattice, the Prandtl-Ishlinskii plays."""
+    """The planar map with its memory and smoothing, both read-outs, the nearest-node
+    search's tiles, batch training, a 3-D lattice, the Prandtl-Ishlinskii plays."""
     import numpy as np
 
     from pdmap import PLANAR, SOM, prandtl_ishlinskii
     from pdmap._repo import paths
     from pdmap.acquisition.session import load_dataset
+    from pdmap.som import kernels
 
     X = load_dataset(paths.PROCESSED / "babbling_planar.csv").X[:200]
     som = SOM(8, 8, seed=0).fit(X, feature_names=list(PLANAR.names), epochs=2)
     query = np.column_stack([np.full((5, 2), np.nan), X[:5, 2:]])
     for method in ("local", "bmu"):
         som.complete(query, method=method, on_outside="ignore")
+    # queries far from a small codebook, which the nearest-node grid leaves to its tiles
+    kernels.nearest_nodes(1e-3 * som.weights_.reshape(-1, X.shape[1]), X[:5])
     SOM(8, 8, seed=0, memory=None).fit(X, mode="batch", epochs=2)
     SOM(shape=(4, 4, 3), seed=0, memory=None, smoothing=None).fit(X, epochs=1).complete(query)
     SOM(shape=(4, 4, 3), seed=0, memory=None).fit(X, epochs=1).complete(query)

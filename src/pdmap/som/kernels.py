@@ -28,6 +28,13 @@ NODES_PER_CELL = 2.0
 GRID_SHARE = 0.25
 #: Extra candidates the k-d tree returns so that exact ties are ordered by index.
 TIE_PROBE = 3
+#: Columns from which scipy's k-d tree sums squared differences in four running sums, not
+#: in feature order as :func:`_squared_distance` does (the last bits of a distance differ).
+#: Below it, the queries the grid leaves are searched tile by tile (:func:`_tile_query`),
+#: to the same bits as the tree's; from it, by the tree.
+TREE_SUMS = 8
+#: Grid cells along each side of a tile of :func:`_tile_query`.
+TILE_CELLS = 4
 #: Distances are searched for their minimum block by block (vectorised), then within one block.
 _BLOCK = 64
 #: The largest int64: no float64's bits exceed it, so a row's minimum is one of its distances.
@@ -488,6 +495,91 @@ def _grid(projected: NDArray, points: NDArray) -> tuple:
     return points[order], order, starts, table, low, width, shape
 
 
+@njit(cache=True)
+def _tiles(points: NDArray, starts: NDArray, shape: NDArray) -> tuple:
+    """The grid's points regrouped by tiles of TILE_CELLS x TILE_CELLS cells (their order
+    within a tile kept): the permutation into the grid's order, each tile's offset into it
+    (CSR), and each tile's bounding box (lowest and highest value of each column)."""
+    n, dim = points.shape
+    rows, cols = shape[0], shape[1]
+    tile_cols = (cols + TILE_CELLS - 1) // TILE_CELLS
+    n_tiles = ((rows + TILE_CELLS - 1) // TILE_CELLS) * tile_cols
+    tile_of = np.empty(n, dtype=np.int64)
+    counts = np.zeros(n_tiles, dtype=np.int64)
+    for c in range(rows * cols):
+        t = (c // cols // TILE_CELLS) * tile_cols + (c % cols) // TILE_CELLS
+        for p in range(starts[c], starts[c + 1]):
+            tile_of[p] = t
+            counts[t] += 1
+    offsets = np.zeros(n_tiles + 1, dtype=np.int64)
+    for t in range(n_tiles):
+        offsets[t + 1] = offsets[t] + counts[t]
+    order = np.empty(n, dtype=np.int64)
+    filled = offsets[:-1].copy()
+    for p in range(n):
+        order[filled[tile_of[p]]] = p
+        filled[tile_of[p]] += 1
+    low = np.full((n_tiles, dim), np.inf)
+    high = np.full((n_tiles, dim), -np.inf)
+    for p in range(n):
+        t = tile_of[p]
+        for f in range(dim):
+            low[t, f] = min(low[t, f], points[p, f])
+            high[t, f] = max(high[t, f], points[p, f])
+    return order, offsets, low, high
+
+
+@njit(cache=True)
+def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist, idx):
+    """The k nearest of ``points`` to each row ``left`` of ``data`` (those the grid left),
+    into ``dist`` and ``idx``: exact, ties to the lowest index, distances as the grid's
+    (:func:`_squared_distance`). A tile's box bounds the distance of each of its points
+    from below, in floating point too (rounding is monotone, and a point's differences
+    are at least the box's in each column): the tile of the lowest bound is measured
+    first, then every tile whose bound does not exceed the k-th distance found so far."""
+    n_tiles = len(offsets) - 1
+    dim = points.shape[1]
+    bound = np.empty(n_tiles)
+    best_d = np.empty(k)
+    best_i = np.empty(k, dtype=np.int64)
+    for q in left:
+        x = data[q]
+        lowest = 0
+        for t in range(n_tiles):
+            s = 0.0
+            for f in range(dim):
+                gap = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
+                s += gap * gap
+            bound[t] = s if offsets[t + 1] > offsets[t] else np.inf
+            if bound[t] < bound[lowest]:
+                lowest = t
+        filled = 0
+        for step in range(n_tiles + 1):
+            t = lowest if step == 0 else step - 1
+            if step > 0 and (t == lowest or (filled == k and bound[t] > best_d[k - 1])):
+                continue
+            if bound[t] == np.inf:
+                continue
+            for j in range(offsets[t], offsets[t + 1]):
+                p = order[j]
+                s, node = _squared_distance(points, p, x), node_of[p]
+                if filled == k and (
+                    s > best_d[k - 1] or (s == best_d[k - 1] and node > best_i[k - 1])
+                ):
+                    continue
+                b = filled if filled < k else k - 1  # insert, keeping (distance, node) order
+                while b > 0 and (
+                    s < best_d[b - 1] or (s == best_d[b - 1] and node < best_i[b - 1])
+                ):
+                    best_d[b], best_i[b] = best_d[b - 1], best_i[b - 1]
+                    b -= 1
+                best_d[b], best_i[b] = s, node
+                filled = min(filled + 1, k)
+        for j in range(k):
+            dist[q, j] = math.sqrt(best_d[j])
+            idx[q, j] = best_i[j]
+
+
 def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray, NDArray]:
     """Exact k nearest codebook rows of each data row, by Euclidean distance.
 
@@ -517,7 +609,18 @@ def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray
         found_d, found_i = dist[:, :found], idx[:, :found]
         _grid_query(*grid[:4], centre, axes, *grid[4:], data, found, found_d, found_i)
         left = np.flatnonzero(found_i[:, 0] < 0)
-        if len(left):  # by the k-d tree, with a few more candidates to order exact ties
+        if len(left) and dim < TREE_SUMS:  # tile by tile
+            _tile_query(
+                grid[0],
+                grid[1],
+                *_tiles(grid[0], grid[2], grid[6]),
+                data,
+                left,
+                found,
+                found_d,
+                found_i,
+            )
+        elif len(left):  # by the k-d tree, with a few more candidates to order exact ties
             probe = min(n_nodes, found + TIE_PROBE)
             d, i = cKDTree(codebook).query(data[left], k=probe)
             d, i = d.reshape(len(left), probe), i.reshape(len(left), probe)
