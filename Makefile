@@ -2,7 +2,7 @@
 #   make reproduce   set up .venv, run every notebook, write results/
 #   make test        set up .venv, run the test suite (notebooks included, small sizes)
 #   make lab         open JupyterLab on notebooks/
-#   make bench       speed against peers: the SOM, prediction, the simulated rig, vision, 3-D maps (benchmarks/README.md)
+#   make bench       speed against peers: the SOM, prediction, the simulated rig, vision, 3-D maps (benchmarks/RESULTS.md)
 #   make docs        the course as a static site in build/docs/html (run make reproduce first for outputs)
 PY      ?= python3
 VENV    := .venv
@@ -35,12 +35,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -r benchmarks/requirements.txt
-	$(BIN)/python benchmarks/bench_som.py
-	$(BIN)/python benchmarks/bench_predict.py
-	$(BIN)/python benchmarks/bench_simulator.py
-	$(BIN)/python benchmarks/bench_vision.py
-	$(BIN)/python benchmarks/bench_history.py
-	$(BIN)/python benchmarks/bench_for_data.py
+	$(BIN)/python benchmarks/run_all.py
 
 # The course site (docs/conf.py): the notebooks, the lecturer's pack, README, the API.
 # Notebooks are not executed here: each shows the outputs of its copy in results/notebooks/,

@@ -13,6 +13,8 @@ seed 0.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import platform
 import subprocess
 import sys
@@ -107,7 +109,8 @@ def bench_online(x, epochs, repeats):
 
 def bench_batch(x, epochs, repeats, peer_repeats):
     """Kohonen's batch map: pdmap against xpysom (numpy backend), σ 30 -> 1."""
-    from xpysom import XPySom
+    with contextlib.redirect_stdout(io.StringIO()):  # its "CuPy could not be imported"
+        from xpysom import XPySom
 
     w0 = initial_codebook(x, 60, 60)
 
