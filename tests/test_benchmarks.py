@@ -33,9 +33,11 @@ def test_every_repeat_trains_the_map_again(monkeypatch):
     monkeypatch.setattr(estimator.SOM, "_train_kept", counting)
     data = np.random.default_rng(0).uniform(size=(30, 3))
     fit = lambda: SOM(4, 4, seed=0, smoothing=0.0).fit(data, epochs=2, progress=False)
-    fit()  # kept in the process now
+    fit()
+    assert estimator._TRAINED._results, "the training is kept in the process now"
+    trained.clear()
     result = timing.timed(fit, 3)
-    assert trained == [0, 0, 0, 0], "a repeat found the training kept"
+    assert trained == [0, 0, 0], "a repeat found the training kept"
     assert len(result.wall_s) == len(result.cpu_s) == 3
     assert result.best <= result.median
     np.testing.assert_array_equal(result.result.weights_, fit().weights_)
