@@ -93,6 +93,8 @@ def main(argv: list[str] | None = None, scripts: dict[str, tuple[str, ...]] = SC
         "--output", type=Path, default=HERE / "RESULTS.md", help="where the tables go"
     )
     options = parser.parse_args(argv)
+    if options.output.is_dir():  # found before the minutes of measuring, not after
+        parser.error(f"--output {options.output} is a folder; give the file to write")
     sections = [
         "# Benchmark results",
         "",

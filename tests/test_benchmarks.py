@@ -71,3 +71,13 @@ def test_make_bench_writes_every_table_and_records_a_failure(tmp_path, capsys):
     assert run_all.main(["--output", str(output)], {str(table): ("--quick",)}) == 0
     assert "| 1 | [] |" in output.read_text()  # replaced whole: the failure is gone
     assert "broken.py" not in output.read_text()
+
+
+def test_make_bench_refuses_a_folder_for_its_results_before_measuring(tmp_path, capsys):
+    never = tmp_path / "never.py"
+    never.write_text("raise SystemExit('measured')\n")
+    with pytest.raises(SystemExit):
+        run_all.main(["--output", str(tmp_path)], {str(never): ()})
+    err = capsys.readouterr().err
+    assert "is a folder" in err
+    assert "never.py" not in err  # nothing was run
