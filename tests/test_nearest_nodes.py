@@ -102,14 +102,31 @@ def _left_by_the_grid(codebook, data, k):
     return np.flatnonzero(idx[:, 0] < 0)
 
 
+def four_sums_brute_force(codebook, data, k):
+    """The exact k nearest, ties to the lowest index, distances summed as scipy's k-d tree
+    sums them: columns in fours into four running sums, then the rest in order (in
+    feature order below 8 columns)."""
+    diff = data[:, None, :] - codebook[None, :, :]
+    blocks = diff.shape[-1] - diff.shape[-1] % 4
+    sums = [np.zeros(diff.shape[:2]) for _ in range(4)]
+    for f in range(0, blocks, 4):
+        for a in range(4):
+            sums[a] = sums[a] + diff[..., f + a] ** 2
+    d2 = ((sums[0] + sums[1]) + sums[2]) + sums[3] if blocks else np.zeros(diff.shape[:2])
+    for f in range(blocks, diff.shape[-1]):
+        d2 = d2 + diff[..., f] ** 2
+    order = np.lexsort((np.broadcast_to(np.arange(len(codebook)), d2.shape), d2), axis=-1)[:, :k]
+    return np.sqrt(np.take_along_axis(d2, order, axis=1)), order
+
+
 @pytest.mark.parametrize("k", [1, 2, 5, 49])
-@pytest.mark.parametrize("dim", [3, 4, 7])
+@pytest.mark.parametrize("dim", [3, 4, 7, 9])
 def test_queries_far_from_a_small_codebook_are_searched_tile_by_tile_exactly(dim, k):
     """A codebook drawn together (a batch map's after its first wide epoch) and queries
-    all round it: the grid leaves nearly all of them; below TREE_SUMS columns the tiles
-    find them, to the bits of a brute-force sum in feature order and ties to the lowest
-    index (on a lattice of values, where ties are many: the k-d tree ordered only
-    TIE_PROBE of them)."""
+    all round it: the grid leaves nearly all of them to its tiles, which find them to the
+    bits of a brute-force search (summed as the k-d tree they replaced summed) and ties to
+    the lowest index, also on a lattice of values, where ties are many (the k-d tree
+    ordered only three candidates beyond the k-th)."""
     rng = np.random.default_rng(dim * 100 + k)
     plane = rng.normal(size=(2, dim))
     codebook = 0.5 + 0.01 * rng.random((900, 2)) @ plane + 1e-4 * rng.normal(size=(900, dim))
@@ -120,6 +137,6 @@ def test_queries_far_from_a_small_codebook_are_searched_tile_by_tile_exactly(dim
         (np.round(codebook * 400) / 400, np.round(data * 8) / 8),
     ):
         dist, idx = nearest_nodes(book, queries, k)
-        ref_d, ref_i = brute_force(book, queries, k)
+        ref_d, ref_i = four_sums_brute_force(book, queries, k)
         np.testing.assert_array_equal(np.reshape(idx, ref_i.shape), ref_i)
         np.testing.assert_array_equal(np.reshape(dist, ref_d.shape), ref_d)

@@ -12,7 +12,6 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from pdmap.som.grid import Lattice
 
@@ -24,15 +23,12 @@ NEIGHBOURHOOD_CUTOFF_SIGMAS = 9.0
 _FAST = {"contract", "nsz", "reassoc"}
 #: Codebook nodes per grid cell in :func:`nearest_nodes` (about a k-d tree's leaf).
 NODES_PER_CELL = 2.0
-#: Share of the codebook beyond which :func:`_grid_query` leaves a query to the k-d tree.
+#: Share of the codebook beyond which :func:`_grid_query` leaves a query to the tiles.
 GRID_SHARE = 0.25
-#: Extra candidates the k-d tree returns so that exact ties are ordered by index.
-TIE_PROBE = 3
-#: Columns from which scipy's k-d tree sums squared differences in four running sums, not
-#: in feature order as :func:`_squared_distance` does (the last bits of a distance differ).
-#: Below it, the queries the grid leaves are searched tile by tile (:func:`_tile_query`),
-#: to the same bits as the tree's; from it, by the tree.
-TREE_SUMS = 8
+#: Columns from which scipy's k-d tree, which searched the queries the grid leaves before
+#: the tiles did, summed squared differences in four running sums (:func:`_four_sums_distance`),
+#: not in feature order: the tiles sum as it did there, so that distances kept their bits.
+FOUR_SUMS = 8
 #: Grid cells along each side of a tile of :func:`_tile_query`.
 TILE_CELLS = 4
 #: Distances are searched for their minimum block by block (vectorised), then within one block.
@@ -430,7 +426,7 @@ def _grid_query(
         a1 = _cell(projected[1] - reach, low[1], width, cols)
         b1 = _cell(projected[1] + reach, low[1], width, cols)
         count = table[b0 + 1, b1 + 1] - table[a0, b1 + 1] - table[b0 + 1, a1] + table[a0, a1]
-        if count > GRID_SHARE * n:  # far from the codebook's plane: left to the k-d tree
+        if count > GRID_SHARE * n:  # far from the codebook's plane: left to the tiles
             idx[q, 0] = -1
             continue
         m = 0
@@ -496,6 +492,53 @@ def _grid(projected: NDArray, points: NDArray) -> tuple:
 
 
 @njit(cache=True)
+def _four_sums_distance(points: NDArray, p: int, x: NDArray) -> float:
+    """Σ_f (points[p, f] - x_f)² as scipy's k-d tree sums it, which the tiles' queries had
+    before they replaced it (their bits kept): columns in fours into four running sums,
+    added in order, then the columns after the last four one by one. Below 8 columns each
+    running sum holds one square, and this is :func:`_squared_distance`'s sum in feature
+    order, to the bit."""
+    dim = points.shape[1]
+    blocks = dim - dim % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for f in range(0, blocks, 4):
+        t0, t1 = points[p, f] - x[f], points[p, f + 1] - x[f + 1]
+        t2, t3 = points[p, f + 2] - x[f + 2], points[p, f + 3] - x[f + 3]
+        s0 += t0 * t0
+        s1 += t1 * t1
+        s2 += t2 * t2
+        s3 += t3 * t3
+    s = ((s0 + s1) + s2) + s3 if blocks else 0.0
+    for f in range(blocks, dim):
+        t = points[p, f] - x[f]
+        s += t * t
+    return s
+
+
+@njit(cache=True)
+def _four_sums_gap(low: NDArray, high: NDArray, t: int, x: NDArray) -> float:
+    """The squared distance from x to box ``t`` (``low[t]`` to ``high[t]``), summed in the
+    order of :func:`_four_sums_distance`, which it never exceeds for a point of the box."""
+    dim = low.shape[1]
+    blocks = dim - dim % 4
+    s0 = s1 = s2 = s3 = 0.0
+    for f in range(0, blocks, 4):
+        g0 = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
+        g1 = max(low[t, f + 1] - x[f + 1], x[f + 1] - high[t, f + 1], 0.0)
+        g2 = max(low[t, f + 2] - x[f + 2], x[f + 2] - high[t, f + 2], 0.0)
+        g3 = max(low[t, f + 3] - x[f + 3], x[f + 3] - high[t, f + 3], 0.0)
+        s0 += g0 * g0
+        s1 += g1 * g1
+        s2 += g2 * g2
+        s3 += g3 * g3
+    s = ((s0 + s1) + s2) + s3 if blocks else 0.0
+    for f in range(blocks, dim):
+        g = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
+        s += g * g
+    return s
+
+
+@njit(cache=True)
 def _tiles(points: NDArray, starts: NDArray, shape: NDArray) -> tuple:
     """The grid's points regrouped by tiles of TILE_CELLS x TILE_CELLS cells (their order
     within a tile kept): the permutation into the grid's order, each tile's offset into it
@@ -532,13 +575,15 @@ def _tiles(points: NDArray, starts: NDArray, shape: NDArray) -> tuple:
 @njit(cache=True)
 def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist, idx):
     """The k nearest of ``points`` to each row ``left`` of ``data`` (those the grid left),
-    into ``dist`` and ``idx``: exact, ties to the lowest index, distances as the grid's
-    (:func:`_squared_distance`). A tile's box bounds the distance of each of its points
-    from below, in floating point too (rounding is monotone, and a point's differences
-    are at least the box's in each column): the tile of the lowest bound is measured
-    first, then every tile whose bound does not exceed the k-th distance found so far."""
+    into ``dist`` and ``idx``: exact, ties to the lowest index, distances summed as
+    :func:`_four_sums_distance` sums them (in feature order below FOUR_SUMS columns, where
+    that is the same sum). A tile's box bounds the distance of each of its points from
+    below, in floating point too (rounding is monotone, a point's differences are at least
+    the box's in each column, and the bound is summed in the same order):
+    the tile of the lowest bound is measured first, then every tile whose bound does not
+    exceed the k-th distance found so far."""
     n_tiles = len(offsets) - 1
-    dim = points.shape[1]
+    four_sums = points.shape[1] >= FOUR_SUMS  # below, the same sums in feature order
     bound = np.empty(n_tiles)
     best_d = np.empty(k)
     best_i = np.empty(k, dtype=np.int64)
@@ -546,10 +591,13 @@ def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist,
         x = data[q]
         lowest = 0
         for t in range(n_tiles):
-            s = 0.0
-            for f in range(dim):
-                gap = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
-                s += gap * gap
+            if four_sums:
+                s = _four_sums_gap(low, high, t, x)
+            else:
+                s = 0.0
+                for f in range(x.size):
+                    gap = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
+                    s += gap * gap
             bound[t] = s if offsets[t + 1] > offsets[t] else np.inf
             if bound[t] < bound[lowest]:
                 lowest = t
@@ -562,7 +610,11 @@ def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist,
                 continue
             for j in range(offsets[t], offsets[t + 1]):
                 p = order[j]
-                s, node = _squared_distance(points, p, x), node_of[p]
+                if four_sums:
+                    s = _four_sums_distance(points, p, x)
+                else:
+                    s = _squared_distance(points, p, x)
+                node = node_of[p]
                 if filled == k and (
                     s > best_d[k - 1] or (s == best_d[k - 1] and node > best_i[k - 1])
                 ):
@@ -589,8 +641,11 @@ def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray
     inf and indices ``len(codebook)`` (as scipy's k-d tree reports them). The
     search (:func:`_grid_query`) runs over a grid of cells of about
     NODES_PER_CELL nodes on the codebook's two principal axes; the queries it
-    leaves, far from that plane, go to a k-d tree (ties ordered among the
-    TIE_PROBE candidates beyond the k-th).
+    leaves, where the projection prunes little, are searched tile by tile
+    (:func:`_tile_query`). Below FOUR_SUMS columns both sum squared differences in
+    feature order; from it, the tiles sum them as scipy's k-d tree, which searched
+    those queries before, did (:func:`_four_sums_distance`), so that every query's
+    distances kept their bits.
     """
     codebook = np.ascontiguousarray(codebook, dtype=float)
     data = np.ascontiguousarray(data, dtype=float)
@@ -609,24 +664,9 @@ def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray
         found_d, found_i = dist[:, :found], idx[:, :found]
         _grid_query(*grid[:4], centre, axes, *grid[4:], data, found, found_d, found_i)
         left = np.flatnonzero(found_i[:, 0] < 0)
-        if len(left) and dim < TREE_SUMS:  # tile by tile
-            _tile_query(
-                grid[0],
-                grid[1],
-                *_tiles(grid[0], grid[2], grid[6]),
-                data,
-                left,
-                found,
-                found_d,
-                found_i,
-            )
-        elif len(left):  # by the k-d tree, with a few more candidates to order exact ties
-            probe = min(n_nodes, found + TIE_PROBE)
-            d, i = cKDTree(codebook).query(data[left], k=probe)
-            d, i = d.reshape(len(left), probe), i.reshape(len(left), probe)
-            by = np.lexsort((i, d), axis=-1)[:, :found]
-            found_d[left] = np.take_along_axis(d, by, axis=1)
-            found_i[left] = np.take_along_axis(i, by, axis=1)
+        if len(left):  # tile by tile
+            tiles = _tiles(grid[0], grid[2], grid[6])
+            _tile_query(grid[0], grid[1], *tiles, data, left, found, found_d, found_i)
         dist[:, :found], idx[:, :found] = found_d, found_i
     return (dist[:, 0], idx[:, 0]) if k == 1 else (dist, idx)
 
@@ -634,7 +674,7 @@ def nearest_nodes(codebook: NDArray, data: NDArray, k: int = 1) -> tuple[NDArray
 def batch_epoch(weights: NDArray, data: NDArray, sigma: float) -> NDArray:
     """One epoch of Kohonen's batch map: w^j = Σ_k h^{i(k) j} x^k / Σ_k h^{i(k) j}.
 
-    ``weights`` is ``(*lattice shape, d)``. Winners by a KD-tree, per-node sums
+    ``weights`` is ``(*lattice shape, d)``. Winners by :func:`nearest_nodes`, per-node sums
     of the samples each node wins (Voronoi sums), then the same separable
     Gaussian of equation 6 applied to sums and counts, one lattice axis after
     another. Nodes that no sample reaches keep their weights.
