@@ -6,8 +6,8 @@
 Each script prints Markdown tables; they are kept as printed, under a heading with the
 script's wall-clock time, after a header that says when, on what machine and with which
 versions they were measured (the ratios against peers are what carries from one machine
-to another). A script that fails is recorded as failed, with the end of its error, and the
-others still run; the exit status is then 1. The file is replaced whole, never left half
+to another). A script that fails is recorded as failed, with what it printed and the end
+of its error, and the others still run; the exit status is then 1. The file is replaced whole, never left half
 written. ``benchmarks/README.md`` reads these numbers against the targets.
 """
 
@@ -75,13 +75,19 @@ def run(script: Path, flags: tuple[str, ...]) -> tuple[str, float, bool]:
         check=False,
         cwd=HERE.parent,
         capture_output=True,
-        text=True,
+        encoding="utf-8",
+        errors="replace",  # a stray byte costs one character, not the run's tables
     )
     seconds = time.perf_counter() - start
     if done.returncode == 0:
         return done.stdout.strip(), seconds, True
     error = "\n".join(done.stderr.strip().splitlines()[-ERROR_LINES:])
-    return f"failed with exit status {done.returncode}:\n\n```\n{error}\n```", seconds, False
+    printed = f"{done.stdout.strip()}\n\n" if done.stdout.strip() else ""
+    return (
+        f"{printed}failed with exit status {done.returncode}:\n\n```\n{error}\n```",
+        seconds,
+        False,
+    )
 
 
 def main(argv: list[str] | None = None, scripts: dict[str, tuple[str, ...]] = SCRIPTS) -> int:
@@ -95,6 +101,9 @@ def main(argv: list[str] | None = None, scripts: dict[str, tuple[str, ...]] = SC
     options = parser.parse_args(argv)
     if options.output.is_dir():  # found before the minutes of measuring, not after
         parser.error(f"--output {options.output} is a folder; give the file to write")
+    blocking = next((d for d in options.output.parents if d.exists()), None)
+    if blocking is not None and not blocking.is_dir():
+        parser.error(f"--output {options.output}: {blocking} is a file, not a folder")
     sections = [
         "# Benchmark results",
         "",

@@ -3,7 +3,9 @@
 pdmap keeps the last few results of its pure computations in the process
 (:mod:`pdmap.kept`: a trained map, a chosen smoothing, a tuned baseline's folds), so a
 repeated call with the same inputs would time a lookup. :func:`timed` empties those stores
-before each call.
+before each call. What pdmap builds once per process whatever the data (a lattice's
+smoothing matrix, numba's compiled code) is kept: the first repeat pays for it, as the
+first call in any session does, and the median of several repeats leaves it out.
 """
 
 from __future__ import annotations

@@ -54,7 +54,7 @@ def test_make_bench_writes_every_table_and_records_a_failure(tmp_path, capsys):
         'import sys\nprint("| a | b |")\nprint("|---|---|")\nprint(f"| 1 | {sys.argv[1:]} |")\n'
     )
     broken = tmp_path / "broken.py"
-    broken.write_text('raise SystemExit("no peer installed")\n')
+    broken.write_text('print("| before | the failure |")\nraise SystemExit("no peer installed")\n')
     output = tmp_path / "RESULTS.md"
     status = run_all.main(
         ["--output", str(output), "--quick"], {str(table): ("--quick",), str(broken): ()}
@@ -66,6 +66,7 @@ def test_make_bench_writes_every_table_and_records_a_failure(tmp_path, capsys):
     assert "cores" in text
     assert "failed with exit status 1" in text
     assert "no peer installed" in text
+    assert "| before | the failure |" in text  # what it printed before failing is kept
     assert text.index("table.py") < text.index("broken.py")
     assert "failed: " in capsys.readouterr().err
     assert run_all.main(["--output", str(output)], {str(table): ("--quick",)}) == 0
@@ -81,3 +82,21 @@ def test_make_bench_refuses_a_folder_for_its_results_before_measuring(tmp_path, 
     err = capsys.readouterr().err
     assert "is a folder" in err
     assert "never.py" not in err  # nothing was run
+
+
+def test_make_bench_keeps_the_tables_of_a_script_that_prints_a_stray_byte(tmp_path):
+    stray = tmp_path / "stray.py"
+    stray.write_text('import sys\nsys.stdout.buffer.write(b"| caf\\xe9 | 1 |\\n")\n')
+    output = tmp_path / "RESULTS.md"
+    assert run_all.main(["--output", str(output)], {str(stray): ()}) == 0
+    assert "| caf\ufffd | 1 |" in output.read_text()
+
+
+def test_make_bench_refuses_a_results_file_under_a_file_before_measuring(tmp_path, capsys):
+    never = tmp_path / "never.py"
+    never.write_text("raise SystemExit('measured')\n")
+    with pytest.raises(SystemExit):
+        run_all.main(["--output", str(never / "RESULTS.md")], {str(never): ()})
+    err = capsys.readouterr().err
+    assert "is a file, not a folder" in err
+    assert "never.py ..." not in err

@@ -105,7 +105,7 @@ def _left_by_the_grid(codebook, data, k):
 def four_sums_brute_force(codebook, data, k):
     """The exact k nearest, ties to the lowest index, distances summed as scipy's k-d tree
     sums them: columns in fours into four running sums, then the rest in order (in
-    feature order below 8 columns)."""
+    feature order below 8 columns), and ordered by their square roots."""
     diff = data[:, None, :] - codebook[None, :, :]
     blocks = diff.shape[-1] - diff.shape[-1] % 4
     sums = [np.zeros(diff.shape[:2]) for _ in range(4)]
@@ -115,8 +115,9 @@ def four_sums_brute_force(codebook, data, k):
     d2 = ((sums[0] + sums[1]) + sums[2]) + sums[3] if blocks else np.zeros(diff.shape[:2])
     for f in range(blocks, diff.shape[-1]):
         d2 = d2 + diff[..., f] ** 2
-    order = np.lexsort((np.broadcast_to(np.arange(len(codebook)), d2.shape), d2), axis=-1)[:, :k]
-    return np.sqrt(np.take_along_axis(d2, order, axis=1)), order
+    distance = np.sqrt(d2)  # ordered after the square root, then by index, as the tree was
+    order = np.lexsort((np.broadcast_to(np.arange(len(codebook)), d2.shape), distance), axis=-1)
+    return np.take_along_axis(distance, order[:, :k], axis=1), order[:, :k]
 
 
 @pytest.mark.parametrize("k", [1, 2, 5, 49])
@@ -140,3 +141,32 @@ def test_queries_far_from_a_small_codebook_are_searched_tile_by_tile_exactly(dim
         ref_d, ref_i = four_sums_brute_force(book, queries, k)
         np.testing.assert_array_equal(np.reshape(idx, ref_i.shape), ref_i)
         np.testing.assert_array_equal(np.reshape(dist, ref_d.shape), ref_d)
+
+
+def test_the_tiles_answer_every_query_even_where_distances_overflow():
+    """Squared differences beyond float64's range are inf: every node is then as far as
+    any other, and the k nearest are the first k (not a previous query's answer)."""
+    codebook = np.array([[1e154, 0.0], [2e154, 0.0], [3e154, 1e154]])
+    data = np.array([[1e154, 0.0], [-2e154, 0.0]])
+    assert len(_left_by_the_grid(codebook, data, 3)) == 2
+    dist, idx = nearest_nodes(codebook, data, 3)
+    np.testing.assert_array_equal(idx, [[0, 1, 2], [0, 1, 2]])
+    np.testing.assert_array_equal(dist, [[0.0, 1e154, np.inf], [np.inf] * 3])
+
+
+def test_a_query_far_beyond_the_grid_gets_a_node_of_the_codebook():
+    """A projected coordinate too large for an integer cell is clipped to the grid."""
+    codebook = np.random.default_rng(0).random((200, 2))
+    data = np.array([[1e20, 0.5], [-1e20, 0.5], [0.5, 1e150]])
+    idx = nearest_nodes(codebook, data)[1]
+    np.testing.assert_array_equal(idx, brute_force(codebook, data, 1)[1][:, 0])
+
+
+@pytest.mark.parametrize("scale", [1e-32, 1e-150, 1e-310])
+def test_tiny_and_subnormal_codebooks_are_searched_as_any_other(scale):
+    rng = np.random.default_rng(3)
+    codebook, data = scale * rng.random((50, 3)), scale * rng.random((20, 3))
+    dist, idx = nearest_nodes(codebook, data, 2)
+    ref_d, ref_i = brute_force(codebook, data, 2)
+    np.testing.assert_array_equal(idx, ref_i)
+    np.testing.assert_array_equal(dist, ref_d)

@@ -319,8 +319,14 @@ def online_epoch_nd(
 
 @njit(cache=True)
 def _cell(value: float, low: float, width: float, size: int) -> int:
-    """The grid cell, along one axis, of a projected coordinate (clipped to the grid)."""
-    return int(min(max(math.floor((value - low) / width), 0), size - 1))
+    """The grid cell, along one axis, of a projected coordinate (clipped to the grid, in
+    floating point: a coordinate far beyond it, or NaN, would overflow an integer)."""
+    position = (value - low) / width
+    if not position >= 0.0:
+        return 0
+    if position >= size - 1:
+        return size - 1
+    return math.floor(position)
 
 
 @njit(cache=True)
@@ -464,6 +470,8 @@ def _grid(projected: NDArray, points: NDArray) -> tuple:
         width = math.sqrt(extent[0] * extent[1] / cells)
     else:
         width = extent[0] / cells if extent[0] > 0 else 1.0
+    if not width > 0.0:  # the extents' product underflowed (subnormal spreads): one cell
+        width = 1.0
     shape = np.empty(2, dtype=np.int64)
     for a in range(2):
         shape[a] = min(math.floor(extent[a] / width) + 1, 4 * int(cells) + 1)
@@ -575,13 +583,14 @@ def _tiles(points: NDArray, starts: NDArray, shape: NDArray) -> tuple:
 @njit(cache=True)
 def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist, idx):
     """The k nearest of ``points`` to each row ``left`` of ``data`` (those the grid left),
-    into ``dist`` and ``idx``: exact, ties to the lowest index, distances summed as
-    :func:`_four_sums_distance` sums them (in feature order below FOUR_SUMS columns, where
-    that is the same sum). A tile's box bounds the distance of each of its points from
+    into ``dist`` and ``idx``: exact, ordered by distance (the square root of squared
+    differences summed as :func:`_four_sums_distance` sums them, in feature order below
+    FOUR_SUMS columns, where that is the same sum), then by index, as the k-d tree's
+    answers were ordered. A tile's box bounds the distance of each of its points from
     below, in floating point too (rounding is monotone, a point's differences are at least
-    the box's in each column, and the bound is summed in the same order):
-    the tile of the lowest bound is measured first, then every tile whose bound does not
-    exceed the k-th distance found so far."""
+    the box's in each column, and the bound is summed in the same order and rooted): the
+    tile of the lowest bound is measured first, then every tile whose bound does not
+    exceed the k-th distance found so far (an overflowed bound, inf, included)."""
     n_tiles = len(offsets) - 1
     four_sums = points.shape[1] >= FOUR_SUMS  # below, the same sums in feature order
     bound = np.empty(n_tiles)
@@ -589,8 +598,10 @@ def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist,
     best_i = np.empty(k, dtype=np.int64)
     for q in left:
         x = data[q]
-        lowest = 0
+        lowest = -1
         for t in range(n_tiles):
+            if offsets[t + 1] == offsets[t]:  # an empty tile
+                continue
             if four_sums:
                 s = _four_sums_gap(low, high, t, x)
             else:
@@ -598,37 +609,37 @@ def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist,
                 for f in range(x.size):
                     gap = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
                     s += gap * gap
-            bound[t] = s if offsets[t + 1] > offsets[t] else np.inf
-            if bound[t] < bound[lowest]:
+            bound[t] = math.sqrt(s)
+            if lowest < 0 or bound[t] < bound[lowest]:
                 lowest = t
         filled = 0
         for step in range(n_tiles + 1):
             t = lowest if step == 0 else step - 1
-            if step > 0 and (t == lowest or (filled == k and bound[t] > best_d[k - 1])):
+            if offsets[t + 1] == offsets[t] or (step > 0 and t == lowest):
                 continue
-            if bound[t] == np.inf:
+            if filled == k and bound[t] > best_d[k - 1]:
                 continue
             for j in range(offsets[t], offsets[t + 1]):
                 p = order[j]
                 if four_sums:
-                    s = _four_sums_distance(points, p, x)
+                    r = math.sqrt(_four_sums_distance(points, p, x))
                 else:
-                    s = _squared_distance(points, p, x)
+                    r = math.sqrt(_squared_distance(points, p, x))
                 node = node_of[p]
                 if filled == k and (
-                    s > best_d[k - 1] or (s == best_d[k - 1] and node > best_i[k - 1])
+                    r > best_d[k - 1] or (r == best_d[k - 1] and node > best_i[k - 1])
                 ):
                     continue
                 b = filled if filled < k else k - 1  # insert, keeping (distance, node) order
                 while b > 0 and (
-                    s < best_d[b - 1] or (s == best_d[b - 1] and node < best_i[b - 1])
+                    r < best_d[b - 1] or (r == best_d[b - 1] and node < best_i[b - 1])
                 ):
                     best_d[b], best_i[b] = best_d[b - 1], best_i[b - 1]
                     b -= 1
-                best_d[b], best_i[b] = s, node
+                best_d[b], best_i[b] = r, node
                 filled = min(filled + 1, k)
         for j in range(k):
-            dist[q, j] = math.sqrt(best_d[j])
+            dist[q, j] = best_d[j]
             idx[q, j] = best_i[j]
 
 
