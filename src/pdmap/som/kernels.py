@@ -602,14 +602,7 @@ def _tile_query(points, node_of, order, offsets, low, high, data, left, k, dist,
         for t in range(n_tiles):
             if offsets[t + 1] == offsets[t]:  # an empty tile
                 continue
-            if four_sums:
-                s = _four_sums_gap(low, high, t, x)
-            else:
-                s = 0.0
-                for f in range(x.size):
-                    gap = max(low[t, f] - x[f], x[f] - high[t, f], 0.0)
-                    s += gap * gap
-            bound[t] = math.sqrt(s)
+            bound[t] = math.sqrt(_four_sums_gap(low, high, t, x))
             if lowest < 0 or bound[t] < bound[lowest]:
                 lowest = t
         filled = 0
